@@ -1,0 +1,694 @@
+//! The grain scene: [`DemScene`], a [`Model`] that steps grains, walls and an optional
+//! fluid with the modules a scenario declares.
+//!
+//! One step (all sweeps are parallel and deterministic):
+//! 1. rebuild the neighbour list if some grain moved half the skin ([`NeighborList`]);
+//! 2. pair forces of every candidate pair, chunk by chunk, through the [`ContactLaw`]
+//!    into a pair array; then a gather per grain in a fixed order (no atomics);
+//! 3. grain-wall contacts (frictionless walls), the wall reactions summed in grain order;
+//! 4. boundary-condition and fluid forces (gravity, ice-wall load, Eq 12);
+//! 5. accelerations, constraints (fixed grains, frozen layers), dynamic walls;
+//! 6. the explicit third-order Taylor update (Kruggel-Emden et al. 2008) with the jerk
+//!    from the backward difference of accelerations;
+//! 7. the fluid advances over the step.
+//!
+//! Δt follows Eq 13, Δt = ε / sqrt(max k / min m). The run is stopped with a message that
+//! names the cause and the fix when overlaps grow beyond `max_overlap` of a radius, a
+//! grain moves more than half its radius in one step, a value becomes non-finite or a
+//! grain leaves the box.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::ModelError;
+use crate::geometry::{Domain, WallMotion};
+use crate::grains::GrainFlags;
+use crate::model::{AdvanceReport, GrainView, Model, ObservableInfo};
+use crate::neighbors::{NeighborList, AS_J};
+use crate::plugin::{BoundaryCondition, ContactContext, ContactLaw, FluidCoupling, PairForce, WallContact, World};
+use crate::scenario::{IntegrationParameters, StageSpec};
+
+/// Pairs per contact-law call.
+pub const PAIR_CHUNK: usize = 4096;
+/// Grains per parallel task in per-grain sweeps (fixed, so reductions do not depend on
+/// the thread count).
+pub const GRAIN_CHUNK: usize = 2048;
+
+/// A boundary condition with the stages it is active in.
+pub struct ScheduledBoundary {
+    /// Stages the module runs in (None: all).
+    pub stages: Option<Vec<String>>,
+    /// The module.
+    pub module: Box<dyn BoundaryCondition>,
+    /// Whether it is active in the current stage.
+    pub active: bool,
+}
+
+/// A fluid coupling with the stages it is active in.
+pub struct ScheduledFluid {
+    /// Stages the module runs in (None: all).
+    pub stages: Option<Vec<String>>,
+    /// The module.
+    pub module: Box<dyn FluidCoupling>,
+    /// Whether it is active in the current stage.
+    pub active: bool,
+}
+
+/// Deterministic sum over fixed-size chunks.
+pub fn det_sum<T: Sync>(items: &[T], f: impl Fn(&T) -> f64 + Sync) -> f64 {
+    let partial: Vec<f64> = items.par_chunks(GRAIN_CHUNK).map(|c| c.iter().map(&f).sum::<f64>()).collect();
+    partial.iter().sum()
+}
+
+/// The grain scene.
+pub struct DemScene {
+    /// The state modules see.
+    pub world: World,
+    /// The contact law.
+    pub contact: Box<dyn ContactLaw>,
+    /// Boundary conditions, in schedule order.
+    pub boundaries: Vec<ScheduledBoundary>,
+    /// Fluid couplings.
+    pub fluids: Vec<ScheduledFluid>,
+    /// The pair list.
+    pub neighbors: NeighborList,
+    /// Integration settings.
+    pub params: IntegrationParameters,
+    pair_out: Vec<PairForce>,
+    wall_contacts: Vec<WallContact>,
+    has_prev_acceleration: bool,
+    last_max_overlap: f64,
+    last_max_step_move: f64,
+    stage_index: usize,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    world: World,
+    neighbors: NeighborList,
+    has_prev_acceleration: bool,
+    stage_index: usize,
+    boundary_states: Vec<Vec<u8>>,
+    fluid_states: Vec<Vec<u8>>,
+}
+
+const CHECKPOINT_MAGIC: &[u8; 8] = b"ESKERCK1";
+
+/// FNV-1a 64-bit hash (checkpoint integrity).
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Wraps a payload as `magic | kind-len | kind | hash | payload`.
+pub fn encode_checkpoint(kind: &str, payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(payload.len() + 32);
+    out.extend_from_slice(CHECKPOINT_MAGIC);
+    out.extend_from_slice(&(kind.len() as u32).to_le_bytes());
+    out.extend_from_slice(kind.as_bytes());
+    out.extend_from_slice(&fnv1a(payload).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
+}
+
+/// Checks and strips the wrapper of [`encode_checkpoint`].
+pub fn decode_checkpoint<'a>(kind: &str, bytes: &'a [u8]) -> Result<&'a [u8], ModelError> {
+    let bad = |m: &str| ModelError::Checkpoint(m.to_string());
+    if bytes.len() < 20 || &bytes[..8] != CHECKPOINT_MAGIC {
+        return Err(bad("not an esker checkpoint (bad magic number)"));
+    }
+    let klen = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
+    if bytes.len() < 12 + klen + 8 {
+        return Err(bad("truncated header"));
+    }
+    let k = std::str::from_utf8(&bytes[12..12 + klen]).map_err(|_| bad("bad model kind"))?;
+    if k != kind {
+        return Err(ModelError::Checkpoint(format!("checkpoint is of a `{k}` model, this scene is `{kind}`")));
+    }
+    let hash = u64::from_le_bytes(bytes[12 + klen..20 + klen].try_into().expect("8 bytes"));
+    let payload = &bytes[20 + klen..];
+    if fnv1a(payload) != hash {
+        return Err(bad("checksum mismatch: the file is truncated or corrupt"));
+    }
+    Ok(payload)
+}
+
+impl DemScene {
+    /// Assembles a scene; call [`Model::begin_stage`] before advancing.
+    pub fn new(
+        world: World,
+        contact: Box<dyn ContactLaw>,
+        boundaries: Vec<ScheduledBoundary>,
+        fluids: Vec<ScheduledFluid>,
+        params: IntegrationParameters,
+    ) -> Self {
+        let mean_r = if world.grains.is_empty() {
+            0.0
+        } else {
+            world.grains.radius.iter().sum::<f64>() / world.grains.len() as f64
+        };
+        let skin = params.skin * mean_r;
+        Self {
+            world,
+            contact,
+            boundaries,
+            fluids,
+            neighbors: NeighborList::new(skin),
+            params,
+            pair_out: Vec::new(),
+            wall_contacts: Vec::new(),
+            has_prev_acceleration: false,
+            last_max_overlap: 0.0,
+            last_max_step_move: 0.0,
+            stage_index: 0,
+        }
+    }
+
+    /// The Eq 13 time step for the current grains, s.
+    pub fn stable_time_step(&self) -> f64 {
+        let g = &self.world.grains;
+        let k = self.contact.max_stiffness(g);
+        let m = g.mass.iter().cloned().fold(f64::INFINITY, f64::min);
+        if k > 0.0 && m.is_finite() {
+            1.0 / (k / m).sqrt()
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn choose_time_step(&self) -> Result<f64, ModelError> {
+        let limit = self.stable_time_step();
+        let mut dt = match self.params.time_step {
+            Some(dt) => {
+                if dt > limit {
+                    return Err(ModelError::Setup(format!(
+                        "time_step {dt:.3e} s exceeds the elastic limit sqrt(min m / max k) = {limit:.3e} s (Eq 13 with ε = 1); use a smaller time_step or a softer youngs_modulus"
+                    )));
+                }
+                dt
+            }
+            None => self.params.safety_factor * limit,
+        };
+        for f in self.fluids.iter().filter(|f| f.active) {
+            if let Some(fdt) = f.module.max_time_step(&self.world) {
+                if fdt < dt {
+                    eprintln!("warning: fluid `{}` limits the time step to {fdt:.3e} s (grain limit {dt:.3e} s)", f.module.name());
+                    dt = fdt;
+                }
+            }
+        }
+        if !dt.is_finite() {
+            return Err(ModelError::Setup("no finite time step: the scene has no grains with stiffness".into()));
+        }
+        Ok(dt)
+    }
+
+    fn unstable(&self, cause: String, hint: &str) -> ModelError {
+        ModelError::Unstable { time: self.world.time, step: self.world.step, cause, hint: hint.to_string() }
+    }
+
+    fn check_state(&self) -> Result<(), ModelError> {
+        let w = &self.world;
+        let g = &w.grains;
+        let margin = 2.0 * g.radius.iter().cloned().fold(0.0, f64::max);
+        let bad = g
+            .position
+            .par_iter()
+            .zip(g.velocity.par_iter())
+            .position_first(|(x, v)| !x.is_finite() || !v.is_finite() || !w.domain.contains(*x, margin));
+        if let Some(k) = bad {
+            let x = g.position[k];
+            let cause = if !x.is_finite() || !g.velocity[k].is_finite() {
+                format!("grain {} has a non-finite position or velocity", g.id[k])
+            } else {
+                format!("grain {} left the domain at ({:.4}, {:.4}, {:.4}) m", g.id[k], x.x, x.y, x.z)
+            };
+            return Err(self.unstable(
+                cause,
+                "The integration is unstable or a boundary is missing: lower integration.safety_factor (ε), soften youngs_modulus, or close the box with walls.",
+            ));
+        }
+        Ok(())
+    }
+
+    /// One time step.
+    pub fn step(&mut self) -> Result<(), ModelError> {
+        let dt = self.world.dt;
+        if self.neighbors.needs_rebuild(&self.world.grains, &self.world.domain) {
+            self.check_state()?;
+            self.neighbors.rebuild(&mut self.world.grains, &self.world.domain, self.params.reorder);
+        }
+        let n = self.world.grains.len();
+
+        // 2. Pair forces into the pair array, then a fixed-order gather.
+        let npairs = self.neighbors.pairs.len();
+        self.pair_out.resize(npairs, PairForce::default());
+        {
+            let ctx = ContactContext { grains: &self.world.grains, domain: &self.world.domain, dt };
+            let law = &*self.contact;
+            self.neighbors
+                .pairs
+                .par_chunks(PAIR_CHUNK)
+                .zip(self.neighbors.history.par_chunks_mut(PAIR_CHUNK))
+                .zip(self.pair_out.par_chunks_mut(PAIR_CHUNK))
+                .for_each(|((p, h), o)| law.pair_forces(&ctx, p, h, o));
+        }
+        let max_overlap = self
+            .pair_out
+            .par_iter()
+            .zip(self.neighbors.pairs.par_iter())
+            .with_min_len(PAIR_CHUNK)
+            .map(|(f, p)| {
+                let g = &self.world.grains;
+                f.overlap.max(0.0) / g.radius[p.i as usize].min(g.radius[p.j as usize])
+            })
+            .reduce(|| 0.0, f64::max);
+        {
+            let g = &mut self.world.grains;
+            let offsets = &self.neighbors.offsets;
+            let inc = &self.neighbors.incidence;
+            let out = &self.pair_out;
+            g.force
+                .par_iter_mut()
+                .zip(g.torque.par_iter_mut())
+                .zip(g.normal_force_sum.par_iter_mut())
+                .enumerate()
+                .with_min_len(GRAIN_CHUNK)
+                .for_each(|(i, ((f, t), nf))| {
+                    let mut fs = DVec3::ZERO;
+                    let mut ts = DVec3::ZERO;
+                    let mut ns = 0.0;
+                    for &e in &inc[offsets[i] as usize..offsets[i + 1] as usize] {
+                        let pf = &out[(e & !AS_J) as usize];
+                        if e & AS_J == 0 {
+                            fs += pf.force;
+                            ts += pf.torque_i;
+                        } else {
+                            fs -= pf.force;
+                            ts += pf.torque_j;
+                        }
+                        ns += pf.normal_force;
+                    }
+                    *f = fs;
+                    *t = ts;
+                    *nf = ns;
+                });
+        }
+
+        // 3. Grain-wall contacts.
+        let mut wall_overlap = 0.0f64;
+        if !self.world.walls.walls.is_empty() {
+            let walls = &self.world.walls.walls;
+            let g = &self.world.grains;
+            let lists: Vec<Vec<WallContact>> = (0..n)
+                .into_par_iter()
+                .with_min_len(GRAIN_CHUNK)
+                .fold_chunks(GRAIN_CHUNK, Vec::new, |mut acc, i| {
+                    for (w, wall) in walls.iter().enumerate() {
+                        let d = wall.distance(g.position[i]);
+                        let overlap = g.radius[i] - d;
+                        if overlap > 0.0 {
+                            acc.push(WallContact {
+                                grain: i as u32,
+                                wall: w as u32,
+                                overlap,
+                                approach_speed: wall.velocity - wall.normal.dot(g.velocity[i]),
+                                force: 0.0,
+                            });
+                        }
+                    }
+                    acc
+                })
+                .collect();
+            self.wall_contacts.clear();
+            for l in lists {
+                self.wall_contacts.extend(l);
+            }
+            let ctx = ContactContext { grains: g, domain: &self.world.domain, dt };
+            self.contact.wall_forces(&ctx, &mut self.wall_contacts);
+            for wall in self.world.walls.walls.iter_mut() {
+                wall.grain_force = 0.0;
+            }
+            for c in &self.wall_contacts {
+                let wall = &mut self.world.walls.walls[c.wall as usize];
+                self.world.grains.force[c.grain as usize] += wall.normal * c.force;
+                self.world.grains.normal_force_sum[c.grain as usize] += c.force;
+                wall.grain_force += c.force;
+                wall_overlap = wall_overlap.max(c.overlap / self.world.grains.radius[c.grain as usize]);
+            }
+        }
+        self.last_max_overlap = max_overlap.max(wall_overlap);
+        if self.last_max_overlap > self.params.max_overlap {
+            return Err(self.unstable(
+                format!(
+                    "an overlap reached {:.1} % of a grain radius (limit {:.0} %)",
+                    100.0 * self.last_max_overlap,
+                    100.0 * self.params.max_overlap
+                ),
+                "The contacts are too soft for the load or the step too long: lower integration.safety_factor (ε), raise youngs_modulus, or start from a packing with smaller overlaps.",
+            ));
+        }
+
+        // 4. Boundary-condition and fluid forces.
+        for b in self.boundaries.iter_mut().filter(|b| b.active) {
+            b.module.apply_forces(&mut self.world);
+        }
+        for f in self.fluids.iter_mut().filter(|f| f.active) {
+            f.module.apply_forces(&mut self.world);
+        }
+
+        // 5. Accelerations and constraints.
+        {
+            let g = &mut self.world.grains;
+            let rotation = self.params.rotation;
+            g.acceleration
+                .par_iter_mut()
+                .zip(g.angular_acceleration.par_iter_mut())
+                .zip(g.force.par_iter().zip(g.torque.par_iter()))
+                .zip(g.mass.par_iter().zip(g.inertia.par_iter()).zip(g.flags.par_iter()))
+                .with_min_len(GRAIN_CHUNK)
+                .for_each(|(((a, al), (f, t)), ((m, inertia), flags))| {
+                    let mut acc = *f / *m;
+                    let mut ang = if rotation { *t / *inertia } else { DVec3::ZERO };
+                    if flags.has(GrainFlags::FIXED) {
+                        acc = DVec3::ZERO;
+                        ang = DVec3::ZERO;
+                    } else {
+                        if flags.has(GrainFlags::VERTICAL_ONLY) {
+                            acc.x = 0.0;
+                            acc.y = 0.0;
+                            ang = DVec3::ZERO;
+                        }
+                        if flags.has(GrainFlags::NO_ROTATION) {
+                            ang = DVec3::ZERO;
+                        }
+                    }
+                    *a = acc;
+                    *al = ang;
+                });
+        }
+        for b in self.boundaries.iter_mut().filter(|b| b.active) {
+            b.module.constrain(&mut self.world);
+        }
+        if !self.has_prev_acceleration {
+            let g = &mut self.world.grains;
+            g.prev_acceleration.copy_from_slice(&g.acceleration);
+            g.prev_angular_acceleration.copy_from_slice(&g.angular_acceleration);
+        }
+        for wall in self.world.walls.walls.iter_mut() {
+            if let WallMotion::Dynamic { mass } = wall.motion {
+                wall.acceleration = (wall.external_force - wall.grain_force) / mass;
+                if !self.has_prev_acceleration {
+                    wall.prev_acceleration = wall.acceleration;
+                }
+            }
+        }
+
+        // 6. Third-order Taylor update.
+        let domain = self.world.domain;
+        let max_move = {
+            let g = &mut self.world.grains;
+            let rotation = self.params.rotation;
+            let inv_dt = 1.0 / dt;
+            let (dt2, dt3) = (dt * dt / 2.0, dt * dt * dt / 6.0);
+            g.position
+                .par_iter_mut()
+                .zip(g.velocity.par_iter_mut())
+                .zip(g.displacement.par_iter_mut())
+                .zip(g.acceleration.par_iter().zip(g.prev_acceleration.par_iter_mut()))
+                .zip(
+                    g.angular_velocity
+                        .par_iter_mut()
+                        .zip(g.angular_acceleration.par_iter().zip(g.prev_angular_acceleration.par_iter_mut())),
+                )
+                .zip(g.radius.par_iter().zip(g.flags.par_iter()))
+                .with_min_len(GRAIN_CHUNK)
+                .map(|(((((x, v), disp), (a, ap)), (w, (al, alp))), (r, flags))| {
+                    let jerk = (*a - *ap) * inv_dt;
+                    let mut dx = *v * dt + *a * dt2 + jerk * dt3;
+                    let mut nv = *v + *a * dt + jerk * (dt * dt / 2.0);
+                    if flags.has(GrainFlags::FIXED) {
+                        dx = DVec3::ZERO;
+                        nv = DVec3::ZERO;
+                    } else if flags.has(GrainFlags::VERTICAL_ONLY) {
+                        dx.x = 0.0;
+                        dx.y = 0.0;
+                        nv.x = 0.0;
+                        nv.y = 0.0;
+                    }
+                    *x = domain.wrap(*x + dx);
+                    *v = nv;
+                    *disp += dx;
+                    *ap = *a;
+                    if rotation {
+                        let ajerk = (*al - *alp) * inv_dt;
+                        *w += *al * dt + ajerk * (dt * dt / 2.0);
+                        if flags.has(GrainFlags::FIXED | GrainFlags::VERTICAL_ONLY | GrainFlags::NO_ROTATION) {
+                            *w = DVec3::ZERO;
+                        }
+                        *alp = *al;
+                    }
+                    let moved = dx.length() / *r;
+                    if moved.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        moved
+                    }
+                })
+                .reduce(|| 0.0, f64::max)
+        };
+        for wall in self.world.walls.walls.iter_mut() {
+            if let WallMotion::Dynamic { .. } = wall.motion {
+                let jerk = (wall.acceleration - wall.prev_acceleration) / dt;
+                let ds = wall.velocity * dt + wall.acceleration * dt * dt / 2.0 + jerk * dt * dt * dt / 6.0;
+                wall.velocity += wall.acceleration * dt + jerk * dt * dt / 2.0;
+                wall.offset += ds;
+                wall.prev_acceleration = wall.acceleration;
+            }
+        }
+        self.has_prev_acceleration = true;
+        self.last_max_step_move = max_move;
+        if max_move > 0.5 {
+            return Err(self.unstable(
+                format!("a grain moved {:.2} radii in one step", max_move),
+                "The time step is too long for the forces: lower integration.safety_factor (ε) or soften youngs_modulus.",
+            ));
+        }
+
+        // 7. Fluid.
+        for f in self.fluids.iter_mut().filter(|f| f.active) {
+            f.module.step(&self.world)?;
+        }
+        self.world.time += dt;
+        self.world.step += 1;
+        Ok(())
+    }
+
+    fn core_observables() -> Vec<ObservableInfo> {
+        vec![
+            ObservableInfo::new("step", "1", "time steps taken"),
+            ObservableInfo::new("time_step", "s", "time step Δt (Eq 13)"),
+            ObservableInfo::new("kinetic_energy", "J", "translational + rotational kinetic energy of the grains"),
+            ObservableInfo::new("mean_displacement", "m", "mean grain displacement since the start of the stage (Fig 5)"),
+            ObservableInfo::new("max_displacement", "m", "largest grain displacement since the start of the stage"),
+            ObservableInfo::new("max_overlap", "1", "largest overlap in the last step, as a fraction of the smaller radius"),
+            ObservableInfo::new("contacts", "1", "grain-grain contacts with positive overlap"),
+            ObservableInfo::new("neighbor_rebuilds", "1", "neighbour-list rebuilds so far"),
+        ]
+    }
+}
+
+impl Model for DemScene {
+    fn kind(&self) -> &str {
+        "dem"
+    }
+    fn time(&self) -> f64 {
+        self.world.time
+    }
+    fn time_step(&self) -> f64 {
+        self.world.dt
+    }
+    fn grain_count(&self) -> usize {
+        self.world.grains.len()
+    }
+
+    fn begin_stage(&mut self, stage: &StageSpec, index: usize) -> Result<(), ModelError> {
+        let active_in = |s: &Option<Vec<String>>| s.as_ref().is_none_or(|v| v.iter().any(|n| n == &stage.name));
+        self.world.stage = stage.name.clone();
+        self.stage_index = index;
+        for b in self.boundaries.iter_mut() {
+            let now = active_in(&b.stages);
+            if b.active && !now {
+                b.module.end_stage(&mut self.world);
+            }
+            b.active = now;
+        }
+        for f in self.fluids.iter_mut() {
+            f.active = active_in(&f.stages);
+        }
+        // Displacements count from the start of each stage (Fig 5).
+        for d in self.world.grains.displacement.iter_mut() {
+            *d = DVec3::ZERO;
+        }
+        for b in self.boundaries.iter_mut().filter(|b| b.active) {
+            b.module.begin_stage(&mut self.world)?;
+        }
+        for f in self.fluids.iter_mut().filter(|f| f.active) {
+            f.module.begin_stage(&mut self.world)?;
+        }
+        self.world.dt = self.choose_time_step()?;
+        if self.neighbors.reference.len() != self.world.grains.len() {
+            self.check_state()?;
+            self.neighbors.rebuild(&mut self.world.grains, &self.world.domain, self.params.reorder);
+        }
+        Ok(())
+    }
+
+    fn advance(&mut self, until: f64, max_steps: u64) -> Result<AdvanceReport, ModelError> {
+        let mut steps = 0;
+        while self.world.time < until && steps < max_steps {
+            self.step()?;
+            steps += 1;
+        }
+        Ok(AdvanceReport { steps, particle_steps: steps * self.world.grains.len() as u64 })
+    }
+
+    fn observable_names(&self) -> Vec<ObservableInfo> {
+        let mut v = Self::core_observables();
+        for b in &self.boundaries {
+            v.extend(b.module.observables());
+        }
+        for f in &self.fluids {
+            v.extend(f.module.observables());
+        }
+        v
+    }
+
+    fn observables(&mut self, out: &mut Vec<f64>) {
+        out.clear();
+        let g = &self.world.grains;
+        let idx: Vec<usize> = (0..g.len()).collect();
+        let ke = det_sum(&idx, |&i| {
+            0.5 * g.mass[i] * g.velocity[i].length_squared() + 0.5 * g.inertia[i] * g.angular_velocity[i].length_squared()
+        });
+        let n = g.len().max(1) as f64;
+        let mean_disp = det_sum(&g.displacement, |d| d.length()) / n;
+        let max_disp = g.displacement.par_iter().map(|d| d.length()).reduce(|| 0.0, f64::max);
+        let contacts = self.pair_out.iter().filter(|p| p.overlap > 0.0).count();
+        out.extend_from_slice(&[
+            self.world.step as f64,
+            self.world.dt,
+            ke,
+            mean_disp,
+            max_disp,
+            self.last_max_overlap,
+            contacts as f64,
+            self.neighbors.builds as f64,
+        ]);
+        for b in &self.boundaries {
+            let before = out.len();
+            b.module.sample(&self.world, out);
+            let want = b.module.observables().len();
+            out.resize(before + want, f64::NAN);
+        }
+        for f in &self.fluids {
+            let before = out.len();
+            f.module.sample(&self.world, out);
+            let want = f.module.observables().len();
+            out.resize(before + want, f64::NAN);
+        }
+    }
+
+    fn write_fields(&self, dir: &Path, frame: usize) -> Result<Vec<PathBuf>, ModelError> {
+        let rel = PathBuf::from("snapshots").join(format!("grains_{frame:05}.vtu"));
+        let path = dir.join(&rel);
+        let io = |source| ModelError::Io { path: path.clone(), source };
+        std::fs::create_dir_all(path.parent().expect("has parent")).map_err(io)?;
+        let g = &self.world.grains;
+        let mut scalars: Vec<(String, Vec<f64>)> = vec![
+            ("radius".into(), g.radius.clone()),
+            ("id".into(), g.id.iter().map(|&i| i as f64).collect()),
+            ("vertical_displacement".into(), g.displacement.iter().map(|d| d.z).collect()),
+            (
+                "contact_pressure".into(),
+                g.normal_force_sum
+                    .iter()
+                    .zip(&g.radius)
+                    .map(|(f, r)| f / (4.0 * std::f64::consts::PI * r * r))
+                    .collect(),
+            ),
+        ];
+        for f in self.fluids.iter().filter(|f| f.active) {
+            scalars.extend(f.module.grain_fields(&self.world));
+        }
+        let vectors: Vec<(&str, &[DVec3])> =
+            vec![("velocity", &g.velocity), ("displacement", &g.displacement), ("angular_velocity", &g.angular_velocity)];
+        let file = std::fs::File::create(&path).map_err(io)?;
+        let mut w = std::io::BufWriter::new(file);
+        crate::output::write_vtu_points(&mut w, &g.position, &scalars, &vectors).map_err(io)?;
+        w.flush().map_err(io)?;
+        Ok(vec![rel])
+    }
+
+    fn grain_view(&self) -> Option<GrainView> {
+        let g = &self.world.grains;
+        let d: &Domain = &self.world.domain;
+        let wall_height = self.world.walls.find("ice").map(|k| {
+            let w = &self.world.walls.walls[k];
+            -w.offset * w.normal.z.signum()
+        });
+        Some(GrainView {
+            xz: g.position.iter().map(|p| [p.x, p.z]).collect(),
+            radius: g.radius.clone(),
+            vertical_displacement: g.displacement.iter().map(|d| d.z).collect(),
+            wall_height,
+            extent: [d.lo.x, d.hi.x, d.lo.z, d.hi.z],
+        })
+    }
+
+    fn checkpoint(&self) -> Result<Vec<u8>, ModelError> {
+        let ck = Checkpoint {
+            world: self.world.clone(),
+            neighbors: self.neighbors.clone(),
+            has_prev_acceleration: self.has_prev_acceleration,
+            stage_index: self.stage_index,
+            boundary_states: self.boundaries.iter().map(|b| b.module.save_state()).collect(),
+            fluid_states: self.fluids.iter().map(|f| f.module.save_state()).collect(),
+        };
+        let payload = postcard::to_allocvec(&ck).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+        Ok(encode_checkpoint("dem", &payload))
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
+        let payload = decode_checkpoint("dem", bytes)?;
+        let ck: Checkpoint = postcard::from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+        if ck.boundary_states.len() != self.boundaries.len() || ck.fluid_states.len() != self.fluids.len() {
+            return Err(ModelError::Checkpoint("the checkpoint was written by a scene with other modules".into()));
+        }
+        for (b, s) in self.boundaries.iter_mut().zip(&ck.boundary_states) {
+            b.module.load_state(s)?;
+        }
+        for (f, s) in self.fluids.iter_mut().zip(&ck.fluid_states) {
+            f.module.load_state(s)?;
+        }
+        self.world = ck.world;
+        self.neighbors = ck.neighbors;
+        self.has_prev_acceleration = ck.has_prev_acceleration;
+        self.stage_index = ck.stage_index;
+        Ok(())
+    }
+}
+
+/// The world stored in a DEM checkpoint payload.
+pub fn world_from_checkpoint(payload: &[u8]) -> Result<World, ModelError> {
+    let ck: Checkpoint = postcard::from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+    Ok(ck.world)
+}

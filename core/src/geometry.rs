@@ -1,0 +1,161 @@
+//! Scene geometry: the simulation box ([`Domain`]) with optional periodic axes, and
+//! planar walls ([`Wall`], [`WallSet`]).
+//!
+//! A wall is a plane with a unit normal `n` pointing into the grains; a grain centre at
+//! `x` lies at signed distance `n·x − offset` from it and touches it when that distance is
+//! below its radius. Static walls never move; dynamic walls move along their normal under
+//! the grains' push and a prescribed external load (the ice wall).
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// The box the grains live in, with periodic axes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Domain {
+    /// Lower corner, m.
+    pub lo: DVec3,
+    /// Upper corner, m.
+    pub hi: DVec3,
+    /// Whether x, y, z are periodic.
+    pub periodic: [bool; 3],
+}
+
+impl Domain {
+    /// Edge lengths, m.
+    #[inline]
+    pub fn size(&self) -> DVec3 {
+        self.hi - self.lo
+    }
+
+    /// The minimum-image form of a separation vector along periodic axes.
+    #[inline]
+    pub fn min_image(&self, mut d: DVec3) -> DVec3 {
+        let l = self.size();
+        if self.periodic[0] {
+            d.x -= l.x * (d.x / l.x).round();
+        }
+        if self.periodic[1] {
+            d.y -= l.y * (d.y / l.y).round();
+        }
+        if self.periodic[2] {
+            d.z -= l.z * (d.z / l.z).round();
+        }
+        d
+    }
+
+    /// Wraps a position into the box along periodic axes.
+    #[inline]
+    pub fn wrap(&self, mut x: DVec3) -> DVec3 {
+        let l = self.size();
+        if self.periodic[0] {
+            x.x = self.lo.x + (x.x - self.lo.x).rem_euclid(l.x);
+        }
+        if self.periodic[1] {
+            x.y = self.lo.y + (x.y - self.lo.y).rem_euclid(l.y);
+        }
+        if self.periodic[2] {
+            x.z = self.lo.z + (x.z - self.lo.z).rem_euclid(l.z);
+        }
+        x
+    }
+
+    /// Whether a position is inside the box, allowing `margin` outside along
+    /// non-periodic axes.
+    #[inline]
+    pub fn contains(&self, x: DVec3, margin: f64) -> bool {
+        (0..3).all(|a| self.periodic[a] || (x[a] >= self.lo[a] - margin && x[a] <= self.hi[a] + margin))
+    }
+}
+
+/// How a wall moves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum WallMotion {
+    /// Never moves.
+    Static,
+    /// Moves along its normal with the given mass (kg) under the grains' push and
+    /// [`Wall::external_force`].
+    Dynamic {
+        /// Wall mass, kg.
+        mass: f64,
+    },
+}
+
+/// A frictionless plane.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Wall {
+    /// Name for observables and messages (`ice`, `x-`, ...).
+    pub name: String,
+    /// Unit normal pointing into the grains.
+    pub normal: DVec3,
+    /// Plane offset: points `p` on the wall satisfy `n·p = offset`, m.
+    pub offset: f64,
+    /// Velocity along the normal, m/s.
+    pub velocity: f64,
+    /// Acceleration along the normal, m/s².
+    pub acceleration: f64,
+    /// Previous acceleration (Taylor jerk), m/s².
+    pub prev_acceleration: f64,
+    /// How the wall moves.
+    pub motion: WallMotion,
+    /// Prescribed external force along the normal (towards the grains when positive), N.
+    pub external_force: f64,
+    /// Total normal force the grains exert on the wall in the last step, N (≥ 0, pushing
+    /// the wall against its normal).
+    pub grain_force: f64,
+    /// Area over which `grain_force` is spread for the stress observable, m².
+    pub area: f64,
+}
+
+impl Wall {
+    /// A static wall through `point` with inward normal `normal`.
+    pub fn fixed(name: &str, normal: DVec3, point: DVec3, area: f64) -> Self {
+        let normal = normal.normalize();
+        Self {
+            name: name.to_string(),
+            normal,
+            offset: normal.dot(point),
+            velocity: 0.0,
+            acceleration: 0.0,
+            prev_acceleration: 0.0,
+            motion: WallMotion::Static,
+            external_force: 0.0,
+            grain_force: 0.0,
+            area,
+        }
+    }
+
+    /// Signed distance of `x` from the wall along its normal, m.
+    #[inline]
+    pub fn distance(&self, x: DVec3) -> f64 {
+        self.normal.dot(x) - self.offset
+    }
+
+    /// Normal stress the grains put on the wall, Pa.
+    pub fn grain_stress(&self) -> f64 {
+        if self.area > 0.0 {
+            self.grain_force / self.area
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The walls of a scene.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct WallSet {
+    /// The walls, in the order they were added.
+    pub walls: Vec<Wall>,
+}
+
+impl WallSet {
+    /// Adds a wall and returns its index.
+    pub fn add(&mut self, wall: Wall) -> usize {
+        self.walls.push(wall);
+        self.walls.len() - 1
+    }
+
+    /// Index of the wall with this name.
+    pub fn find(&self, name: &str) -> Option<usize> {
+        self.walls.iter().position(|w| w.name == name)
+    }
+}

@@ -1,0 +1,41 @@
+//! # esker-core
+//!
+//! The engine of esker, a framework for simulating the sediment around subglacial
+//! channels (Damsgaard et al. 2017, "Sediment behavior controls equilibrium width of
+//! subglacial channels"): a grain-scale discrete-element model of till under an ice wall,
+//! coupled to pore water, and the 1D continuum channel model the grain results feed.
+//!
+//! Modules by concept:
+//! - [`grains`]: grain state as a structure of arrays ([`grains::GrainSet`]).
+//! - [`geometry`]: the box with periodic axes and planar walls.
+//! - [`neighbors`]: cell grid + Verlet skin pair list with tangential history.
+//! - [`plugin`]: the batch-level traits ([`plugin::ContactLaw`],
+//!   [`plugin::BoundaryCondition`], [`plugin::FluidCoupling`]), the [`plugin::Registry`]
+//!   of named factories and the bevy-style [`plugin::Plugin`].
+//! - [`dem`]: the grain scene, a [`model::Model`] with the third-order Taylor integrator.
+//! - [`model`]: the trait every model implements (DEM, continuum channel).
+//! - [`scenario`]: RON scenario schema, errors with file:line:column and field path,
+//!   `--set` overrides, validation.
+//! - [`build`]: scenario → model, building only what the scene declares.
+//! - [`runner`]: the [`runner::Executor`] with observers, steady-state stops,
+//!   expectations and checkpoints; [`output`]: CSV, VTK and summary writers.
+//!
+//! Determinism: every parallel sweep writes disjoint outputs, and every reduction sums
+//! fixed-size chunks in a fixed order, so a scene gives the same bits with any number of
+//! threads.
+
+pub mod build;
+pub mod dem;
+pub mod error;
+pub mod geometry;
+pub mod grains;
+pub mod model;
+pub mod neighbors;
+pub mod output;
+pub mod packing;
+pub mod plugin;
+pub mod rng;
+pub mod runner;
+pub mod scenario;
+
+pub use glam::DVec3;

@@ -1,0 +1,148 @@
+//! Writers: ParaView `.vtu`/`.pvd`, the observables CSV and `summary.json`. The CSV,
+//! PVD and summary writers are runner [`Observer`](crate::runner::Observer)s.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+
+use crate::runner::{Observer, RunInfo, RunOutcome, Sample};
+
+/// Writes grains as VTK unstructured-grid points (ASCII), with scalar and vector point data.
+pub fn write_vtu_points(
+    w: &mut impl Write,
+    points: &[DVec3],
+    scalars: &[(String, Vec<f64>)],
+    vectors: &[(&str, &[DVec3])],
+) -> io::Result<()> {
+    let n = points.len();
+    writeln!(w, "<?xml version=\"1.0\"?>")?;
+    writeln!(w, "<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">")?;
+    writeln!(w, "<UnstructuredGrid><Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">")?;
+    writeln!(w, "<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">")?;
+    for p in points {
+        writeln!(w, "{} {} {}", p.x, p.y, p.z)?;
+    }
+    writeln!(w, "</DataArray></Points>")?;
+    writeln!(w, "<Cells><DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">")?;
+    for i in 0..n {
+        write!(w, "{i} ")?;
+    }
+    writeln!(w, "\n</DataArray><DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">")?;
+    for i in 0..n {
+        write!(w, "{} ", i + 1)?;
+    }
+    writeln!(w, "\n</DataArray><DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">")?;
+    for _ in 0..n {
+        write!(w, "1 ")?;
+    }
+    writeln!(w, "\n</DataArray></Cells>")?;
+    writeln!(w, "<PointData Scalars=\"radius\">")?;
+    for (name, values) in scalars {
+        writeln!(w, "<DataArray type=\"Float64\" Name=\"{name}\" format=\"ascii\">")?;
+        for v in values {
+            writeln!(w, "{v}")?;
+        }
+        writeln!(w, "</DataArray>")?;
+    }
+    for (name, values) in vectors {
+        writeln!(w, "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"3\" format=\"ascii\">")?;
+        for v in values.iter() {
+            writeln!(w, "{} {} {}", v.x, v.y, v.z)?;
+        }
+        writeln!(w, "</DataArray>")?;
+    }
+    writeln!(w, "</PointData></Piece></UnstructuredGrid></VTKFile>")?;
+    Ok(())
+}
+
+fn fmt_value(v: f64) -> String {
+    if v.is_nan() {
+        String::new()
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// Writes `observables.csv`: `time,stage,<observable>...`, one row per sample, flushed
+/// at every row so nothing is lost when a run fails.
+pub struct CsvWriter {
+    path: PathBuf,
+    file: Option<BufWriter<File>>,
+}
+
+impl CsvWriter {
+    /// A writer for `dir/observables.csv`.
+    pub fn new(dir: &Path) -> Self {
+        Self { path: dir.join("observables.csv"), file: None }
+    }
+}
+
+impl Observer for CsvWriter {
+    fn on_start(&mut self, info: &RunInfo) -> io::Result<()> {
+        let mut f = BufWriter::new(File::create(&self.path)?);
+        write!(f, "time,stage")?;
+        for o in &info.observables {
+            write!(f, ",{}", o.name)?;
+        }
+        writeln!(f)?;
+        f.flush()?;
+        self.file = Some(f);
+        Ok(())
+    }
+    fn on_sample(&mut self, s: &Sample) -> io::Result<()> {
+        if let Some(f) = self.file.as_mut() {
+            write!(f, "{:e},{}", s.time, s.stage)?;
+            for v in s.values.iter() {
+                write!(f, ",{}", fmt_value(*v))?;
+            }
+            writeln!(f)?;
+            f.flush()?;
+        }
+        Ok(())
+    }
+    fn on_finish(&mut self, _outcome: &RunOutcome) -> io::Result<()> {
+        if let Some(f) = self.file.as_mut() {
+            f.flush()?;
+        }
+        Ok(())
+    }
+}
+
+/// Maintains `series.pvd`, the ParaView index of the field frames, rewritten after every
+/// frame so it is valid at any moment.
+pub struct PvdWriter {
+    path: PathBuf,
+    entries: Vec<(f64, PathBuf)>,
+}
+
+impl PvdWriter {
+    /// A writer for `dir/series.pvd`.
+    pub fn new(dir: &Path) -> Self {
+        Self { path: dir.join("series.pvd"), entries: Vec::new() }
+    }
+
+    fn rewrite(&self) -> io::Result<()> {
+        let mut f = BufWriter::new(File::create(&self.path)?);
+        writeln!(f, "<?xml version=\"1.0\"?>")?;
+        writeln!(f, "<VTKFile type=\"Collection\" version=\"0.1\"><Collection>")?;
+        for (t, p) in &self.entries {
+            writeln!(f, "<DataSet timestep=\"{t:e}\" part=\"0\" file=\"{}\"/>", p.display())?;
+        }
+        writeln!(f, "</Collection></VTKFile>")?;
+        f.flush()
+    }
+}
+
+impl Observer for PvdWriter {
+    fn on_fields(&mut self, time: f64, files: &[PathBuf]) -> io::Result<()> {
+        for p in files.iter().filter(|p| p.extension().is_some_and(|e| e == "vtu")) {
+            self.entries.push((time, p.clone()));
+        }
+        if !self.entries.is_empty() {
+            self.rewrite()?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,395 @@
+//! Plugin interfaces and the registry of named factories.
+//!
+//! esker's physics lives in modules that a scenario lists by name. Three batch-level
+//! traits cover the grain scene:
+//!
+//! - [`ContactLaw`]: forces of a chunk of grain pairs and of grain-wall contacts. The
+//!   core calls it once per chunk of pairs (a few thousand), never once per contact, so
+//!   the law's inner loop stays monomorphic and the dispatch cost vanishes.
+//! - [`BoundaryCondition`]: walls, body forces and constraints (gravity, the ice wall,
+//!   lateral walls, frozen layers): one call per step per hook.
+//! - [`FluidCoupling`]: a pore-fluid solver that advances with the grains and adds its
+//!   forces to them (the Darcy solver).
+//!
+//! A fourth kind of module is a whole [`Model`] (the continuum channel model), which the
+//! runner drives instead of the grain scene.
+//!
+//! Plugins register [`PluginFactory`]s into a [`Registry`] from a bevy-style
+//! [`Plugin::build`]; a scenario module `(plugin: "ice-wall", params: (...))` is parsed by
+//! the factory of that name into a typed configuration, validated, and built into a
+//! [`ModuleInstance`]. A module the scene does not list is never built and costs nothing.
+
+use std::collections::BTreeMap;
+use std::fmt::Debug;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use glam::DVec3;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::error::{ModelError, ParamError};
+use crate::geometry::{Domain, WallSet};
+use crate::grains::GrainSet;
+use crate::model::{Model, ObservableInfo};
+use crate::neighbors::Pair;
+
+/// The mutable state of a grain scene that modules see.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+pub struct World {
+    /// The grains.
+    pub grains: GrainSet,
+    /// The walls.
+    pub walls: WallSet,
+    /// The box.
+    pub domain: Domain,
+    /// Simulation time, s.
+    pub time: f64,
+    /// Time step Δt, s.
+    pub dt: f64,
+    /// Steps taken.
+    pub step: u64,
+    /// Gravitational acceleration set by the gravity module (zero without it), m/s².
+    pub gravity: DVec3,
+    /// Name of the current stage.
+    pub stage: String,
+}
+
+impl Default for Domain {
+    fn default() -> Self {
+        Domain { lo: DVec3::ZERO, hi: DVec3::ONE, periodic: [false; 3] }
+    }
+}
+
+/// Read-only inputs of a contact-law call.
+#[derive(Clone, Copy)]
+pub struct ContactContext<'a> {
+    /// Grain state (positions, velocities, radii, masses).
+    pub grains: &'a GrainSet,
+    /// The box (for minimum-image separations along periodic axes).
+    pub domain: &'a Domain,
+    /// Time step, s.
+    pub dt: f64,
+}
+
+/// Result of one pair: forces and torques (N, N m) and diagnostics.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PairForce {
+    /// Force on grain `i` (grain `j` gets the opposite), N.
+    pub force: DVec3,
+    /// Torque on grain `i`, N m.
+    pub torque_i: DVec3,
+    /// Torque on grain `j`, N m.
+    pub torque_j: DVec3,
+    /// Magnitude of the normal force, N (0 when not touching).
+    pub normal_force: f64,
+    /// Overlap δ_n = r_i + r_j − |x_j − x_i|, m (≤ 0 when not touching).
+    pub overlap: f64,
+}
+
+/// One grain touching one wall, filled by the core; the law writes `force`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WallContact {
+    /// Grain index.
+    pub grain: u32,
+    /// Wall index.
+    pub wall: u32,
+    /// Overlap r − distance, m (> 0).
+    pub overlap: f64,
+    /// Approach speed along the wall normal (positive when closing), m/s.
+    pub approach_speed: f64,
+    /// Output: normal force magnitude pushing the grain away from the wall, N (≥ 0).
+    pub force: f64,
+}
+
+/// A grain-grain and grain-wall contact law, called on batches.
+pub trait ContactLaw: Send + Sync {
+    /// The module name.
+    fn name(&self) -> &str;
+    /// Largest contact stiffness among the grains, N/m (for Δt, Eq 13).
+    fn max_stiffness(&self, grains: &GrainSet) -> f64;
+    /// Forces of a chunk of pairs. `history` holds each pair's tangential spring (m) and
+    /// is updated in place; `out[k]` receives the result of `pairs[k]`.
+    fn pair_forces(&self, ctx: &ContactContext<'_>, pairs: &[Pair], history: &mut [DVec3], out: &mut [PairForce]);
+    /// Normal forces of a chunk of grain-wall contacts (walls are frictionless).
+    fn wall_forces(&self, ctx: &ContactContext<'_>, contacts: &mut [WallContact]);
+}
+
+/// Walls, body forces and constraints. Each hook is called once per step.
+pub trait BoundaryCondition: Send + Sync {
+    /// The module name.
+    fn name(&self) -> &str;
+    /// A stage in which the module is active begins (place walls, mark grains...).
+    fn begin_stage(&mut self, _world: &mut World) -> Result<(), ModelError> {
+        Ok(())
+    }
+    /// A stage in which the module was active ends (remove walls, release grains...).
+    fn end_stage(&mut self, _world: &mut World) {}
+    /// Adds forces (body forces, wall loads) after contacts were computed.
+    fn apply_forces(&mut self, _world: &mut World) {}
+    /// Constrains accelerations after they were computed from the forces.
+    fn constrain(&mut self, _world: &mut World) {}
+    /// Observables this module adds.
+    fn observables(&self) -> Vec<ObservableInfo> {
+        Vec::new()
+    }
+    /// Values of [`BoundaryCondition::observables`], in order.
+    fn sample(&self, _world: &World, _out: &mut Vec<f64>) {}
+    /// Module state for checkpoints (most modules keep theirs in the [`World`]).
+    fn save_state(&self) -> Vec<u8> {
+        Vec::new()
+    }
+    /// Restores [`BoundaryCondition::save_state`].
+    fn load_state(&mut self, _bytes: &[u8]) -> Result<(), ModelError> {
+        Ok(())
+    }
+}
+
+/// A pore-fluid solver coupled to the grains.
+pub trait FluidCoupling: Send + Sync {
+    /// The module name.
+    fn name(&self) -> &str;
+    /// A stage begins; build the grid from the grains.
+    fn begin_stage(&mut self, world: &mut World) -> Result<(), ModelError>;
+    /// Advances the fluid over the grain step that was just taken.
+    fn step(&mut self, world: &World) -> Result<(), ModelError>;
+    /// Adds the fluid forces on the grains (Eq 12) to `world.grains.force`.
+    fn apply_forces(&mut self, world: &mut World);
+    /// Largest grain time step the coupling allows, s (None: no limit).
+    fn max_time_step(&self, _world: &World) -> Option<f64> {
+        None
+    }
+    /// Observables this module adds.
+    fn observables(&self) -> Vec<ObservableInfo> {
+        Vec::new()
+    }
+    /// Values of [`FluidCoupling::observables`], in order.
+    fn sample(&self, _world: &World, _out: &mut Vec<f64>) {}
+    /// Per-grain fields for the VTK output (name, one value per grain).
+    fn grain_fields(&self, _world: &World) -> Vec<(String, Vec<f64>)> {
+        Vec::new()
+    }
+    /// Module state for checkpoints.
+    fn save_state(&self) -> Vec<u8> {
+        Vec::new()
+    }
+    /// Restores [`FluidCoupling::save_state`].
+    fn load_state(&mut self, _bytes: &[u8]) -> Result<(), ModelError> {
+        Ok(())
+    }
+}
+
+/// What a module factory builds.
+pub enum ModuleInstance {
+    /// A contact law.
+    Contact(Box<dyn ContactLaw>),
+    /// A boundary condition / body force / constraint.
+    Boundary(Box<dyn BoundaryCondition>),
+    /// A fluid coupling.
+    Fluid(Box<dyn FluidCoupling>),
+    /// A whole model (replaces the grain scene).
+    Model(Box<dyn Model>),
+}
+
+/// The kind of module a factory builds (for listings and schedule checks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModuleKind {
+    /// [`ContactLaw`].
+    Contact,
+    /// [`BoundaryCondition`].
+    Boundary,
+    /// [`FluidCoupling`].
+    Fluid,
+    /// [`Model`].
+    Model,
+}
+
+impl std::fmt::Display for ModuleKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ModuleKind::Contact => "contact law",
+            ModuleKind::Boundary => "boundary condition",
+            ModuleKind::Fluid => "fluid coupling",
+            ModuleKind::Model => "model",
+        })
+    }
+}
+
+/// What a factory gets when it builds a module.
+#[derive(Debug, Clone)]
+pub struct BuildContext {
+    /// Folder of the scenario file (relative paths in parameters resolve against it).
+    pub scenario_dir: PathBuf,
+    /// The scenario's random seed.
+    pub seed: u64,
+    /// The scenario's stages (models that run their own stages read them).
+    pub stage_names: Vec<String>,
+}
+
+/// A module's typed, validated parameters, able to build the module.
+pub trait ModuleConfig: erased_serde::Serialize + Debug + Send + Sync {
+    /// Physical and consistency checks; each error names the field.
+    fn validate(&self) -> Vec<ParamError>;
+    /// Builds the module.
+    fn build(&self, ctx: &BuildContext) -> Result<ModuleInstance, ModelError>;
+    /// A boxed copy.
+    fn clone_box(&self) -> Box<dyn ModuleConfig>;
+}
+
+erased_serde::serialize_trait_object!(ModuleConfig);
+
+impl Clone for Box<dyn ModuleConfig> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
+}
+
+/// The typed parameter struct of a built-in plugin. Implement this and wrap it in a
+/// [`TypedFactory`]; the struct's `Default` is what a scenario gets when it omits
+/// `params`, and what `esker plugins` prints.
+pub trait PluginConfig: Serialize + DeserializeOwned + Default + Debug + Clone + Send + Sync + 'static {
+    /// Physical and consistency checks; each error names the field.
+    fn validate(&self) -> Vec<ParamError>;
+    /// Builds the module.
+    fn build(&self, ctx: &BuildContext) -> Result<ModuleInstance, ModelError>;
+}
+
+impl<C: PluginConfig> ModuleConfig for C {
+    fn validate(&self) -> Vec<ParamError> {
+        PluginConfig::validate(self)
+    }
+    fn build(&self, ctx: &BuildContext) -> Result<ModuleInstance, ModelError> {
+        PluginConfig::build(self, ctx)
+    }
+    fn clone_box(&self) -> Box<dyn ModuleConfig> {
+        Box::new(self.clone())
+    }
+}
+
+/// A named factory: parses a module's `params` and builds it.
+pub trait PluginFactory: Send + Sync {
+    /// The unique name scenarios refer to, e.g. `hookean-coulomb`.
+    fn name(&self) -> &str;
+    /// What it builds.
+    fn kind(&self) -> ModuleKind;
+    /// One-line description.
+    fn summary(&self) -> &str;
+    /// Parameter documentation: one line per parameter (`name: unit, meaning`).
+    fn parameter_docs(&self) -> &str;
+    /// The default parameters as RON text.
+    fn default_params_ron(&self) -> String;
+    /// Parses `params` from any serde deserializer (RON text or an override tree).
+    fn parse(&self, de: &mut dyn erased_serde::Deserializer<'_>) -> Result<Box<dyn ModuleConfig>, erased_serde::Error>;
+    /// The configuration used when a module omits `params`.
+    fn default_config(&self) -> Box<dyn ModuleConfig>;
+}
+
+/// [`PluginFactory`] for a [`PluginConfig`] type.
+pub struct TypedFactory<C> {
+    name: String,
+    kind: ModuleKind,
+    summary: String,
+    docs: String,
+    _config: std::marker::PhantomData<fn() -> C>,
+}
+
+impl<C: PluginConfig> TypedFactory<C> {
+    /// A factory named `name` that builds modules of `kind` from `C`.
+    pub fn new(name: &str, kind: ModuleKind, summary: &str, docs: &str) -> Self {
+        Self {
+            name: name.to_string(),
+            kind,
+            summary: summary.to_string(),
+            docs: docs.to_string(),
+            _config: std::marker::PhantomData,
+        }
+    }
+}
+
+impl<C: PluginConfig> PluginFactory for TypedFactory<C> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn kind(&self) -> ModuleKind {
+        self.kind
+    }
+    fn summary(&self) -> &str {
+        &self.summary
+    }
+    fn parameter_docs(&self) -> &str {
+        &self.docs
+    }
+    fn default_params_ron(&self) -> String {
+        ron::ser::to_string_pretty(&C::default(), ron::ser::PrettyConfig::default().struct_names(false))
+            .unwrap_or_else(|e| format!("<cannot print defaults: {e}>"))
+    }
+    fn parse(&self, de: &mut dyn erased_serde::Deserializer<'_>) -> Result<Box<dyn ModuleConfig>, erased_serde::Error> {
+        let c: C = erased_serde::deserialize(de)?;
+        Ok(Box::new(c))
+    }
+    fn default_config(&self) -> Box<dyn ModuleConfig> {
+        Box::new(C::default())
+    }
+}
+
+/// Registration failed.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum RegistryError {
+    /// A factory with this name exists already.
+    #[error("plugin name `{0}` is already registered; plugin names must be unique")]
+    NameClash(String),
+}
+
+/// Something that adds factories to a registry (bevy's `Plugin`).
+pub trait Plugin {
+    /// Registers this plugin's factories.
+    fn build(&self, registry: &mut Registry) -> Result<(), RegistryError>;
+}
+
+/// Named module factories that scenarios refer to.
+#[derive(Default, Clone)]
+pub struct Registry {
+    factories: BTreeMap<String, Arc<dyn PluginFactory>>,
+}
+
+impl Registry {
+    /// An empty registry.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Registers a factory; names must be unique.
+    pub fn register(&mut self, factory: impl PluginFactory + 'static) -> Result<(), RegistryError> {
+        self.register_arc(Arc::new(factory))
+    }
+
+    /// Registers a shared factory; names must be unique.
+    pub fn register_arc(&mut self, factory: Arc<dyn PluginFactory>) -> Result<(), RegistryError> {
+        let name = factory.name().to_string();
+        if self.factories.contains_key(&name) {
+            return Err(RegistryError::NameClash(name));
+        }
+        self.factories.insert(name, factory);
+        Ok(())
+    }
+
+    /// Adds a plugin (calls its `build`).
+    pub fn add_plugin(&mut self, plugin: &dyn Plugin) -> Result<(), RegistryError> {
+        plugin.build(self)
+    }
+
+    /// The factory of this name.
+    pub fn get(&self, name: &str) -> Option<&Arc<dyn PluginFactory>> {
+        self.factories.get(name)
+    }
+
+    /// All factories, sorted by name.
+    pub fn iter(&self) -> impl Iterator<Item = &Arc<dyn PluginFactory>> {
+        self.factories.values()
+    }
+
+    /// Registered names, comma-separated (for error messages).
+    pub fn names(&self) -> String {
+        self.factories.keys().cloned().collect::<Vec<_>>().join(", ")
+    }
+}

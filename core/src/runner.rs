@@ -1,0 +1,627 @@
+//! The [`Executor`]: runs a [`Model`] through a scenario's stages, samples observables,
+//! writes field frames, stops stages that became steady, checks expectations and tells
+//! [`Observer`]s (argmin's executor with observers and checkpoints).
+//!
+//! The executor can be steered from another thread through [`Control`] (pause, single
+//! step, stop): the terminal UI runs the executor on its own thread and only ever sends
+//! commands and receives samples.
+
+use std::io;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde_json::json;
+
+use crate::error::ModelError;
+use crate::model::{Model, ObservableInfo};
+use crate::scenario::{Expectation, Scenario, StageSpec};
+
+/// What observers learn when a run starts.
+#[derive(Debug, Clone)]
+pub struct RunInfo {
+    /// Scenario name.
+    pub scenario: String,
+    /// Model kind.
+    pub model: String,
+    /// Observables, in the order of [`Sample::values`].
+    pub observables: Vec<ObservableInfo>,
+    /// Number of grains (0 for continuum models).
+    pub grains: usize,
+    /// The stages.
+    pub stages: Vec<StageSpec>,
+    /// Sum of stage durations, s.
+    pub total_duration: f64,
+}
+
+/// One sample of the observables.
+#[derive(Debug, Clone)]
+pub struct Sample<'a> {
+    /// Simulation time, s.
+    pub time: f64,
+    /// Stage name.
+    pub stage: &'a str,
+    /// Stage index.
+    pub stage_index: usize,
+    /// Values, in the order of [`RunInfo::observables`].
+    pub values: &'a [f64],
+    /// Wall-clock seconds since the run started.
+    pub wall_s: f64,
+    /// Time steps so far.
+    pub steps: u64,
+    /// Grain-steps so far.
+    pub particle_steps: u64,
+    /// Fraction of the planned simulated time done, 0..1.
+    pub progress: f64,
+    /// Current Δt, s.
+    pub time_step: f64,
+}
+
+/// How a stage ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageReport {
+    /// Stage name.
+    pub name: String,
+    /// Simulation time at its start, s.
+    pub start_time: f64,
+    /// Simulation time at its end, s.
+    pub end_time: f64,
+    /// Why it ended early, if it became steady.
+    pub steady: Option<String>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunStatus {
+    /// Every stage ran to its end (or became steady).
+    Completed,
+    /// Stopped on request.
+    Stopped,
+    /// An error ended the run; the message says why.
+    Failed(String),
+}
+
+/// One checked expectation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExpectationResult {
+    /// Human-readable statement of the expectation.
+    pub description: String,
+    /// Whether it held.
+    pub passed: bool,
+    /// What was measured.
+    pub detail: String,
+}
+
+/// The end of a run.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// How it ended.
+    pub status: RunStatus,
+    /// Time steps taken.
+    pub steps: u64,
+    /// Grain-steps taken.
+    pub particle_steps: u64,
+    /// Wall-clock duration, s.
+    pub wall_time_s: f64,
+    /// Simulation time reached, s.
+    pub time: f64,
+    /// Final value of every observable.
+    pub final_values: Vec<(String, f64)>,
+    /// Per-stage reports.
+    pub stages: Vec<StageReport>,
+    /// Expectation results.
+    pub expectations: Vec<ExpectationResult>,
+}
+
+impl RunOutcome {
+    /// The final value of an observable.
+    pub fn final_value(&self, name: &str) -> Option<f64> {
+        self.final_values.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+}
+
+/// Receives the run's events. Every hook has a default that does nothing.
+pub trait Observer: Send {
+    /// The run starts.
+    fn on_start(&mut self, _info: &RunInfo) -> io::Result<()> {
+        Ok(())
+    }
+    /// A stage starts.
+    fn on_stage(&mut self, _index: usize, _stage: &StageSpec, _time: f64) -> io::Result<()> {
+        Ok(())
+    }
+    /// A sample of the observables.
+    fn on_sample(&mut self, _sample: &Sample<'_>) -> io::Result<()> {
+        Ok(())
+    }
+    /// Field files were written (paths relative to the output folder).
+    fn on_fields(&mut self, _time: f64, _files: &[PathBuf]) -> io::Result<()> {
+        Ok(())
+    }
+    /// Live model views for displays; called at each sample with the model.
+    fn on_model(&mut self, _model: &dyn Model) {}
+    /// The run ended.
+    fn on_finish(&mut self, _outcome: &RunOutcome) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Commands from another thread: pause, single step, stop.
+#[derive(Debug, Default)]
+pub struct Control {
+    stop: AtomicBool,
+    paused: AtomicBool,
+    single_steps: AtomicU64,
+}
+
+impl Control {
+    /// Asks the run to stop at the next check (outputs and a restart file are written).
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+    /// Whether a stop was asked for.
+    pub fn stop_requested(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+    /// Pauses or resumes.
+    pub fn set_paused(&self, paused: bool) {
+        self.paused.store(paused, Ordering::SeqCst);
+    }
+    /// Whether paused.
+    pub fn paused(&self) -> bool {
+        self.paused.load(Ordering::SeqCst)
+    }
+    /// While paused, allows one more sample interval to run.
+    pub fn step_once(&self) {
+        self.single_steps.fetch_add(1, Ordering::SeqCst);
+    }
+}
+
+/// Runs a model through a scenario.
+pub struct Executor {
+    model: Box<dyn Model>,
+    scenario: Scenario,
+    out_dir: Option<PathBuf>,
+    observers: Vec<Box<dyn Observer>>,
+    control: Arc<Control>,
+    /// Steps per `advance` call between control checks.
+    pub chunk_steps: u64,
+}
+
+struct History {
+    times: Vec<f64>,
+    stage: Vec<usize>,
+    values: Vec<Vec<f64>>,
+}
+
+impl Executor {
+    /// An executor for `model` following `scenario`; `out_dir` (if any) receives
+    /// `observables.csv`, `series.pvd`, `snapshots/`, `summary.json` and `restart.esk`.
+    pub fn new(model: Box<dyn Model>, scenario: Scenario, out_dir: Option<PathBuf>) -> Self {
+        Self { model, scenario, out_dir, observers: Vec::new(), control: Arc::new(Control::default()), chunk_steps: 200 }
+    }
+
+    /// Adds an observer.
+    pub fn observe(&mut self, o: Box<dyn Observer>) -> &mut Self {
+        self.observers.push(o);
+        self
+    }
+
+    /// The control handle (clone it to another thread).
+    pub fn control(&self) -> Arc<Control> {
+        self.control.clone()
+    }
+
+    /// The model (after a run: its final state).
+    pub fn model(&self) -> &dyn Model {
+        &*self.model
+    }
+
+    fn each(&mut self, mut f: impl FnMut(&mut dyn Observer) -> io::Result<()>) {
+        for o in self.observers.iter_mut() {
+            if let Err(e) = f(&mut **o) {
+                eprintln!("warning: an output writer failed: {e}");
+            }
+        }
+    }
+
+    /// Runs every stage and returns how it went. Errors inside the run end it with
+    /// [`RunStatus::Failed`]; what was written so far stays.
+    pub fn run(&mut self) -> RunOutcome {
+        let started = Instant::now();
+        if let Some(d) = &self.out_dir {
+            if let Err(e) = std::fs::create_dir_all(d) {
+                return self.fail_early(started, format!("cannot create output folder {}: {e}", d.display()));
+            }
+            let dir = d.clone();
+            self.observers.insert(0, Box::new(crate::output::CsvWriter::new(&dir)));
+            self.observers.insert(1, Box::new(crate::output::PvdWriter::new(&dir)));
+        }
+        let names = self.model.observable_names();
+        let info = RunInfo {
+            scenario: self.scenario.name.clone(),
+            model: self.model.kind().to_string(),
+            observables: names.clone(),
+            grains: self.model.grain_count(),
+            stages: self.scenario.stages.clone(),
+            total_duration: self.scenario.stages.iter().map(|s| s.duration).sum(),
+        };
+        self.each(|o| o.on_start(&info));
+
+        let mut hist = History { times: Vec::new(), stage: Vec::new(), values: Vec::new() };
+        let mut values = Vec::with_capacity(names.len());
+        let mut steps = 0u64;
+        let mut particle_steps = 0u64;
+        let mut reports = Vec::new();
+        let mut frame = 0usize;
+        let mut status = RunStatus::Completed;
+        let interval = self.scenario.output.interval;
+        let fields_interval = self.scenario.output.fields_interval;
+        let write_fields = self.scenario.output.fields && self.out_dir.is_some();
+        let mut elapsed_planned = 0.0;
+        let stages = self.scenario.stages.clone();
+
+        'stages: for (si, stage) in stages.iter().enumerate() {
+            if let Err(e) = self.model.begin_stage(stage, si) {
+                status = RunStatus::Failed(e.to_string());
+                break;
+            }
+            let t0 = self.model.time();
+            let end = t0 + stage.duration;
+            self.each(|o| o.on_stage(si, stage, t0));
+            let mut report = StageReport { name: stage.name.clone(), start_time: t0, end_time: t0, steady: None };
+            let mut k = 1u64;
+            let mut next_field = t0;
+            loop {
+                // Sample.
+                let t = self.model.time();
+                self.model.observables(&mut values);
+                let progress = if info.total_duration > 0.0 {
+                    ((elapsed_planned + (t - t0)) / info.total_duration).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                let sample = Sample {
+                    time: t,
+                    stage: &stage.name,
+                    stage_index: si,
+                    values: &values,
+                    wall_s: started.elapsed().as_secs_f64(),
+                    steps,
+                    particle_steps,
+                    progress,
+                    time_step: self.model.time_step(),
+                };
+                for o in self.observers.iter_mut() {
+                    if let Err(e) = o.on_sample(&sample) {
+                        eprintln!("warning: an output writer failed: {e}");
+                    }
+                    o.on_model(&*self.model);
+                }
+                hist.times.push(t);
+                hist.stage.push(si);
+                hist.values.push(values.clone());
+                if write_fields && (frame == 0 || fields_interval.is_some_and(|_| t >= next_field - 1e-12)) {
+                    match self.write_frame(frame) {
+                        Ok(()) => frame += 1,
+                        Err(e) => {
+                            status = RunStatus::Failed(e.to_string());
+                            break 'stages;
+                        }
+                    }
+                    if let Some(fi) = fields_interval {
+                        while next_field <= t + 1e-12 {
+                            next_field += fi;
+                        }
+                    }
+                }
+                if t >= end - 1e-12 * end.abs().max(1.0) {
+                    break;
+                }
+                if let Some(ss) = &stage.steady {
+                    if let Some(reason) = steady_reason(ss, &names, &hist, si, t0, t) {
+                        report.steady = Some(reason);
+                        break;
+                    }
+                }
+                // Advance to the next sample time, checking the control between chunks.
+                let target = (t0 + k as f64 * interval).min(end);
+                k += 1;
+                let mut single = false;
+                while self.model.time() < target {
+                    if self.control.stop_requested() {
+                        status = RunStatus::Stopped;
+                        report.end_time = self.model.time();
+                        reports.push(report.clone());
+                        break 'stages;
+                    }
+                    if self.control.paused() && !single {
+                        if self.control.single_steps.load(Ordering::SeqCst) > 0 {
+                            self.control.single_steps.fetch_sub(1, Ordering::SeqCst);
+                            single = true;
+                        } else {
+                            std::thread::sleep(std::time::Duration::from_millis(20));
+                            continue;
+                        }
+                    }
+                    match self.model.advance(target, self.chunk_steps) {
+                        Ok(r) => {
+                            steps += r.steps;
+                            particle_steps += r.particle_steps;
+                        }
+                        Err(e) => {
+                            status = RunStatus::Failed(e.to_string());
+                            report.end_time = self.model.time();
+                            reports.push(report.clone());
+                            self.record_final(&mut values, &mut hist, si);
+                            break 'stages;
+                        }
+                    }
+                }
+            }
+            report.end_time = self.model.time();
+            reports.push(report);
+            elapsed_planned += stage.duration;
+        }
+
+        // Final frame, end-of-run products and the restart point.
+        if let Some(dir) = self.out_dir.clone() {
+            if write_fields && frame > 0 && !matches!(status, RunStatus::Failed(_)) {
+                if let Err(e) = self.write_frame(frame) {
+                    eprintln!("warning: cannot write the final frame: {e}");
+                }
+            }
+            match self.model.finish(&dir) {
+                Ok(files) if !files.is_empty() => {
+                    let t = self.model.time();
+                    self.each(|o| o.on_fields(t, &files));
+                }
+                Ok(_) => {}
+                Err(e) => eprintln!("warning: {e}"),
+            }
+            if !matches!(status, RunStatus::Failed(_)) {
+                match self.model.checkpoint() {
+                    Ok(bytes) => {
+                        if let Err(e) = std::fs::write(dir.join("restart.esk"), bytes) {
+                            eprintln!("warning: cannot write restart.esk: {e}");
+                        }
+                    }
+                    Err(e) => eprintln!("warning: {e}"),
+                }
+            }
+        }
+
+        let final_values: Vec<(String, f64)> = match hist.values.last() {
+            Some(v) => names.iter().zip(v).map(|(n, v)| (n.name.clone(), *v)).collect(),
+            None => Vec::new(),
+        };
+        let expectations = check_expectations(&self.scenario.expect, &names, &hist, &status, &self.scenario.stages);
+        let outcome = RunOutcome {
+            status,
+            steps,
+            particle_steps,
+            wall_time_s: started.elapsed().as_secs_f64(),
+            time: self.model.time(),
+            final_values,
+            stages: reports,
+            expectations,
+        };
+        if let Some(dir) = &self.out_dir {
+            if let Err(e) = write_summary(dir, &info, &outcome) {
+                eprintln!("warning: cannot write summary.json: {e}");
+            }
+        }
+        self.each(|o| o.on_finish(&outcome));
+        outcome
+    }
+
+    fn record_final(&mut self, values: &mut Vec<f64>, hist: &mut History, si: usize) {
+        self.model.observables(values);
+        hist.times.push(self.model.time());
+        hist.stage.push(si);
+        hist.values.push(values.clone());
+    }
+
+    fn write_frame(&mut self, frame: usize) -> Result<(), ModelError> {
+        let dir = self.out_dir.clone().expect("only called with an output folder");
+        let files = self.model.write_fields(&dir, frame)?;
+        let t = self.model.time();
+        self.each(|o| o.on_fields(t, &files));
+        Ok(())
+    }
+
+    fn fail_early(&mut self, started: Instant, msg: String) -> RunOutcome {
+        RunOutcome {
+            status: RunStatus::Failed(msg),
+            steps: 0,
+            particle_steps: 0,
+            wall_time_s: started.elapsed().as_secs_f64(),
+            time: self.model.time(),
+            final_values: Vec::new(),
+            stages: Vec::new(),
+            expectations: Vec::new(),
+        }
+    }
+}
+
+fn steady_reason(
+    ss: &crate::scenario::SteadySpec,
+    names: &[ObservableInfo],
+    hist: &History,
+    si: usize,
+    t0: f64,
+    t: f64,
+) -> Option<String> {
+    if t - t0 < ss.min_time.max(ss.window) {
+        return None;
+    }
+    let mut parts = Vec::new();
+    for (name, tol) in &ss.tolerances {
+        let col = names.iter().position(|n| &n.name == name)?;
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for k in (0..hist.times.len()).rev() {
+            if hist.stage[k] != si || hist.times[k] < t - ss.window - 1e-12 {
+                break;
+            }
+            let v = hist.values[k][col];
+            if !v.is_finite() {
+                return None;
+            }
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        if hi - lo > *tol {
+            return None;
+        }
+        parts.push(format!("{name} varied {:.3e} ≤ {tol:.3e}", hi - lo));
+    }
+    Some(format!("steady at t = {t:.4} s: {} over the last {} s", parts.join(", "), ss.window))
+}
+
+fn check_expectations(
+    expect: &[Expectation],
+    names: &[ObservableInfo],
+    hist: &History,
+    status: &RunStatus,
+    stages: &[StageSpec],
+) -> Vec<ExpectationResult> {
+    let col = |name: &str| names.iter().position(|n| n.name == name);
+    let missing = |name: &str| ExpectationResult {
+        description: format!("observable `{name}` exists"),
+        passed: false,
+        detail: format!("no observable `{name}`; available: {}", names.iter().map(|n| n.name.as_str()).collect::<Vec<_>>().join(", ")),
+    };
+    expect
+        .iter()
+        .map(|e| match e {
+            Expectation::Final { observable, min, max } => {
+                let Some(c) = col(observable) else { return missing(observable) };
+                let v = hist.values.last().map(|v| v[c]).unwrap_or(f64::NAN);
+                ExpectationResult {
+                    description: format!("final {observable} in [{min:e}, {max:e}]"),
+                    passed: v >= *min && v <= *max,
+                    detail: format!("final {observable} = {v:e}"),
+                }
+            }
+            Expectation::FinalMean { observable, window, min, max } => {
+                let Some(c) = col(observable) else { return missing(observable) };
+                let t_end = hist.times.last().copied().unwrap_or(0.0);
+                let vals: Vec<f64> = hist
+                    .times
+                    .iter()
+                    .zip(&hist.values)
+                    .filter(|(t, _)| **t >= t_end - window - 1e-12)
+                    .map(|(_, v)| v[c])
+                    .collect();
+                let mean = vals.iter().sum::<f64>() / vals.len().max(1) as f64;
+                ExpectationResult {
+                    description: format!("mean {observable} over the last {window} s in [{min:e}, {max:e}]"),
+                    passed: !vals.is_empty() && mean >= *min && mean <= *max,
+                    detail: format!("mean of {} samples = {mean:e}", vals.len()),
+                }
+            }
+            Expectation::Always { observable, min, max, stage } => {
+                let Some(c) = col(observable) else { return missing(observable) };
+                let stage_idx = stage.as_ref().and_then(|s| stages.iter().position(|x| &x.name == s));
+                let mut worst: Option<(f64, f64)> = None;
+                for (k, v) in hist.values.iter().enumerate() {
+                    if stage_idx.is_some_and(|s| hist.stage[k] != s) {
+                        continue;
+                    }
+                    let x = v[c];
+                    if x.is_nan() && stage_idx.is_none() {
+                        continue;
+                    }
+                    if !(x >= *min && x <= *max) && worst.is_none() {
+                        worst = Some((hist.times[k], x));
+                    }
+                }
+                let scope = stage.as_ref().map(|s| format!(" during stage `{s}`")).unwrap_or_default();
+                ExpectationResult {
+                    description: format!("{observable} stays in [{min:e}, {max:e}]{scope}"),
+                    passed: worst.is_none(),
+                    detail: match worst {
+                        None => format!("{} samples checked", hist.values.len()),
+                        Some((t, x)) => format!("{observable} = {x:e} at t = {t:e} s"),
+                    },
+                }
+            }
+            Expectation::Finite => {
+                let mut bad = None;
+                let mut seen = vec![false; names.len()];
+                'outer: for (k, v) in hist.values.iter().enumerate() {
+                    for (c, x) in v.iter().enumerate() {
+                        if x.is_infinite() || (x.is_nan() && seen[c]) {
+                            bad = Some(format!("{} = {x} at t = {:e} s", names[c].name, hist.times[k]));
+                            break 'outer;
+                        }
+                        if x.is_finite() {
+                            seen[c] = true;
+                        }
+                    }
+                }
+                ExpectationResult {
+                    description: "every observable stays finite".into(),
+                    passed: bad.is_none(),
+                    detail: bad.unwrap_or_else(|| format!("{} samples checked", hist.values.len())),
+                }
+            }
+            Expectation::Completes => ExpectationResult {
+                description: "the run completes".into(),
+                passed: *status == RunStatus::Completed,
+                detail: match status {
+                    RunStatus::Completed => "completed".into(),
+                    RunStatus::Stopped => "stopped on request".into(),
+                    RunStatus::Failed(m) => m.clone(),
+                },
+            },
+        })
+        .collect()
+}
+
+fn json_num(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+/// Writes `dir/summary.json`.
+pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome) -> io::Result<()> {
+    let mut fin = serde_json::Map::new();
+    for (n, v) in &o.final_values {
+        fin.insert(n.clone(), json_num(*v));
+    }
+    let (status, error) = match &o.status {
+        RunStatus::Completed => ("completed", None),
+        RunStatus::Stopped => ("stopped", None),
+        RunStatus::Failed(m) => ("failed", Some(m.clone())),
+    };
+    let mut doc = json!({
+        "scenario": info.scenario,
+        "model": info.model,
+        "status": status,
+        "error": error,
+        "steps": o.steps,
+        "time": o.time,
+        "wall_time_s": o.wall_time_s,
+        "final": fin,
+        "stages": o.stages.iter().map(|s| json!({
+            "name": s.name, "start_time": s.start_time, "end_time": s.end_time,
+            "steady": s.steady.is_some(), "steady_reason": s.steady,
+        })).collect::<Vec<_>>(),
+        "expectations": o.expectations.iter().map(|e| json!({
+            "expectation": e.description, "passed": e.passed, "detail": e.detail,
+        })).collect::<Vec<_>>(),
+    });
+    if info.grains > 0 {
+        doc["grains"] = json!(info.grains);
+        doc["particle_steps"] = json!(o.particle_steps);
+        doc["particle_steps_per_s"] = json_num(o.particle_steps as f64 / o.wall_time_s.max(1e-9));
+    }
+    let text = serde_json::to_string_pretty(&doc).map_err(io::Error::other)?;
+    std::fs::write(dir.join("summary.json"), text)
+}

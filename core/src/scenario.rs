@@ -1,0 +1,773 @@
+//! Scenario files: the RON schema, loading with precise errors, `--set` overrides and
+//! up-front validation.
+//!
+//! A scenario names its grains (generated or loaded), its box, the modules it needs with
+//! their parameters, its stages and its outputs:
+//!
+//! ```ron
+//! (
+//!     name: "settled-box-quick",
+//!     description: "A box of grains settled under the ice wall at N = 10 kPa",
+//!     seed: 1,
+//!     grains: Some(Lattice((lo: (0.0, 0.0, 0.0), counts: (10, 4, 12), spacing: 0.026,
+//!                           radius: (0.008, 0.012), density: 2600.0, jitter: 0.2))),
+//!     domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.26, 0.104, 0.6), periodic: (false, true, false))),
+//!     integration: (safety_factor: 0.07),
+//!     modules: [
+//!         (plugin: "hookean-coulomb", params: (youngs_modulus: 7e8, friction: 0.5)),
+//!         (plugin: "gravity"),
+//!         (plugin: "lateral-walls"),
+//!         (plugin: "ice-wall", stages: Some(["load"]), params: (normal_stress: 10e3)),
+//!     ],
+//!     stages: [(name: "settle", duration: 0.3), (name: "load", duration: 0.5)],
+//!     output: (interval: 0.005, fields_interval: Some(0.1)),
+//!     expect: [Final(observable: "wall_stress", min: 9.5e3, max: 10.5e3)],
+//! )
+//! ```
+//!
+//! Every struct refuses unknown fields. Errors name the file, the line:column and the
+//! field path (`modules[3].params.normal_stress`); an unknown plugin lists the registered
+//! ones; unphysical values are refused by [`Scenario::validate`] before anything runs.
+//!
+//! Module parameters are parsed by the factory the module names, found in the
+//! [`Registry`] that [`load_str`] makes current for the duration of the parse.
+
+use std::cell::RefCell;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+use serde::de::{self, MapAccess, Visitor};
+use serde::ser::SerializeMap;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use crate::error::{ParamError, ScenarioError, SourceLocation};
+use crate::plugin::{ModuleConfig, Registry};
+
+/// A whole scenario.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name used in outputs and listings.
+    pub name: String,
+    /// One paragraph on what the scene shows.
+    #[serde(default)]
+    pub description: String,
+    /// Seed of every random choice (grain radii, jitter).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Where the grains come from (grain scenes only).
+    #[serde(default)]
+    pub grains: Option<GrainSource>,
+    /// The box (grain scenes only).
+    #[serde(default)]
+    pub domain: Option<DomainSpec>,
+    /// Time stepping and neighbour-search settings.
+    #[serde(default)]
+    pub integration: IntegrationParameters,
+    /// The modules of the scene, by plugin name, in schedule order.
+    pub modules: Vec<ModuleSpec>,
+    /// Stages, run in order.
+    pub stages: Vec<StageSpec>,
+    /// What to write and how often.
+    #[serde(default)]
+    pub output: OutputSpec,
+    /// Assertions checked by `esker test` (and reported by `esker run`).
+    #[serde(default)]
+    pub expect: Vec<Expectation>,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// Where the grains come from.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum GrainSource {
+    /// A jittered simple-cubic lattice.
+    Lattice(LatticeSpec),
+    /// Random placement without overlap inside a region.
+    Random(RandomSpec),
+    /// Grains listed one by one.
+    Explicit(ExplicitSpec),
+    /// Grains loaded from a checkpoint or grain file written by esker (path relative to
+    /// the scenario file).
+    File(String),
+}
+
+/// A jittered simple-cubic lattice of grains.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatticeSpec {
+    /// Corner of the lattice, m.
+    pub lo: DVec3,
+    /// Grains along x, y, z.
+    pub counts: (usize, usize, usize),
+    /// Lattice spacing, m (at least the largest diameter).
+    pub spacing: f64,
+    /// Radius range (uniform), m.
+    pub radius: (f64, f64),
+    /// Grain density ρ_g, kg/m³.
+    #[serde(default = "default_density")]
+    pub density: f64,
+    /// Random offset as a fraction of the free gap (0..1).
+    #[serde(default)]
+    pub jitter: f64,
+}
+
+/// Random non-overlapping placement.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomSpec {
+    /// Number of grains.
+    pub count: usize,
+    /// Lower corner of the region (grain centres stay a radius inside), m.
+    pub lo: DVec3,
+    /// Upper corner of the region, m.
+    pub hi: DVec3,
+    /// Radius range (uniform), m.
+    pub radius: (f64, f64),
+    /// Grain density ρ_g, kg/m³.
+    #[serde(default = "default_density")]
+    pub density: f64,
+    /// Largest allowed initial overlap as a fraction of the smaller radius (0: none).
+    #[serde(default)]
+    pub allowed_overlap: f64,
+}
+
+/// Grains listed one by one.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExplicitSpec {
+    /// Grain density ρ_g, kg/m³.
+    #[serde(default = "default_density")]
+    pub density: f64,
+    /// The grains.
+    pub grains: Vec<GrainSpec>,
+}
+
+/// One listed grain.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrainSpec {
+    /// Centre, m.
+    pub position: DVec3,
+    /// Radius, m.
+    pub radius: f64,
+    /// Initial velocity, m/s.
+    #[serde(default)]
+    pub velocity: DVec3,
+    /// Whether the grain never moves.
+    #[serde(default)]
+    pub fixed: bool,
+}
+
+fn default_density() -> f64 {
+    2600.0
+}
+
+/// The simulation box.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainSpec {
+    /// Lower corner, m.
+    pub lo: DVec3,
+    /// Upper corner, m.
+    pub hi: DVec3,
+    /// Periodic axes (x, y, z).
+    #[serde(default)]
+    pub periodic: (bool, bool, bool),
+}
+
+/// Time stepping and neighbour search (rapier's `IntegrationParameters`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntegrationParameters {
+    /// Safety factor ε of Eq 13: Δt = ε / sqrt(max k / min m). Must lie in (0, 1); the
+    /// paper uses 0.07.
+    pub safety_factor: f64,
+    /// Fixed time step, s, instead of Eq 13 (refused if above the Eq 13 limit with ε = 1).
+    pub time_step: Option<f64>,
+    /// Verlet skin as a fraction of the mean grain radius.
+    pub skin: f64,
+    /// Keep grains sorted in cell order at each neighbour-list rebuild (faster sweeps).
+    pub reorder: bool,
+    /// Integrate rotation (grain spin); off skips the angular update.
+    pub rotation: bool,
+    /// Largest overlap, as a fraction of the smaller radius, before the run is stopped as
+    /// unstable.
+    pub max_overlap: f64,
+}
+
+impl Default for IntegrationParameters {
+    fn default() -> Self {
+        Self { safety_factor: 0.07, time_step: None, skin: 0.2, reorder: true, rotation: true, max_overlap: 0.5 }
+    }
+}
+
+/// One stage of a run.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct StageSpec {
+    /// Name (modules may be limited to stages by it).
+    pub name: String,
+    /// Simulated duration, s.
+    pub duration: f64,
+    /// Stop the stage early when it is steady.
+    #[serde(default)]
+    pub steady: Option<SteadySpec>,
+}
+
+/// Stop a stage when observables stop changing: every listed observable changes by less
+/// than its tolerance over the trailing `window` (s), checked at each sample after
+/// `min_time` into the stage.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SteadySpec {
+    /// Trailing window, s.
+    pub window: f64,
+    /// Earliest stop, s after the stage began.
+    #[serde(default)]
+    pub min_time: f64,
+    /// Observables and their absolute tolerances over the window (max − min).
+    pub tolerances: Vec<(String, f64)>,
+}
+
+/// What to write.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSpec {
+    /// Observable sampling interval, s.
+    pub interval: f64,
+    /// Field output interval (VTK / profiles), s; None writes only the first and last frame.
+    pub fields_interval: Option<f64>,
+    /// Write field output at all.
+    pub fields: bool,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        Self { interval: 0.01, fields_interval: None, fields: true }
+    }
+}
+
+/// An assertion on an observable, checked after the run.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Expectation {
+    /// The final value lies in [min, max].
+    Final {
+        /// Observable name.
+        observable: String,
+        /// Lower bound.
+        min: f64,
+        /// Upper bound.
+        max: f64,
+    },
+    /// The mean over the last `window` seconds of the run lies in [min, max].
+    FinalMean {
+        /// Observable name.
+        observable: String,
+        /// Trailing window, s.
+        window: f64,
+        /// Lower bound.
+        min: f64,
+        /// Upper bound.
+        max: f64,
+    },
+    /// Every sample (optionally only in one stage) lies in [min, max].
+    Always {
+        /// Observable name.
+        observable: String,
+        /// Lower bound.
+        min: f64,
+        /// Upper bound.
+        max: f64,
+        /// Only samples of this stage.
+        #[serde(default)]
+        stage: Option<String>,
+    },
+    /// No observable is ever NaN or infinite.
+    Finite,
+    /// The run completes every stage without an error.
+    Completes,
+}
+
+/// A module of the scene: which plugin, when it is active, and its parameters.
+#[derive(Debug, Clone)]
+pub struct ModuleSpec {
+    /// Plugin name in the registry.
+    pub plugin: String,
+    /// Stages in which the module is active (None: all).
+    pub stages: Option<Vec<String>>,
+    /// Typed parameters parsed by the plugin's factory.
+    pub params: Box<dyn ModuleConfig>,
+}
+
+thread_local! {
+    static CURRENT_REGISTRY: RefCell<Option<Registry>> = const { RefCell::new(None) };
+}
+
+/// Marker that starts the message of an unknown-plugin parse error.
+const UNKNOWN_PLUGIN: &str = "unknown plugin `";
+
+struct RegistryGuard;
+impl RegistryGuard {
+    fn set(registry: &Registry) -> Self {
+        CURRENT_REGISTRY.with(|r| *r.borrow_mut() = Some(registry.clone()));
+        RegistryGuard
+    }
+}
+impl Drop for RegistryGuard {
+    fn drop(&mut self) {
+        CURRENT_REGISTRY.with(|r| *r.borrow_mut() = None);
+    }
+}
+
+impl<'de> Deserialize<'de> for ModuleSpec {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct ModuleVisitor;
+        impl<'de> Visitor<'de> for ModuleVisitor {
+            type Value = ModuleSpec;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a module `(plugin: \"name\", stages: Some([...]), params: (...))`")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<ModuleSpec, A::Error> {
+                let mut plugin: Option<String> = None;
+                let mut stages: Option<Option<Vec<String>>> = None;
+                let mut params: Option<Box<dyn ModuleConfig>> = None;
+                while let Some(key) = map.next_key::<String>()? {
+                    match key.as_str() {
+                        "plugin" => {
+                            if plugin.is_some() {
+                                return Err(de::Error::duplicate_field("plugin"));
+                            }
+                            let name: String = map.next_value()?;
+                            let known = CURRENT_REGISTRY.with(|r| {
+                                r.borrow().as_ref().map(|reg| (reg.get(&name).is_some(), reg.names()))
+                            });
+                            match known {
+                                Some((true, _)) => {}
+                                Some((false, names)) => {
+                                    return Err(de::Error::custom(format!(
+                                        "{UNKNOWN_PLUGIN}{name}`; registered plugins: {names}"
+                                    )))
+                                }
+                                None => return Err(de::Error::custom("no plugin registry is active")),
+                            }
+                            plugin = Some(name);
+                        }
+                        "stages" => {
+                            if stages.is_some() {
+                                return Err(de::Error::duplicate_field("stages"));
+                            }
+                            stages = Some(map.next_value()?);
+                        }
+                        "params" => {
+                            let Some(name) = plugin.as_ref() else {
+                                return Err(de::Error::custom("`plugin` must come before `params`"));
+                            };
+                            let factory = CURRENT_REGISTRY
+                                .with(|r| r.borrow().as_ref().and_then(|reg| reg.get(name).cloned()))
+                                .ok_or_else(|| de::Error::custom("no plugin registry is active"))?;
+                            params = Some(map.next_value_seed(ParamsSeed(factory))?);
+                        }
+                        other => {
+                            return Err(de::Error::unknown_field(other, &["plugin", "stages", "params"]));
+                        }
+                    }
+                }
+                let plugin = plugin.ok_or_else(|| de::Error::missing_field("plugin"))?;
+                let params = match params {
+                    Some(p) => p,
+                    None => CURRENT_REGISTRY
+                        .with(|r| r.borrow().as_ref().and_then(|reg| reg.get(&plugin).map(|f| f.default_config())))
+                        .ok_or_else(|| de::Error::custom("no plugin registry is active"))?,
+                };
+                Ok(ModuleSpec { plugin, stages: stages.unwrap_or(None), params })
+            }
+        }
+        deserializer.deserialize_struct("Module", &["plugin", "stages", "params"], ModuleVisitor)
+    }
+}
+
+struct ParamsSeed(std::sync::Arc<dyn crate::plugin::PluginFactory>);
+
+impl<'de> de::DeserializeSeed<'de> for ParamsSeed {
+    type Value = Box<dyn ModuleConfig>;
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<Self::Value, D::Error> {
+        let mut erased = <dyn erased_serde::Deserializer>::erase(deserializer);
+        self.0.parse(&mut erased).map_err(de::Error::custom)
+    }
+}
+
+impl Serialize for ModuleSpec {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut m = serializer.serialize_map(Some(3))?;
+        m.serialize_entry("plugin", &self.plugin)?;
+        m.serialize_entry("stages", &self.stages)?;
+        m.serialize_entry("params", &self.params)?;
+        m.end()
+    }
+}
+
+/// A parsed scenario and where it came from.
+#[derive(Debug, Clone)]
+pub struct LoadedScenario {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// The file's text (for locating fields in messages).
+    pub text: String,
+}
+
+impl LoadedScenario {
+    /// Folder of the scenario file.
+    pub fn dir(&self) -> PathBuf {
+        self.path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
+    }
+}
+
+/// Reads, parses and validates a scenario file, then applies `--set` overrides
+/// (`path=value`, e.g. `modules.ice-wall.normal_stress=5e3` or `stages[1].duration=2`).
+pub fn load(path: &Path, registry: &Registry, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: path.to_path_buf(), source })?;
+    load_str(&text, path, registry, overrides)
+}
+
+/// Like [`load`] from text already read; `path` names it in messages.
+pub fn load_str(text: &str, path: &Path, registry: &Registry, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
+    let _guard = RegistryGuard::set(registry);
+    let mut scenario = parse_ron(text, path)?;
+    if !overrides.is_empty() {
+        scenario = apply_overrides(&scenario, overrides)?;
+    }
+    let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text: text.to_string() };
+    loaded.validate()?;
+    Ok(loaded)
+}
+
+fn parse_ron(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
+    let mut de = ron::Deserializer::from_str(text).map_err(|e| ScenarioError::Parse {
+        location: SourceLocation {
+            file: path.to_path_buf(),
+            line_col: Some((e.position.line, e.position.col)),
+            field: None,
+        },
+        message: e.code.to_string(),
+    })?;
+    let result: Result<Scenario, serde_path_to_error::Error<ron::Error>> = serde_path_to_error::deserialize(&mut de);
+    match result {
+        Ok(s) => {
+            de.end().map_err(|e| {
+                let sp = de.span_error(e);
+                ScenarioError::Parse {
+                    location: SourceLocation {
+                        file: path.to_path_buf(),
+                        line_col: Some((sp.position.line, sp.position.col)),
+                        field: None,
+                    },
+                    message: format!("{} (trailing characters after the scenario)", sp.code),
+                }
+            })?;
+            Ok(s)
+        }
+        Err(err) => {
+            let field = err.path().to_string();
+            let field = if field == "." { None } else { Some(field) };
+            let inner = err.into_inner();
+            let sp = de.span_error(inner);
+            let location = SourceLocation {
+                file: path.to_path_buf(),
+                line_col: Some((sp.position.line, sp.position.col)),
+                field,
+            };
+            Err(classify(location, sp.code.to_string()))
+        }
+    }
+}
+
+fn classify(location: SourceLocation, message: String) -> ScenarioError {
+    if let Some(rest) = message.find(UNKNOWN_PLUGIN).map(|k| &message[k + UNKNOWN_PLUGIN.len()..]) {
+        if let Some((name, tail)) = rest.split_once('`') {
+            let known = tail.trim_start_matches("; registered plugins: ").trim_end_matches('"').to_string();
+            return ScenarioError::UnknownPlugin { location, name: name.to_string(), known };
+        }
+    }
+    ScenarioError::Parse { location, message }
+}
+
+/// Applies `path=value` assignments through a JSON tree of the scenario and parses it
+/// back, so overrides get the same checks as the file.
+fn apply_overrides(scenario: &Scenario, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+    let mut tree = serde_json::to_value(scenario)
+        .map_err(|e| ScenarioError::Override { assignment: String::new(), message: e.to_string() })?;
+    for assignment in overrides {
+        let fail = |message: String| ScenarioError::Override { assignment: assignment.clone(), message };
+        let (path, value) = assignment.split_once('=').ok_or_else(|| fail("expected `path=value`".into()))?;
+        let value: serde_json::Value = serde_json::from_str(value.trim())
+            .or_else(|_| ron::from_str::<f64>(value.trim()).map(serde_json::Value::from))
+            .unwrap_or_else(|_| serde_json::Value::String(value.trim().to_string()));
+        let slot = locate_json(&mut tree, path.trim()).map_err(fail)?;
+        *slot = value;
+    }
+    let result: Result<Scenario, _> = serde_path_to_error::deserialize(tree);
+    result.map_err(|e| {
+        let field = e.path().to_string();
+        let message = e.into_inner().to_string();
+        ScenarioError::Override { assignment: overrides.join(" "), message: format!("field `{field}`: {message}") }
+    })
+}
+
+/// Splits `a.b[2].c` into segments `a`, `b`, `[2]`, `c`.
+fn split_path(path: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for part in path.split('.') {
+        let mut rest = part;
+        while let Some(k) = rest.find('[') {
+            if k > 0 {
+                out.push(rest[..k].to_string());
+            }
+            let end = rest[k..].find(']').map(|e| e + k).unwrap_or(rest.len() - 1);
+            out.push(rest[k..=end].to_string());
+            rest = &rest[end + 1..];
+        }
+        if !rest.is_empty() {
+            out.push(rest.to_string());
+        }
+    }
+    out
+}
+
+fn locate_json<'a>(tree: &'a mut serde_json::Value, path: &str) -> Result<&'a mut serde_json::Value, String> {
+    let mut node = tree;
+    let segments = split_path(path);
+    if segments.is_empty() {
+        return Err("empty path".into());
+    }
+    for seg in &segments {
+        // Enum variants serialise as one-key objects ({"Lattice": {...}}, {"Some": ...}
+        // does not occur in JSON); step through a lone variant key transparently.
+        let variant = match &*node {
+            serde_json::Value::Object(map) if map.len() == 1 && !map.contains_key(seg.as_str()) => {
+                map.keys().next().filter(|k| k.chars().next().is_some_and(|c| c.is_ascii_uppercase())).cloned()
+            }
+            _ => None,
+        };
+        if let Some(k) = variant {
+            node = node.get_mut(&k).expect("key exists");
+        }
+        node = if let Some(idx) = seg.strip_prefix('[').and_then(|s| s.strip_suffix(']')) {
+            let k: usize = idx.parse().map_err(|_| format!("`{seg}` is not an index"))?;
+            match node {
+                serde_json::Value::Array(a) => {
+                    let len = a.len();
+                    a.get_mut(k).ok_or_else(|| format!("index {k} out of range (length {len})"))?
+                }
+                _ => return Err(format!("`{seg}` indexes something that is not a list")),
+            }
+        } else {
+            match node {
+                serde_json::Value::Object(map) => {
+                    if !map.contains_key(seg.as_str()) {
+                        let keys: Vec<_> = map.keys().cloned().collect();
+                        return Err(format!("no field `{seg}`; fields here: {}", keys.join(", ")));
+                    }
+                    map.get_mut(seg.as_str()).expect("checked")
+                }
+                serde_json::Value::Array(list) => {
+                    // `modules.ice-wall` picks the module of that plugin and steps into its params.
+                    let pos = list
+                        .iter()
+                        .position(|m| m.get("plugin").and_then(|p| p.as_str()) == Some(seg.as_str()))
+                        .ok_or_else(|| format!("no module with plugin `{seg}`"))?;
+                    list[pos].get_mut("params").ok_or_else(|| format!("module `{seg}` has no params"))?
+                }
+                serde_json::Value::Null => return Err(format!("`{seg}`: the value here is None; set the whole field")),
+                _ => return Err(format!("`{seg}` does not exist here")),
+            }
+        };
+    }
+    Ok(node)
+}
+
+impl LoadedScenario {
+    /// Locates a field path in the file's text, best effort (1-based line, column).
+    pub fn locate(&self, field: &str) -> Option<(usize, usize)> {
+        let text = &self.text;
+        let mut cursor = 0usize;
+        let mut last: Option<usize> = None;
+        let mut parent = String::new();
+        for seg in split_path(field) {
+            if let Some(idx) = seg.strip_prefix('[').and_then(|s| s.strip_suffix(']')) {
+                let k: usize = idx.parse().ok()?;
+                let marker = match parent.as_str() {
+                    "modules" => "plugin",
+                    "stages" => "name",
+                    _ => return last.map(|p| line_col(text, p)),
+                };
+                for _ in 0..=k {
+                    let p = find_key(text, marker, cursor)?;
+                    cursor = p + marker.len();
+                    last = Some(p);
+                }
+            } else {
+                let p = find_key(text, &seg, cursor)?;
+                cursor = p + seg.len();
+                last = Some(p);
+            }
+            parent = seg;
+        }
+        last.map(|p| line_col(text, p))
+    }
+
+    fn location(&self, field: &str) -> SourceLocation {
+        SourceLocation { file: self.path.clone(), line_col: self.locate(field), field: Some(field.to_string()) }
+    }
+
+    /// Refuses unphysical or inconsistent values before the run starts.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let mut errs: Vec<(String, String)> = Vec::new();
+        let mut bad = |field: &str, msg: String| errs.push((field.to_string(), msg));
+
+        let ip = &s.integration;
+        if !(ip.safety_factor > 0.0 && ip.safety_factor < 1.0) {
+            bad(
+                "integration.safety_factor",
+                format!(
+                    "safety factor ε = {} must lie in (0, 1); the paper uses 0.07 and ε above ~0.3 is close to the stability limit",
+                    ip.safety_factor
+                ),
+            );
+        }
+        if let Some(dt) = ip.time_step {
+            if !(dt > 0.0 && dt.is_finite()) {
+                bad("integration.time_step", format!("time step {dt} s must be positive"));
+            }
+        }
+        if !(ip.skin > 0.0 && ip.skin.is_finite()) {
+            bad("integration.skin", format!("skin {} must be positive (fraction of the mean radius)", ip.skin));
+        }
+        if !(ip.max_overlap > 0.0 && ip.max_overlap <= 1.0) {
+            bad("integration.max_overlap", format!("max_overlap {} must lie in (0, 1]", ip.max_overlap));
+        }
+        if s.stages.is_empty() {
+            bad("stages", "a scenario needs at least one stage".into());
+        }
+        for (k, st) in s.stages.iter().enumerate() {
+            if !(st.duration > 0.0 && st.duration.is_finite()) {
+                bad(&format!("stages[{k}].duration"), format!("stage duration {} s must be positive", st.duration));
+            }
+            if let Some(ss) = &st.steady {
+                if !(ss.window > 0.0) {
+                    bad(&format!("stages[{k}].steady.window"), "window must be positive".into());
+                }
+            }
+            if s.stages[..k].iter().any(|o| o.name == st.name) {
+                bad(&format!("stages[{k}].name"), format!("stage name `{}` is used twice", st.name));
+            }
+        }
+        if !(s.output.interval > 0.0 && s.output.interval.is_finite()) {
+            bad("output.interval", format!("output interval {} s must be positive", s.output.interval));
+        }
+        if let Some(fi) = s.output.fields_interval {
+            if !(fi > 0.0) {
+                bad("output.fields_interval", format!("fields interval {fi} s must be positive"));
+            }
+        }
+        match &s.grains {
+            Some(GrainSource::Lattice(l)) => {
+                check_radius(&mut bad, "grains.radius", l.radius);
+                check_density(&mut bad, "grains.density", l.density);
+                if l.spacing < 2.0 * l.radius.1 {
+                    bad("grains.spacing", format!("spacing {} m is below the largest diameter {} m", l.spacing, 2.0 * l.radius.1));
+                }
+                if !(0.0..=1.0).contains(&l.jitter) {
+                    bad("grains.jitter", format!("jitter {} must lie in [0, 1]", l.jitter));
+                }
+            }
+            Some(GrainSource::Random(r)) => {
+                check_radius(&mut bad, "grains.radius", r.radius);
+                check_density(&mut bad, "grains.density", r.density);
+                if !(0.0..1.0).contains(&r.allowed_overlap) {
+                    bad("grains.allowed_overlap", format!("allowed_overlap {} must lie in [0, 1)", r.allowed_overlap));
+                }
+                if (0..3).any(|a| r.hi[a] <= r.lo[a]) {
+                    bad("grains.hi", "region upper corner must be above the lower corner".into());
+                }
+            }
+            Some(GrainSource::Explicit(e)) => {
+                check_density(&mut bad, "grains.density", e.density);
+                for (k, g) in e.grains.iter().enumerate() {
+                    if !(g.radius > 0.0 && g.radius.is_finite()) {
+                        bad(&format!("grains.grains[{k}].radius"), format!("radius {} m must be positive", g.radius));
+                    }
+                }
+            }
+            Some(GrainSource::File(_)) | None => {}
+        }
+        if let Some(d) = &s.domain {
+            if (0..3).any(|a| !(d.hi[a] > d.lo[a])) {
+                bad("domain.hi", "the box's upper corner must lie above its lower corner on every axis".into());
+            }
+        }
+        if s.grains.is_some() && s.domain.is_none() {
+            bad("domain", "a scene with grains needs a `domain`".into());
+        }
+        for (k, m) in s.modules.iter().enumerate() {
+            if let Some(st) = &m.stages {
+                for name in st {
+                    if !s.stages.iter().any(|x| &x.name == name) {
+                        bad(&format!("modules[{k}].stages"), format!("module `{}` names stage `{name}`, which does not exist", m.plugin));
+                    }
+                }
+            }
+            for ParamError { field, message } in m.params.validate() {
+                bad(&format!("modules[{k}].params.{field}"), format!("{}: {message}", m.plugin));
+            }
+        }
+        if let Some((field, message)) = errs.into_iter().next() {
+            return Err(ScenarioError::Invalid { location: self.location(&field), message });
+        }
+        Ok(())
+    }
+}
+
+fn check_radius(bad: &mut impl FnMut(&str, String), field: &str, r: (f64, f64)) {
+    if !(r.0 > 0.0 && r.0.is_finite()) {
+        bad(field, format!("radius {} m must be positive", r.0));
+    } else if !(r.1 >= r.0 && r.1.is_finite()) {
+        bad(field, format!("radius range ({}, {}) m must be (min, max) with max ≥ min", r.0, r.1));
+    }
+}
+
+fn check_density(bad: &mut impl FnMut(&str, String), field: &str, rho: f64) {
+    if !(rho > 0.0 && rho.is_finite()) {
+        bad(field, format!("density {rho} kg/m³ must be positive"));
+    }
+}
+
+fn find_key(text: &str, key: &str, from: usize) -> Option<usize> {
+    let bytes = text.as_bytes();
+    let mut start = from;
+    while let Some(p) = text.get(start..)?.find(key) {
+        let at = start + p;
+        let before_ok = at == 0 || !(bytes[at - 1].is_ascii_alphanumeric() || bytes[at - 1] == b'_');
+        let after = text[at + key.len()..].trim_start();
+        if before_ok && after.starts_with(':') {
+            return Some(at);
+        }
+        start = at + key.len();
+    }
+    None
+}
+
+fn line_col(text: &str, pos: usize) -> (usize, usize) {
+    let before = &text[..pos];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map(|k| pos - k).unwrap_or(pos + 1);
+    (line, col)
+}

@@ -492,6 +492,22 @@ impl DemScene {
         Ok(())
     }
 
+    /// Heap bytes held by the grain arrays, the pair list and the per-step buffers.
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let g = &self.world.grains;
+        let grains = g.len() * esker_grain_bytes();
+        let nl = &self.neighbors;
+        let pairs = nl.pairs.capacity() * size_of::<crate::neighbors::Pair>()
+            + nl.history.capacity() * size_of::<DVec3>()
+            + nl.incidence.capacity() * 4
+            + nl.offsets.capacity() * 4
+            + nl.reference.capacity() * size_of::<DVec3>()
+            + self.pair_out.capacity() * size_of::<PairForce>()
+            + self.wall_contacts.capacity() * size_of::<WallContact>();
+        grains + pairs
+    }
+
     fn core_observables() -> Vec<ObservableInfo> {
         vec![
             ObservableInfo::new("step", "1", "time steps taken"),
@@ -685,6 +701,10 @@ impl Model for DemScene {
         self.stage_index = ck.stage_index;
         Ok(())
     }
+}
+
+fn esker_grain_bytes() -> usize {
+    crate::grains::GrainSet::bytes_per_grain()
 }
 
 /// The world stored in a DEM checkpoint payload.

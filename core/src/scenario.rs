@@ -337,7 +337,7 @@ impl<'de> Deserialize<'de> for ModuleSpec {
                 let mut plugin: Option<String> = None;
                 let mut stages: Option<Option<Vec<String>>> = None;
                 let mut params: Option<Box<dyn ModuleConfig>> = None;
-                while let Some(key) = map.next_key::<String>()? {
+                while let Some(key) = map.next_key_seed(KeySeed)? {
                     match key.as_str() {
                         "plugin" => {
                             if plugin.is_some() {
@@ -389,6 +389,26 @@ impl<'de> Deserialize<'de> for ModuleSpec {
             }
         }
         deserializer.deserialize_struct("Module", &["plugin", "stages", "params"], ModuleVisitor)
+    }
+}
+
+/// Reads a struct key as an identifier (RON field names are identifiers, not strings).
+struct KeySeed;
+
+impl<'de> de::DeserializeSeed<'de> for KeySeed {
+    type Value = String;
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<String, D::Error> {
+        struct KeyVisitor;
+        impl Visitor<'_> for KeyVisitor {
+            type Value = String;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a field name")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<String, E> {
+                Ok(v.to_string())
+            }
+        }
+        deserializer.deserialize_identifier(KeyVisitor)
     }
 }
 

@@ -1,0 +1,216 @@
+//! # `hookean-coulomb`: linear elastic contacts with Coulomb friction (Eqs 9-11)
+//!
+//! Normal force f_n = k_n δ_n (+ optional dashpot γ_n v_n), repulsive only (Eq 9).
+//! Tangential force from an elastic spring δ_t kept per contact (Eq 10): each step the
+//! spring is rotated onto the current tangent plane (length preserved), then extended by
+//! v_t Δt; f_t = −k_t δ_t − γ_t v_t, capped at μ|f_n|; when capped, the spring is reset
+//! to the Coulomb length μ|f_n|/k_t (Luding 2008).
+//!
+//! Stiffness k_n = k_t = π E (r_i + r_j) / 4 as in the authors' code (DESIGN §3: this
+//! reproduces the paper's Δt = 1.44e-6 s with Table 1; the printed Eq 11 is off by a
+//! factor 2). Grain-wall contacts are frictionless with k = π E r_i / 2.
+//!
+//! The law is called on chunks of pairs by the core; the inner loop is plain monomorphic
+//! Rust over the chunk.
+
+use esker_core::error::{ModelError, ParamError};
+use esker_core::grains::GrainSet;
+use esker_core::neighbors::Pair;
+use esker_core::plugin::{
+    BuildContext, ContactContext, ContactLaw, ModuleInstance, ModuleKind, PairForce, Plugin, PluginConfig, Registry,
+    RegistryError, TypedFactory, WallContact,
+};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the Hookean-Coulomb law (defaults: the paper's Table 1).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct HookeanCoulombParams {
+    /// Young's modulus E, Pa (Table 1: 7e8).
+    pub youngs_modulus: f64,
+    /// Coulomb friction coefficient μ (Table 1: 0.5).
+    pub friction: f64,
+    /// Normal viscous damping γ_n, N s/m (0 in the paper).
+    pub normal_damping: f64,
+    /// Tangential viscous damping γ_t, N s/m (0 in the paper).
+    pub tangential_damping: f64,
+}
+
+impl Default for HookeanCoulombParams {
+    fn default() -> Self {
+        Self { youngs_modulus: 7.0e8, friction: 0.5, normal_damping: 0.0, tangential_damping: 0.0 }
+    }
+}
+
+impl PluginConfig for HookeanCoulombParams {
+    fn validate(&self) -> Vec<ParamError> {
+        let mut e = Vec::new();
+        if !(self.youngs_modulus > 0.0 && self.youngs_modulus.is_finite()) {
+            e.push(ParamError::new("youngs_modulus", format!("Young's modulus {} Pa must be positive", self.youngs_modulus)));
+        }
+        if !(self.friction >= 0.0 && self.friction.is_finite()) {
+            e.push(ParamError::new("friction", format!("friction coefficient {} must be ≥ 0", self.friction)));
+        }
+        if !(self.normal_damping >= 0.0) {
+            e.push(ParamError::new("normal_damping", format!("damping {} N s/m must be ≥ 0", self.normal_damping)));
+        }
+        if !(self.tangential_damping >= 0.0) {
+            e.push(ParamError::new("tangential_damping", format!("damping {} N s/m must be ≥ 0", self.tangential_damping)));
+        }
+        e
+    }
+    fn build(&self, _ctx: &BuildContext) -> Result<ModuleInstance, ModelError> {
+        Ok(ModuleInstance::Contact(Box::new(HookeanCoulomb::new(self.clone()))))
+    }
+}
+
+/// The law.
+#[derive(Debug, Clone)]
+pub struct HookeanCoulomb {
+    /// Its parameters.
+    pub params: HookeanCoulombParams,
+    stiffness_factor: f64,
+}
+
+impl HookeanCoulomb {
+    /// A law with these parameters.
+    pub fn new(params: HookeanCoulombParams) -> Self {
+        let stiffness_factor = std::f64::consts::PI * params.youngs_modulus / 4.0;
+        Self { params, stiffness_factor }
+    }
+
+    /// Pair stiffness k_n = k_t = π E (r_i + r_j)/4, N/m.
+    #[inline]
+    pub fn pair_stiffness(&self, ri: f64, rj: f64) -> f64 {
+        self.stiffness_factor * (ri + rj)
+    }
+
+    /// Grain-wall stiffness π E r / 2, N/m.
+    #[inline]
+    pub fn wall_stiffness(&self, r: f64) -> f64 {
+        2.0 * self.stiffness_factor * r
+    }
+}
+
+/// One pair of the Hookean-Coulomb law, exposed so other builds (e.g. the dynamic-plugin
+/// example) compute exactly the same bits.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub fn hookean_coulomb_pair(
+    k: f64,
+    mu: f64,
+    gamma_n: f64,
+    gamma_t: f64,
+    dt: f64,
+    d: DVec3,
+    ri: f64,
+    rj: f64,
+    vi: DVec3,
+    vj: DVec3,
+    wi: DVec3,
+    wj: DVec3,
+    history: &mut DVec3,
+) -> PairForce {
+    let dist2 = d.length_squared();
+    let reach = ri + rj;
+    if dist2 >= reach * reach {
+        *history = DVec3::ZERO;
+        return PairForce { overlap: reach - dist2.sqrt(), ..Default::default() };
+    }
+    let dist = dist2.sqrt();
+    let n = d / dist; // from i to j
+    let overlap = reach - dist;
+    let v_rel = vi - vj + (wi * ri + wj * rj).cross(n);
+    let vn = v_rel.dot(n); // > 0: closing
+    let vt = v_rel - n * vn;
+    let fn_mag = (k * overlap + gamma_n * vn).max(0.0);
+
+    // Rotate the spring onto the current tangent plane, keeping its length.
+    let mut s = *history;
+    let len = s.length();
+    if len > 0.0 {
+        s -= n * s.dot(n);
+        let l2 = s.length();
+        if l2 > 0.0 {
+            s *= len / l2;
+        }
+    }
+    s += vt * dt;
+    let mut ft = -(s * k) - vt * gamma_t;
+    let ft_len = ft.length();
+    let cap = mu * fn_mag;
+    if ft_len > cap {
+        if ft_len > 0.0 {
+            ft *= cap / ft_len;
+        }
+        // Spring consistent with the Coulomb condition (Luding 2008).
+        s = -(ft + vt * gamma_t) / k;
+    }
+    *history = s;
+    let force = -n * fn_mag + ft;
+    let torque = (n * ri).cross(ft);
+    let torque_j = (n * rj).cross(ft);
+    PairForce { force, torque_i: torque, torque_j, normal_force: fn_mag, overlap }
+}
+
+impl ContactLaw for HookeanCoulomb {
+    fn name(&self) -> &str {
+        "hookean-coulomb"
+    }
+
+    fn max_stiffness(&self, grains: &GrainSet) -> f64 {
+        let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
+        // Largest pair (two largest grains) and largest wall contact coincide: π E r_max / 2.
+        self.pair_stiffness(r_max, r_max).max(self.wall_stiffness(r_max))
+    }
+
+    fn pair_forces(&self, ctx: &ContactContext<'_>, pairs: &[Pair], history: &mut [DVec3], out: &mut [PairForce]) {
+        let g = ctx.grains;
+        let p = &self.params;
+        for ((pair, h), o) in pairs.iter().zip(history.iter_mut()).zip(out.iter_mut()) {
+            let (i, j) = (pair.i as usize, pair.j as usize);
+            let d = ctx.domain.min_image(g.position[j] - g.position[i]);
+            *o = hookean_coulomb_pair(
+                self.pair_stiffness(g.radius[i], g.radius[j]),
+                p.friction,
+                p.normal_damping,
+                p.tangential_damping,
+                ctx.dt,
+                d,
+                g.radius[i],
+                g.radius[j],
+                g.velocity[i],
+                g.velocity[j],
+                g.angular_velocity[i],
+                g.angular_velocity[j],
+                h,
+            );
+        }
+    }
+
+    fn wall_forces(&self, ctx: &ContactContext<'_>, contacts: &mut [WallContact]) {
+        let g = ctx.grains;
+        for c in contacts.iter_mut() {
+            let r = g.radius[c.grain as usize];
+            c.force = (self.wall_stiffness(r) * c.overlap + self.params.normal_damping * c.approach_speed).max(0.0);
+        }
+    }
+}
+
+/// Registers `hookean-coulomb`.
+pub struct HookeanCoulombPlugin;
+
+impl Plugin for HookeanCoulombPlugin {
+    fn build(&self, registry: &mut Registry) -> Result<(), RegistryError> {
+        registry.register(TypedFactory::<HookeanCoulombParams>::new(
+            "hookean-coulomb",
+            ModuleKind::Contact,
+            "linear elastic contacts with Coulomb friction and tangential history (Eqs 9-11)",
+            "youngs_modulus: Pa, E in k = πE(ri+rj)/4 (Table 1: 7e8)\n\
+             friction: 1, Coulomb coefficient μ (Table 1: 0.5)\n\
+             normal_damping: N s/m, dashpot γ_n (0: the paper's runs)\n\
+             tangential_damping: N s/m, dashpot γ_t (0)",
+        ))
+    }
+}

@@ -1,0 +1,100 @@
+//! `esker bench`: particle-steps per second on a dense packing with the paper's
+//! parameters (Table 1), for several thread counts, and bytes of memory per grain.
+
+use std::time::Instant;
+
+use anyhow::{anyhow, Result};
+use esker_core::dem::DemScene;
+use esker_core::model::Model;
+use esker_core::plugin::{ModuleInstance, PluginConfig, World};
+use esker_core::scenario::{IntegrationParameters, LatticeSpec, StageSpec};
+use glam::DVec3;
+
+use crate::CmdResult;
+
+/// A dense packing: a simple-cubic lattice with spacing 1.95 r̄... so neighbours overlap
+/// slightly, as in a settled pack under load (about 3 contacts per grain in a half list).
+fn scene(grains: usize) -> Result<DemScene> {
+    let side = ((grains as f64) / 4.0).cbrt();
+    let nx = (side * 2.0).round().max(1.0) as usize;
+    let ny = (side).round().max(1.0) as usize;
+    let nz = grains.div_ceil(nx * ny);
+    let spacing = 0.0205;
+    let spec = LatticeSpec {
+        lo: DVec3::ZERO,
+        counts: (nx, ny, nz),
+        spacing: 0.024,
+        radius: (0.008, 0.012),
+        density: 2600.0,
+        jitter: 0.0,
+    };
+    let src = esker_core::scenario::GrainSource::Lattice(spec);
+    let mut g = esker_core::packing::generate(&src, 1).map_err(|e| anyhow!("{e}"))?;
+    // Compress the lattice to the dense spacing (overlaps up to ~15 % of the smaller radius).
+    for p in g.position.iter_mut() {
+        *p *= spacing / 0.024;
+    }
+    g.position.truncate(grains);
+    let keep = g.position.len();
+    for v in [&mut g.velocity, &mut g.acceleration, &mut g.prev_acceleration, &mut g.angular_velocity] {
+        v.truncate(keep);
+    }
+    let mut g2 = esker_core::grains::GrainSet::new();
+    for i in 0..keep {
+        g2.push(g.position[i], g.radius[i], 2600.0);
+    }
+    let hi = DVec3::new(nx as f64, ny as f64, nz as f64) * spacing + DVec3::splat(0.05);
+    let domain = esker_core::geometry::Domain { lo: DVec3::splat(-0.05), hi, periodic: [false; 3] };
+    let world = World { grains: g2, domain, ..Default::default() };
+    let ModuleInstance::Contact(law) = esker_hookean_coulomb::HookeanCoulombParams::default()
+        .build(&esker_core::plugin::BuildContext { scenario_dir: ".".into(), seed: 1, stage_names: vec![] })
+        .map_err(|e| anyhow!("{e}"))?
+    else {
+        return Err(anyhow!("hookean-coulomb did not build a contact law"));
+    };
+    let params = IntegrationParameters { max_overlap: 1.0, ..Default::default() };
+    Ok(DemScene::new(world, law, Vec::new(), Vec::new(), params))
+}
+
+/// Runs the benchmark and prints a table.
+pub fn bench(grains: usize, steps: u64, repeats: usize, threads: &[usize]) -> CmdResult {
+    println!("esker bench: {grains} grains, Hookean-Coulomb (Table 1: E = 7e8 Pa, μ = 0.5), ε = 0.07, {steps} steps × {repeats} repeats");
+    println!("machine: {} logical cores available", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let mut base = None;
+    for &t in threads {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
+        let mut rates = Vec::new();
+        let mut mem = 0usize;
+        let mut pairs = 0usize;
+        for _ in 0..repeats.max(1) {
+            let mut s = scene(grains)?;
+            let stage = StageSpec { name: "bench".into(), duration: 1.0, steady: None };
+            let rate = pool.install(|| -> Result<f64> {
+                s.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;
+                // Warm up (first rebuild, caches).
+                s.advance(f64::INFINITY, 20).map_err(|e| anyhow!("{e}"))?;
+                let t0 = Instant::now();
+                let r = s.advance(f64::INFINITY, steps).map_err(|e| anyhow!("{e}"))?;
+                Ok(r.particle_steps as f64 / t0.elapsed().as_secs_f64())
+            })?;
+            mem = s.memory_bytes();
+            pairs = s.neighbors.pairs.len();
+            rates.push(rate);
+        }
+        rates.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+        let median = rates[rates.len() / 2];
+        let n = grains as f64;
+        let speedup = base.map(|b: f64| median / b).unwrap_or(1.0);
+        if base.is_none() {
+            base = Some(median);
+        }
+        println!(
+            "threads {t}: median {median:.3e} particle-steps/s (min {:.3e}, max {:.3e}), speed-up {speedup:.2}×; {:.2} pairs/grain in the half list; {:.0} bytes/grain",
+            rates[0],
+            rates[rates.len() - 1],
+            pairs as f64 / n,
+            mem as f64 / n
+        );
+    }
+    Ok(0)
+}

@@ -1,0 +1,279 @@
+//! Headless commands: run, validate, plugins, test.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{anyhow, Context, Result};
+use esker_core::build::build_model;
+use esker_core::model::ObservableInfo;
+use esker_core::runner::{Executor, Observer, RunInfo, RunOutcome, RunStatus, Sample};
+use esker_core::scenario::{self, LoadedScenario};
+
+use crate::CmdResult;
+
+/// The registry of built-in plugins.
+pub fn registry() -> esker_core::plugin::Registry {
+    esker_plugins::builtin_registry()
+}
+
+/// Loads a scenario, turning errors into one readable paragraph.
+pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario> {
+    scenario::load(path, &registry(), overrides).map_err(|e| anyhow!("{e}"))
+}
+
+/// A thread pool with `threads` workers (all cores by default).
+pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        if n == 0 {
+            return Err(anyhow!("--threads must be at least 1"));
+        }
+        b = b.num_threads(n);
+    }
+    b.build().context("cannot start the worker threads")
+}
+
+/// Progress bar on stderr: sim time, stage, steps/s, ETA.
+pub struct Progress {
+    started: Instant,
+    last_draw: Option<Instant>,
+    tty: bool,
+    total: f64,
+    stages: usize,
+    grains: usize,
+}
+
+impl Progress {
+    /// A progress bar that redraws in place on a terminal and prints a line every 10 s otherwise.
+    pub fn new() -> Self {
+        Self { started: Instant::now(), last_draw: None, tty: std::io::stderr().is_terminal(), total: 0.0, stages: 0, grains: 0 }
+    }
+}
+
+fn fmt_duration(s: f64) -> String {
+    if !s.is_finite() {
+        return "--:--:--".into();
+    }
+    let s = s.max(0.0) as u64;
+    format!("{:02}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+}
+
+impl Observer for Progress {
+    fn on_start(&mut self, info: &RunInfo) -> std::io::Result<()> {
+        self.total = info.total_duration;
+        self.stages = info.stages.len();
+        self.grains = info.grains;
+        self.started = Instant::now();
+        Ok(())
+    }
+    fn on_sample(&mut self, s: &Sample<'_>) -> std::io::Result<()> {
+        let now = Instant::now();
+        let every = if self.tty { 0.2 } else { 10.0 };
+        if self.last_draw.is_some_and(|t| now.duration_since(t).as_secs_f64() < every) {
+            return Ok(());
+        }
+        self.last_draw = Some(now);
+        let wall = self.started.elapsed().as_secs_f64();
+        let eta = if s.progress > 0.0 { wall * (1.0 - s.progress) / s.progress } else { f64::INFINITY };
+        let width = 24;
+        let filled = (s.progress * width as f64).round() as usize;
+        let bar: String = "#".repeat(filled) + &"-".repeat(width - filled.min(width));
+        let rate = if self.grains > 0 {
+            format!("{:.2e} particle-steps/s", s.particle_steps as f64 / wall.max(1e-9))
+        } else {
+            format!("{:.0} steps/s", s.steps as f64 / wall.max(1e-9))
+        };
+        let line = format!(
+            "[{bar}] {:5.1}% t = {:.4e}/{:.4e} s | stage {}/{} {} | {:.0} steps/s | {rate} | ETA {}",
+            100.0 * s.progress,
+            s.time,
+            self.total,
+            s.stage_index + 1,
+            self.stages,
+            s.stage,
+            s.steps as f64 / wall.max(1e-9),
+            fmt_duration(eta)
+        );
+        let mut err = std::io::stderr().lock();
+        if self.tty {
+            write!(err, "\r\x1b[2K{line}")?;
+        } else {
+            writeln!(err, "{line}")?;
+        }
+        err.flush()
+    }
+    fn on_finish(&mut self, _o: &RunOutcome) -> std::io::Result<()> {
+        if self.tty && self.last_draw.is_some() {
+            eprintln!();
+        }
+        Ok(())
+    }
+}
+
+/// Runs a loaded scenario headless; returns the outcome.
+pub fn execute(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, progress: bool) -> Result<RunOutcome> {
+    let pool = pool(threads)?;
+    let model = pool.install(|| build_model(loaded)).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
+    let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out.to_path_buf()));
+    if progress {
+        ex.observe(Box::new(Progress::new()));
+    }
+    Ok(pool.install(|| ex.run()))
+}
+
+/// Prints expectation results; returns (passed, failed).
+fn report_expectations(name: &str, o: &RunOutcome) -> (usize, usize) {
+    let mut pass = 0;
+    let mut fail = 0;
+    for e in &o.expectations {
+        if e.passed {
+            pass += 1;
+            println!("PASS {name}: {} ({})", e.description, e.detail);
+        } else {
+            fail += 1;
+            println!("FAIL {name}: {} ({})", e.description, e.detail);
+        }
+    }
+    (pass, fail)
+}
+
+/// `esker run`.
+pub fn run(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overrides: &[String], quiet: bool) -> CmdResult {
+    let loaded = load(path, overrides)?;
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&loaded.scenario.name));
+    eprintln!("esker: running `{}` → {}", loaded.scenario.name, out.display());
+    let o = execute(&loaded, &out, threads, !quiet)?;
+    let rate = if o.particle_steps > 0 {
+        format!(", {:.3e} particle-steps/s", o.particle_steps as f64 / o.wall_time_s.max(1e-9))
+    } else {
+        String::new()
+    };
+    for s in &o.stages {
+        if let Some(r) = &s.steady {
+            eprintln!("stage `{}` stopped early: {r}", s.name);
+        }
+    }
+    let (_, failed) = report_expectations(&loaded.scenario.name, &o);
+    match &o.status {
+        RunStatus::Completed => {
+            eprintln!(
+                "done: {} steps to t = {:.4e} s in {:.2} s{rate}; outputs in {}",
+                o.steps,
+                o.time,
+                o.wall_time_s,
+                out.display()
+            );
+            Ok(if failed > 0 { 1 } else { 0 })
+        }
+        RunStatus::Stopped => {
+            eprintln!("stopped at t = {:.4e} s; outputs and restart.esk in {}", o.time, out.display());
+            Ok(1)
+        }
+        RunStatus::Failed(m) => {
+            eprintln!("error: the run of {} failed: {m}\nOutputs written so far are in {}.", path.display(), out.display());
+            Ok(1)
+        }
+    }
+}
+
+/// `esker validate`.
+pub fn validate(paths: &[PathBuf]) -> CmdResult {
+    let mut bad = 0;
+    for p in paths {
+        match load(p, &[]) {
+            Ok(l) => {
+                let s = &l.scenario;
+                let mods: Vec<_> = s.modules.iter().map(|m| m.plugin.as_str()).collect();
+                let stages: Vec<_> = s.stages.iter().map(|st| format!("{} ({} s)", st.name, st.duration)).collect();
+                println!("ok: {} — `{}`: modules [{}], stages [{}]", p.display(), s.name, mods.join(", "), stages.join(", "));
+            }
+            Err(e) => {
+                bad += 1;
+                println!("error: {e}");
+            }
+        }
+    }
+    Ok(if bad > 0 { 1 } else { 0 })
+}
+
+/// `esker plugins`.
+pub fn plugins() -> CmdResult {
+    let r = registry();
+    for f in r.iter() {
+        println!("{} ({})\n    {}", f.name(), f.kind(), f.summary());
+        println!("    parameters:");
+        for line in f.parameter_docs().lines() {
+            println!("      {line}");
+        }
+        println!("    defaults: {}", f.default_params_ron().replace('\n', "\n    "));
+        println!();
+    }
+    let _ = ObservableInfo::new("", "", "");
+    Ok(0)
+}
+
+fn collect_scenarios(paths: &[PathBuf], out: &mut Vec<PathBuf>) -> Result<()> {
+    for p in paths {
+        if p.is_dir() {
+            let mut entries: Vec<PathBuf> = std::fs::read_dir(p)
+                .with_context(|| format!("cannot read {}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .collect();
+            entries.sort();
+            let files: Vec<PathBuf> = entries.iter().filter(|e| e.is_file()).cloned().collect();
+            let dirs: Vec<PathBuf> = entries.iter().filter(|e| e.is_dir()).cloned().collect();
+            out.extend(files.into_iter().filter(|e| e.extension().is_some_and(|x| x == "ron")));
+            collect_scenarios(&dirs, out)?;
+        } else if p.exists() {
+            out.push(p.clone());
+        } else {
+            return Err(anyhow!("{} does not exist", p.display()));
+        }
+    }
+    Ok(())
+}
+
+/// `esker test`.
+pub fn test(paths: &[PathBuf], threads: Option<usize>, out: Option<PathBuf>) -> CmdResult {
+    let paths = if paths.is_empty() { vec![PathBuf::from("scenarios")] } else { paths.to_vec() };
+    let mut files = Vec::new();
+    collect_scenarios(&paths, &mut files)?;
+    let base = match out {
+        Some(o) => o,
+        None => std::env::temp_dir().join(format!("esker-test-{}", std::process::id())),
+    };
+    let (mut passed, mut failed) = (0, 0);
+    for f in &files {
+        let loaded = match load(f, &[]) {
+            Ok(l) => l,
+            Err(e) => {
+                failed += 1;
+                println!("FAIL {}: scenario loads ({e})", f.display());
+                continue;
+            }
+        };
+        if loaded.scenario.expect.is_empty() {
+            continue;
+        }
+        let dir = base.join(&loaded.scenario.name);
+        let o = match execute(&loaded, &dir, threads, false) {
+            Ok(o) => o,
+            Err(e) => {
+                failed += 1;
+                println!("FAIL {}: scenario builds ({e})", loaded.scenario.name);
+                continue;
+            }
+        };
+        let (p, fl) = report_expectations(&loaded.scenario.name, &o);
+        passed += p;
+        failed += fl;
+        if let RunStatus::Failed(m) = &o.status {
+            if !loaded.scenario.expect.iter().any(|e| matches!(e, esker_core::scenario::Expectation::Completes)) {
+                println!("note {}: the run failed: {m}", loaded.scenario.name);
+            }
+        }
+    }
+    println!("{passed} passed, {failed} failed");
+    Ok(if failed > 0 { 1 } else { 0 })
+}

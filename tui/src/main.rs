@@ -1,0 +1,105 @@
+//! `esker`: run, validate, test and benchmark esker scenarios from a terminal.
+//!
+//! See `esker --help` and the README for the commands.
+
+mod bench;
+mod headless;
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// esker: sediment around subglacial channels (grain-scale DEM, pore water, continuum channel model).
+#[derive(Parser, Debug)]
+#[command(name = "esker", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a scenario headless, with a progress bar on stderr.
+    Run {
+        /// The scenario file (.ron).
+        scenario: PathBuf,
+        /// Output folder (default: runs/<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores). Results are identical for any count.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Override a scenario value, e.g. `--set modules.ice-wall.normal_stress=5e3`
+        /// or `--set stages[1].duration=2.0` (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        overrides: Vec<String>,
+        /// Do not draw the progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Check scenario files without running them.
+    Validate {
+        /// Scenario files.
+        #[arg(required = true)]
+        scenarios: Vec<PathBuf>,
+    },
+    /// List the registered plugins and their parameters.
+    Plugins,
+    /// Run every scenario with expectations under the given paths and report
+    /// `N passed, M failed`; exits non-zero on any failure.
+    Test {
+        /// Files or folders (default: scenarios/).
+        paths: Vec<PathBuf>,
+        /// Worker threads.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Keep outputs here (default: a temporary folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Measure particle-steps per second and memory per grain on a dense packing.
+    Bench {
+        /// Number of grains (default: the paper's 58,000).
+        #[arg(long, default_value_t = 58_000)]
+        grains: usize,
+        /// Steps timed per repetition.
+        #[arg(long, default_value_t = 200)]
+        steps: u64,
+        /// Repetitions (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Thread counts to measure.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
+        threads: Vec<usize>,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Some(Command::Run { scenario, out, threads, overrides, quiet }) => {
+            headless::run(&scenario, out, threads, &overrides, quiet)
+        }
+        Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
+        Some(Command::Plugins) => headless::plugins(),
+        Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
+        Some(Command::Bench { grains, steps, repeats, threads }) => bench::bench(grains, steps, repeats, &threads),
+        None => {
+            use clap::CommandFactory;
+            Cli::command().print_help().ok();
+            println!();
+            Ok(0)
+        }
+    };
+    match result {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(2);
+        }
+    }
+}
+
+/// Returns `Result<i32>` so commands can report a failing-but-handled exit code.
+pub type CmdResult = Result<i32>;

@@ -33,10 +33,10 @@ use crate::plugin::{BoundaryCondition, ContactContext, ContactLaw, FluidCoupling
 use crate::scenario::{IntegrationParameters, StageSpec};
 
 /// Pairs per contact-law call.
-pub const PAIR_CHUNK: usize = 4096;
+pub const PAIR_CHUNK: usize = 1024;
 /// Grains per parallel task in per-grain sweeps (fixed, so reductions do not depend on
 /// the thread count).
-pub const GRAIN_CHUNK: usize = 2048;
+pub const GRAIN_CHUNK: usize = 512;
 
 /// A boundary condition with the stages it is active in.
 pub struct ScheduledBoundary {

@@ -142,7 +142,7 @@ impl NeighborList {
             .position
             .par_iter()
             .zip(self.reference.par_iter())
-            .with_min_len(4096)
+            .with_min_len(crate::dem::GRAIN_CHUNK)
             .map(|(x, r)| domain.min_image(*x - *r).length_squared())
             .reduce(|| 0.0, f64::max)
     }
@@ -210,7 +210,7 @@ impl NeighborList {
         let skin = self.skin;
         let per_grain: Vec<Vec<u32>> = (0..n)
             .into_par_iter()
-            .with_min_len(1024)
+            .with_min_len(256)
             .map_init(Vec::new, |stencil, i| {
                 let c = grid.coord(pos[i]);
                 grid.stencil(c, stencil);

@@ -496,7 +496,8 @@ fn parse_ron(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
         }
         Err(err) => {
             let field = err.path().to_string();
-            let field = if field == "." { None } else { Some(field) };
+            let field = field.trim_end_matches(".?").trim_end_matches('?').to_string();
+            let field = if field == "." || field.is_empty() { None } else { Some(field) };
             let inner = err.into_inner();
             let sp = de.span_error(inner);
             let location = SourceLocation {

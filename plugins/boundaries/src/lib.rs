@@ -65,7 +65,7 @@ impl BoundaryCondition for Gravity {
     fn apply_forces(&mut self, world: &mut World) {
         let g = self.g;
         let grains = &mut world.grains;
-        grains.force.par_iter_mut().zip(grains.mass.par_iter()).with_min_len(2048).for_each(|(f, m)| *f += g * *m);
+        grains.force.par_iter_mut().zip(grains.mass.par_iter()).with_min_len(esker_core::dem::GRAIN_CHUNK).for_each(|(f, m)| *f += g * *m);
     }
 }
 

@@ -1,0 +1,183 @@
+//! Output products: `profiles.csv` (long format) and the Fig 12-style PNG.
+
+use std::io::Write;
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::solver::ChannelSolver;
+
+/// Header of `profiles.csv`. Units: time s, s m, Q m³/s, P_c/P_i/P_w Pa, Q_s m³/s (solids),
+/// S and S_max m², dS_dt m²/s.
+pub const PROFILE_HEADER: &str = "time,s,Q,P_c,P_i,P_w,Q_s,S,S_max,dS_dt";
+
+/// Appends the current profiles (one row per node) to `path`, creating it with the header
+/// when `truncate` is set or when it does not exist yet.
+pub fn append_profiles(path: &Path, solver: &ChannelSolver, truncate: bool) -> std::io::Result<()> {
+    let exists = path.exists();
+    let file = if truncate || !exists {
+        std::fs::File::create(path)?
+    } else {
+        std::fs::OpenOptions::new().append(true).open(path)?
+    };
+    let mut w = std::io::BufWriter::new(file);
+    if truncate || !exists {
+        writeln!(w, "{PROFILE_HEADER}")?;
+    }
+    let t = solver.time();
+    let (s, q, pc, pi) = (solver.coordinates(), solver.discharge(), solver.effective_pressure(), solver.ice_pressure());
+    let (qs, a, amax, rate) = (solver.sediment_flux(), solver.area(), solver.max_area(), solver.area_rate());
+    for i in 0..s.len() {
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{}",
+            t,
+            s[i],
+            q[i],
+            pc[i],
+            pi[i],
+            pi[i] - pc[i],
+            qs[i],
+            a[i],
+            amax[i],
+            rate[i]
+        )?;
+    }
+    w.flush()
+}
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
+
+fn register_font() -> Result<(), String> {
+    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "invalid embedded font".to_string())
+    })
+    .clone()
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo <= 1e-12 * (hi.abs() + lo.abs()).max(1e-300) {
+        let pad = if hi == 0.0 { 1.0 } else { 0.1 * hi.abs() };
+        return (lo - pad, hi + pad);
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+/// Writes the Fig 12-style figure of the current state to `path` (PNG): top, P_c, P_i and
+/// P_w (kPa) with Q (m³/s, right axis); middle, Q_s; bottom, S and S_max (m², log scale)
+/// with dS/dt (m²/s, right axis).
+pub fn write_figure(path: &Path, solver: &ChannelSolver, width: u32, height: u32, title: &str) -> Result<(), String> {
+    register_font()?;
+    let err = |e: &dyn std::fmt::Display| format!("cannot draw {}: {e}", path.display());
+    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let (head, body) = root.split_vertically(40);
+    head.titled(title, ("sans-serif", 18)).map_err(|e| err(&e))?;
+    let panels = body.split_evenly((3, 1));
+    let s = solver.coordinates();
+    let length = *s.last().unwrap_or(&1.0);
+    let km = |x: f64| x / 1000.0;
+    let xr = 0.0..km(length);
+    let n = s.len();
+    let pc: Vec<f64> = solver.effective_pressure().iter().map(|p| p / 1e3).collect();
+    let pi: Vec<f64> = solver.ice_pressure().iter().map(|p| p / 1e3).collect();
+    let pw: Vec<f64> = (0..n).map(|i| pi[i] - pc[i]).collect();
+    let q = solver.discharge();
+    let qs = solver.sediment_flux();
+    let a = solver.area();
+    let amax: Vec<f64> = solver.max_area().iter().map(|&m| m.max(solver.min_area() * 0.5)).collect();
+    let rate = solver.area_rate();
+    let blue = RGBColor(31, 119, 180);
+    let orange = RGBColor(255, 127, 14);
+    let green = RGBColor(44, 160, 44);
+    let red = RGBColor(214, 39, 40);
+    let purple = RGBColor(148, 103, 189);
+    let series = |v: &[f64]| -> Vec<(f64, f64)> { (0..n).map(|i| (km(s[i]), v[i])).collect() };
+
+    // Top: pressures and Q.
+    {
+        let (lo, hi) = range(pc.iter().chain(&pi).chain(&pw).copied());
+        let (qlo, qhi) = range(q.iter().copied());
+        let mut c = ChartBuilder::on(&panels[0])
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(70)
+            .right_y_label_area_size(80)
+            .build_cartesian_2d(xr.clone(), lo..hi)
+            .map_err(|e| err(&e))?
+            .set_secondary_coord(xr.clone(), qlo..qhi);
+        c.configure_mesh().x_desc("s [km]").y_desc("pressure [kPa]").draw().map_err(|e| err(&e))?;
+        c.configure_secondary_axes().y_desc("Q [m^3/s]").draw().map_err(|e| err(&e))?;
+        for (v, col, name) in [(&pc, blue, "P_c"), (&pi, orange, "P_i"), (&pw, green, "P_w")] {
+            c.draw_series(LineSeries::new(series(v), col.stroke_width(2)))
+                .map_err(|e| err(&e))?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        }
+        c.draw_secondary_series(LineSeries::new(series(q), BLACK.stroke_width(1)))
+            .map_err(|e| err(&e))?
+            .label("Q (right)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(&e))?;
+    }
+    // Middle: Q_s.
+    {
+        let (lo, hi) = range(qs.iter().copied().chain(std::iter::once(0.0)));
+        let mut c = ChartBuilder::on(&panels[1])
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(70)
+            .right_y_label_area_size(80)
+            .build_cartesian_2d(xr.clone(), lo..hi)
+            .map_err(|e| err(&e))?;
+        c.configure_mesh().x_desc("s [km]").y_desc("Q_s [m^3/s]").y_label_formatter(&|v| format!("{v:.1e}")).draw().map_err(|e| err(&e))?;
+        c.draw_series(LineSeries::new(series(qs), purple.stroke_width(2)))
+            .map_err(|e| err(&e))?
+            .label("Q_s")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], purple.stroke_width(2)));
+        c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(&e))?;
+    }
+    // Bottom: S, S_max (log) and dS/dt.
+    {
+        let (lo, hi) = {
+            let (l, h) = range(a.iter().chain(&amax).copied().filter(|v| *v > 0.0));
+            (l.max(solver.min_area() * 0.5), h.max(solver.min_area() * 2.0) * 1.5)
+        };
+        let (rlo, rhi) = range(rate.iter().copied().chain(std::iter::once(0.0)));
+        let mut c = ChartBuilder::on(&panels[2])
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(70)
+            .right_y_label_area_size(80)
+            .build_cartesian_2d(xr.clone(), (lo..hi).log_scale())
+            .map_err(|e| err(&e))?
+            .set_secondary_coord(xr.clone(), rlo..rhi);
+        c.configure_mesh().x_desc("s [km]").y_desc("S [m^2]").y_label_formatter(&|v| format!("{v:.2}")).draw().map_err(|e| err(&e))?;
+        c.configure_secondary_axes().y_desc("dS/dt [m^2/s]").label_style(("sans-serif", 12)).y_label_formatter(&|v| format!("{v:.0e}")).draw().map_err(|e| err(&e))?;
+        c.draw_series(LineSeries::new(series(&amax), red.stroke_width(2)))
+            .map_err(|e| err(&e))?
+            .label("S_max (floored at S_min/2 for the log axis)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
+        c.draw_series(LineSeries::new(series(a), blue.stroke_width(2)))
+            .map_err(|e| err(&e))?
+            .label("S")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.stroke_width(2)));
+        c.draw_secondary_series(LineSeries::new(series(rate), BLACK.stroke_width(1)))
+            .map_err(|e| err(&e))?
+            .label("dS/dt (right)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}

@@ -1,0 +1,1026 @@
+//! The 1D channel solver: Q from Eq 6, P_c from Eq 5, S from Eq 1 with Eq 2, limited by
+//! the closure's bounds (Eqs 15–16 for the plastic bed).
+//!
+//! # Grid
+//! `n` nodes at s_i = i Δs, Δs = L/(n − 1), head (i = 0) to terminus (i = n − 1). Each node
+//! owns a control volume of length V_i (Δs inside, Δs/2 at the two ends); faces sit half
+//! way between nodes, plus the head face at s = 0 and the terminus face at s = L.
+//!
+//! # Discretisation
+//! - Eq 6: Q_i = Q_{i−1} + (ṁ_{i−1} + ṁ_i) Δs/2 (trapezoid; exact for the linear ṁ here).
+//! - Eq 5 (sign: see [`PressureGradient`]): P_c,n−1 = 0 and
+//!   P_c,i = P_c,i+1 − (g_i + g_{i+1}) Δs/2 with g = ∂P_c/∂s at the nodes (trapezoid,
+//!   second order).
+//! - Eq 1: finite volumes, (1 − Φ) V_i (S_i − S_i^old)/Δt = F_{i+½} − F_{i−½} − creep, with
+//!   the bedload face flux F upwinded on the water flow (Q_s of the upstream node, at the
+//!   face discharge), backward Euler. Because the flux is upwinded, the implicit system is
+//!   triangular along the flow: a single sweep in flow order solves it exactly, one
+//!   monotone scalar equation per node (∂Q_s/∂S ≤ 0), by bracketed Newton. The result is
+//!   projected onto [S_min, S_max,i]; the volume the projection adds or removes is booked
+//!   (flank collapse at S_max, floor fill at S_min), so the sediment budget closes.
+//! - Coupling S → P_c → S_max (and → creep rate) is iterated to a tolerance within each
+//!   step (Picard); a step that does not converge, or changes S by more than
+//!   `max_relative_change`, is retried with a smaller Δt. Δt grows again when changes
+//!   are small.
+//!
+//! Every accepted state satisfies S_min ≤ S_i ≤ max(S_min, S_max(P_c,i)) exactly.
+
+use serde::{Deserialize, Serialize};
+
+use crate::closure::SedimentClosure;
+use crate::params::{ContinuumChannelParams, PressureGradient};
+use crate::physics::{area_pow_8_3, friction_coefficient, Bedload};
+
+/// Sediment volumes (m³ of solids, cumulative since t = 0) behind the Exner budget:
+/// (1 − Φ) [V(t) − V(0)] = exported − imported − creep_inflow − flank_collapse + floor_fill
+/// + solver_defect, with V the channel volume Σ S_i V_i.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SedimentBudget {
+    /// Bedload that left through the terminus face (negative if it came in there), m³.
+    pub exported: f64,
+    /// Bedload that entered through the head face (negative if it left there), m³.
+    pub imported: f64,
+    /// Till crept into the channel by the viscous closure (negative: opened), m³.
+    pub creep_inflow: f64,
+    /// Sediment the plastic flanks shed into the channel when S hit S_max, m³.
+    pub flank_collapse: f64,
+    /// Volume the S_min floor removed from the bed (deposition the channel could not
+    /// hold), m³.
+    pub floor_fill: f64,
+    /// Residual of the Newton solves (round-off level), m³.
+    pub solver_defect: f64,
+}
+
+impl SedimentBudget {
+    /// (1 − Φ) ΔV the budget predicts, m³.
+    pub fn predicted_change(&self) -> f64 {
+        self.exported - self.imported - self.creep_inflow - self.flank_collapse + self.floor_fill + self.solver_defect
+    }
+    fn add(&mut self, o: &SedimentBudget) {
+        self.exported += o.exported;
+        self.imported += o.imported;
+        self.creep_inflow += o.creep_inflow;
+        self.flank_collapse += o.flank_collapse;
+        self.floor_fill += o.floor_fill;
+        self.solver_defect += o.solver_defect;
+    }
+}
+
+/// Solver counters and the diagnostics of the last accepted step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolverStats {
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected (retried) steps.
+    pub rejected_steps: u64,
+    /// Steps accepted at the minimum Δt without meeting the Picard tolerance.
+    pub unconverged_steps: u64,
+    /// Picard iterations of the last accepted step.
+    pub picard_iterations: u32,
+    /// Picard residual (max relative change of S between the last two iterates) of the last
+    /// accepted step.
+    pub picard_residual: f64,
+    /// Mean Newton iterations per node solve in the last accepted step.
+    pub newton_iterations: f64,
+    /// Largest relative change of S in the last accepted step.
+    pub last_change: f64,
+    /// Δt of the last accepted step, s.
+    pub last_time_step: f64,
+}
+
+/// Restart state: everything that evolves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolverState {
+    /// Node count (checked on restore).
+    pub nodes: usize,
+    /// Time, s.
+    pub time: f64,
+    /// Next time step the controller proposes, s.
+    pub time_step: f64,
+    /// S at the nodes, m².
+    pub area: Vec<f64>,
+    /// dS/dt of the last step, m²/s.
+    pub rate: Vec<f64>,
+    /// Channel volume at t = 0, m³.
+    pub initial_volume: f64,
+    /// Sediment budget.
+    pub budget: SedimentBudget,
+    /// Counters.
+    pub stats: SolverStats,
+}
+
+/// Why a step or a restore failed.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SolverError {
+    /// A non-finite value appeared (should not happen; the message names where).
+    #[error("non-finite {what} at s = {s} m (t = {time} s)")]
+    NonFinite {
+        /// Which quantity.
+        what: &'static str,
+        /// Where, m.
+        s: f64,
+        /// When, s.
+        time: f64,
+    },
+    /// A restart state does not match this grid.
+    #[error("restart state has {got} nodes, the scenario has {expected}")]
+    Mismatch {
+        /// Nodes in the scenario.
+        expected: usize,
+        /// Nodes in the state.
+        got: usize,
+    },
+}
+
+/// One face of the control volumes: its water discharge (m³/s, + downstream).
+#[derive(Debug, Clone, Copy)]
+struct Face {
+    discharge: f64,
+}
+
+/// The continuum channel model on a fixed grid.
+#[derive(Debug)]
+pub struct ChannelSolver {
+    // configuration
+    closure: Box<dyn SedimentClosure>,
+    bedload: Bedload,
+    friction: f64,
+    sign: f64,
+    solid_fraction: f64,
+    min_area: f64,
+    head_sediment_flux: f64,
+    evolve: bool,
+    existence_factor: f64,
+    max_change: f64,
+    dt_min: f64,
+    dt_max: f64,
+    picard_tol: f64,
+    picard_max: u32,
+    newton_tol: f64,
+    ds: f64,
+    // fixed fields
+    s: Vec<f64>,
+    volume: Vec<f64>,
+    thickness: Vec<f64>,
+    bed: Vec<f64>,
+    psi: Vec<f64>,
+    ice_pressure: Vec<f64>,
+    melt: Vec<f64>,
+    discharge: Vec<f64>,
+    faces: Vec<Face>,
+    order: Vec<u32>,
+    // state
+    state: SolverState,
+    // derived from the state
+    effective_pressure: Vec<f64>,
+    max_area: Vec<f64>,
+    creep: Vec<f64>,
+    sediment_flux: Vec<f64>,
+    // scratch
+    old: Vec<f64>,
+    iterate: Vec<f64>,
+    work_pc: Vec<f64>,
+    work_new: Vec<f64>,
+    work_unlimited: Vec<f64>,
+    work_cap: Vec<f64>,
+    work_creep: Vec<f64>,
+}
+
+/// Result of one sweep of the implicit Exner update.
+#[derive(Debug, Clone, Copy, Default)]
+struct SweepResult {
+    budget: SedimentBudget,
+    newton_iterations: u64,
+}
+
+impl ChannelSolver {
+    /// Sets up the grid, the fixed fields (H, b, ψ, P_i, ṁ, Q) and the initial state.
+    /// `params` must have passed [`ContinuumChannelParams::check`].
+    pub fn new(params: &ContinuumChannelParams, closure: Box<dyn SedimentClosure>) -> Self {
+        let n = params.nodes;
+        let length = params.length;
+        let ds = length / (n - 1) as f64;
+        let g = params.gravity;
+        let (rho_i, rho_w) = (params.ice_density, params.water_density);
+        let theta = params.repose_angle.to_radians();
+        let bedload = Bedload::new(
+            params.darcy_weisbach,
+            rho_w,
+            params.sediment_density,
+            g,
+            params.grain_diameter,
+            params.critical_shields,
+            params.cross_section.width_coefficient(theta),
+        );
+        let friction = friction_coefficient(rho_w, g, params.manning);
+        let mut s = Vec::with_capacity(n);
+        let mut volume = Vec::with_capacity(n);
+        let mut thickness = Vec::with_capacity(n);
+        let mut bed = Vec::with_capacity(n);
+        let mut psi = Vec::with_capacity(n);
+        let mut ice_pressure = Vec::with_capacity(n);
+        let mut melt = Vec::with_capacity(n);
+        let bed_slope = (params.bed.terminus_elevation - params.bed.head_elevation) / length;
+        for i in 0..n {
+            let si = if i == n - 1 { length } else { i as f64 * ds };
+            s.push(si);
+            volume.push(if i == 0 || i == n - 1 { 0.5 * ds } else { ds });
+            let (h, dh) = params.ice.thickness_and_slope(si, length);
+            thickness.push(h);
+            bed.push(params.bed.head_elevation + bed_slope * si);
+            // Eq 4: ψ = −ρ_i g ∂(b + H)/∂s − (ρ_w − ρ_i) g ∂b/∂s.
+            psi.push(-rho_i * g * (bed_slope + dh) - (rho_w - rho_i) * g * bed_slope);
+            ice_pressure.push(rho_i * g * h);
+            melt.push(params.melt.head + (params.melt.terminus - params.melt.head) * si / length);
+        }
+        // Eq 6 by the trapezoid rule.
+        let mut discharge = Vec::with_capacity(n);
+        discharge.push(params.head_discharge);
+        for i in 1..n {
+            let q = discharge[i - 1] + 0.5 * (melt[i - 1] + melt[i]) * ds;
+            discharge.push(q);
+        }
+        let mut faces = Vec::with_capacity(n + 1);
+        faces.push(Face { discharge: discharge[0] });
+        for i in 1..n {
+            faces.push(Face { discharge: 0.5 * (discharge[i - 1] + discharge[i]) });
+        }
+        faces.push(Face { discharge: discharge[n - 1] });
+        let order = flow_order(&faces);
+        let sign = match params.pressure_gradient {
+            PressureGradient::Derived => 1.0,
+            PressureGradient::AsPrinted => -1.0,
+        };
+        let num = &params.numerics;
+        let state = SolverState {
+            nodes: n,
+            time: 0.0,
+            time_step: num.initial_time_step.min(num.max_time_step),
+            area: vec![params.initial_area.max(params.min_area); n],
+            rate: vec![0.0; n],
+            initial_volume: 0.0,
+            budget: SedimentBudget::default(),
+            stats: SolverStats::default(),
+        };
+        let mut solver = ChannelSolver {
+            closure,
+            bedload,
+            friction,
+            sign,
+            solid_fraction: 1.0 - params.porosity,
+            min_area: params.min_area,
+            head_sediment_flux: params.head_sediment_flux,
+            evolve: params.evolve_area,
+            existence_factor: params.existence_factor,
+            max_change: num.max_relative_change,
+            dt_min: num.min_time_step,
+            dt_max: num.max_time_step,
+            picard_tol: num.picard_tolerance,
+            picard_max: num.max_picard_iterations,
+            newton_tol: num.newton_tolerance,
+            ds,
+            s,
+            volume,
+            thickness,
+            bed,
+            psi,
+            ice_pressure,
+            melt,
+            discharge,
+            faces,
+            order,
+            state,
+            effective_pressure: vec![0.0; n],
+            max_area: vec![0.0; n],
+            creep: vec![0.0; n],
+            sediment_flux: vec![0.0; n],
+            old: vec![0.0; n],
+            iterate: vec![0.0; n],
+            work_pc: vec![0.0; n],
+            work_new: vec![0.0; n],
+            work_unlimited: vec![0.0; n],
+            work_cap: vec![0.0; n],
+            work_creep: vec![0.0; n],
+        };
+        // The initial state: limit S to its bounds without booking anything (it is the
+        // initial condition).
+        solver.apply_limits();
+        solver.state.initial_volume = solver.channel_volume();
+        solver.refresh_fluxes();
+        solver
+    }
+
+    // ---------------------------------------------------------------- accessors
+
+    /// Node coordinates s, m (0 at the head, L at the terminus).
+    pub fn coordinates(&self) -> &[f64] {
+        &self.s
+    }
+    /// Control-volume lengths, m (sum = L).
+    pub fn control_volumes(&self) -> &[f64] {
+        &self.volume
+    }
+    /// Water discharge Q (Eq 6), m³/s.
+    pub fn discharge(&self) -> &[f64] {
+        &self.discharge
+    }
+    /// Melt input ṁ, m²/s.
+    pub fn melt(&self) -> &[f64] {
+        &self.melt
+    }
+    /// Channel effective pressure P_c (Eq 5), Pa.
+    pub fn effective_pressure(&self) -> &[f64] {
+        &self.effective_pressure
+    }
+    /// Ice overburden pressure P_i = ρ_i g H, Pa.
+    pub fn ice_pressure(&self) -> &[f64] {
+        &self.ice_pressure
+    }
+    /// Ice thickness H, m.
+    pub fn ice_thickness(&self) -> &[f64] {
+        &self.thickness
+    }
+    /// Bed elevation b, m.
+    pub fn bed_elevation(&self) -> &[f64] {
+        &self.bed
+    }
+    /// Topographic pressure gradient ψ (Eq 4), Pa/m.
+    pub fn topographic_gradient(&self) -> &[f64] {
+        &self.psi
+    }
+    /// Cross-section S, m².
+    pub fn area(&self) -> &[f64] {
+        &self.state.area
+    }
+    /// Upper bound of S from the closure at the current P_c (S_max, Eq 16 for the plastic
+    /// bed), m².
+    pub fn max_area(&self) -> &[f64] {
+        &self.max_area
+    }
+    /// The lower bound S_min, m².
+    pub fn min_area(&self) -> f64 {
+        self.min_area
+    }
+    /// Bedload flux Q_s at the nodes (Eq 2, node's discharge and area), m³/s of solids.
+    pub fn sediment_flux(&self) -> &[f64] {
+        &self.sediment_flux
+    }
+    /// dS/dt over the last accepted step, m²/s (0 before the first step).
+    pub fn area_rate(&self) -> &[f64] {
+        &self.state.rate
+    }
+    /// Time, s.
+    pub fn time(&self) -> f64 {
+        self.state.time
+    }
+    /// The Δt the controller will try next, s.
+    pub fn time_step(&self) -> f64 {
+        self.state.time_step
+    }
+    /// Counters and the last step's diagnostics.
+    pub fn stats(&self) -> &SolverStats {
+        &self.state.stats
+    }
+    /// Sediment budget since t = 0.
+    pub fn budget(&self) -> &SedimentBudget {
+        &self.state.budget
+    }
+    /// The closure law.
+    pub fn closure(&self) -> &dyn SedimentClosure {
+        &*self.closure
+    }
+    /// The bedload law.
+    pub fn bedload(&self) -> &Bedload {
+        &self.bedload
+    }
+    /// Friction coefficient F of Eq 5, kg m^(-8/3).
+    pub fn friction(&self) -> f64 {
+        self.friction
+    }
+    /// Solid fraction 1 − Φ.
+    pub fn solid_fraction(&self) -> f64 {
+        self.solid_fraction
+    }
+    /// The full restart state.
+    pub fn state(&self) -> &SolverState {
+        &self.state
+    }
+
+    /// Channel volume Σ S_i V_i, m³.
+    pub fn channel_volume(&self) -> f64 {
+        self.state.area.iter().zip(&self.volume).map(|(a, v)| a * v).sum()
+    }
+    /// Channel volume at t = 0, m³.
+    pub fn initial_volume(&self) -> f64 {
+        self.state.initial_volume
+    }
+    /// Sediment-budget error (1 − Φ)(V − V₀) − predicted, m³ (round-off if conserved).
+    pub fn budget_error(&self) -> f64 {
+        self.solid_fraction * (self.channel_volume() - self.state.initial_volume) - self.state.budget.predicted_change()
+    }
+    /// Whether a channel exists at node i (S ≥ existence_factor × S_min).
+    pub fn channel_exists(&self, i: usize) -> bool {
+        self.state.area[i] >= self.existence_factor * self.min_area
+    }
+    /// Length of channel that exists (Σ V_i over nodes where it exists), m.
+    pub fn channel_length(&self) -> f64 {
+        (0..self.s.len()).filter(|&i| self.channel_exists(i)).map(|i| self.volume[i]).sum()
+    }
+    /// Upstream end (m) of the channel reach that is connected to the terminus: the
+    /// smallest s such that a channel exists at every node of [s, L]; L when none exists
+    /// at the terminus.
+    pub fn channel_start(&self) -> f64 {
+        let n = self.s.len();
+        let mut start = self.s[n - 1];
+        for i in (0..n).rev() {
+            if self.channel_exists(i) {
+                start = self.s[i];
+            } else {
+                break;
+            }
+        }
+        start
+    }
+    /// Largest bound violation over the nodes, relative (0 when S_min ≤ S ≤ max(S_min, S_max)).
+    pub fn bound_violation(&self) -> f64 {
+        let mut v: f64 = 0.0;
+        for (i, &a) in self.state.area.iter().enumerate() {
+            let hi = self.max_area[i].max(self.min_area);
+            v = v.max((a - hi) / hi).max((self.min_area - a) / self.min_area);
+        }
+        v.max(0.0)
+    }
+
+    // ---------------------------------------------------------------- state edits
+
+    /// Replaces S (m², one value per node; then limited to the bounds) and resets the
+    /// budget origin. For tests and for prescribing a channel.
+    pub fn set_area(&mut self, area: &[f64]) {
+        assert_eq!(area.len(), self.state.area.len(), "set_area: one value per node");
+        for (a, &b) in self.state.area.iter_mut().zip(area) {
+            *a = if b.is_finite() { b.max(self.min_area) } else { self.min_area };
+        }
+        self.apply_limits();
+        self.state.initial_volume = self.channel_volume();
+        self.state.budget = SedimentBudget::default();
+        self.refresh_fluxes();
+    }
+
+    /// Restores a restart state.
+    pub fn restore(&mut self, state: SolverState) -> Result<(), SolverError> {
+        if state.nodes != self.state.nodes || state.area.len() != self.state.nodes || state.rate.len() != self.state.nodes
+        {
+            return Err(SolverError::Mismatch { expected: self.state.nodes, got: state.nodes });
+        }
+        self.state = state;
+        // The same backward sweep that ended the step that wrote the state: P_c and the
+        // bounds come out bit for bit, and nothing is clipped.
+        self.apply_limits();
+        self.refresh_fluxes();
+        Ok(())
+    }
+
+    // ---------------------------------------------------------------- Eq 5 and bounds
+
+    /// P_c (Pa) for a given S profile into `out`: Eq 5 by the trapezoid rule from
+    /// P_c(L) = 0, without limiting S (same arithmetic as the limiter's sweep).
+    pub fn pressure_profile(&self, area: &[f64], out: &mut [f64]) {
+        let n = area.len();
+        let f = self.friction;
+        let half = 0.5 * self.ds;
+        let grad = |i: usize| {
+            let q = self.discharge[i];
+            self.sign * (f * q * q.abs() / area_pow_8_3(area[i]) - self.psi[i])
+        };
+        out[n - 1] = 0.0;
+        let mut g_next = grad(n - 1);
+        for i in (0..n - 1).rev() {
+            let g_i = grad(i);
+            out[i] = (out[i + 1] - half * g_next) - half * g_i;
+            g_next = g_i;
+        }
+    }
+
+    /// Limits the current S to its bounds (backward sweep) and refreshes P_c, S_max, creep.
+    fn apply_limits(&mut self) {
+        let mut area = std::mem::take(&mut self.state.area);
+        let mut pc = std::mem::take(&mut self.effective_pressure);
+        let mut caps = std::mem::take(&mut self.max_area);
+        self.limit_sweep(&mut area, None, &mut pc, &mut caps);
+        if self.closure.creeps() {
+            self.closure.creep_rate(&pc, &mut self.creep);
+        }
+        self.state.area = area;
+        self.effective_pressure = pc;
+        self.max_area = caps;
+    }
+
+    /// The backward (terminus → head) sweep: integrates Eq 5 for P_c from P_c(L) = 0 and
+    /// limits S to [S_min, max(S_min, S_max(P_c))] node by node. P_c,i depends only on S at
+    /// nodes i..n−1, which are final when node i is reached, so the limit is applied
+    /// consistently: a node that exceeds its bound gets the S that solves
+    /// S = max(S_min, S_max(P_c,i(S))) (with the derived sign, lowering S raises the
+    /// friction, lowers P_c and raises S_max, so the root is unique and bracketed). Fills
+    /// `pc` and `caps`; returns the channel volume removed, m³ (not yet × (1 − Φ)).
+    fn limit_sweep(&self, area: &mut [f64], unlimited: Option<&[f64]>, pc: &mut [f64], caps: &mut [f64]) -> f64 {
+        let n = area.len();
+        let f = self.friction;
+        let half = 0.5 * self.ds;
+        let lo = self.min_area;
+        let grad = |i: usize, x: f64| {
+            let q = self.discharge[i];
+            self.sign * (f * q * q.abs() / area_pow_8_3(x) - self.psi[i])
+        };
+        let mut removed = 0.0;
+        pc[n - 1] = 0.0;
+        let cap = self.closure.max_area_at(0.0);
+        let hi = cap.max(lo);
+        let x = area[n - 1];
+        let target = match unlimited {
+            _ if x > hi => hi,
+            Some(u) if self.sign > 0.0 => u[n - 1].min(hi).max(x),
+            _ => x,
+        };
+        removed += self.volume[n - 1] * (x - target);
+        area[n - 1] = target;
+        caps[n - 1] = cap;
+        let mut g_next = grad(n - 1, area[n - 1]);
+        for i in (0..n - 1).rev() {
+            let base = pc[i + 1] - half * g_next;
+            let mut x = area[i];
+            let mut p = base - half * grad(i, x);
+            let mut cap = self.closure.max_area_at(p);
+            let mut y = x;
+            if x > cap.max(lo) {
+                y = self.limit_node(i, base, lo, x);
+            } else if let Some(u) = unlimited {
+                // Held below its unlimited root by a bound that has since moved up: let it
+                // rise to the consistent limit (derived sign only; with the printed sign a
+                // rise lowers the bound and is left to the next iteration).
+                let ub = u[i];
+                if self.sign > 0.0 && ub > x && x < cap.max(lo) * (1.0 - 1e-12) {
+                    y = if ub <= self.bound_at(i, base, ub) { ub } else { self.limit_node(i, base, x, ub) };
+                }
+            }
+            if y != x {
+                removed += self.volume[i] * (x - y);
+                x = y;
+                area[i] = x;
+                p = base - half * grad(i, x);
+                cap = self.closure.max_area_at(p);
+            }
+            pc[i] = p;
+            caps[i] = cap;
+            g_next = grad(i, x);
+        }
+        removed
+    }
+
+    /// max(S_min, S_max(P_c,i)) at node i when its area is x and P_c,i = base − Δs/2 g_i(x).
+    #[inline]
+    fn bound_at(&self, i: usize, base: f64, x: f64) -> f64 {
+        let q = self.discharge[i];
+        let p = base - 0.5 * self.ds * self.sign * (self.friction * q * q.abs() / area_pow_8_3(x) - self.psi[i]);
+        self.closure.max_area_at(p).max(self.min_area)
+    }
+
+    /// Largest S in [x_lo, x_hi] with S ≤ max(S_min, S_max(base − Δs/2 · g_i(S))) at node i,
+    /// given that x_lo satisfies it and x_hi does not (see [`Self::limit_sweep`]).
+    fn limit_node(&self, i: usize, base: f64, x_lo: f64, x_hi: f64) -> f64 {
+        let lo = self.min_area;
+        let bound = |x: f64| self.bound_at(i, base, x);
+        if self.sign > 0.0 {
+            // h(x) = x − bound(x) is increasing, h(x_lo) ≤ 0 < h(x_hi): Illinois regula
+            // falsi on the bracket, returning the left end (where x ≤ bound(x) holds).
+            let (mut a, mut b) = (x_lo, x_hi);
+            let mut ha = a - bound(a);
+            if ha >= 0.0 {
+                return a.max(lo).min(bound(a)).max(lo);
+            }
+            let mut hb = b - bound(b);
+            let mut side = 0i8;
+            for _ in 0..200 {
+                if b - a <= 1e-13 * a {
+                    break;
+                }
+                let mut c = (a * hb - b * ha) / (hb - ha);
+                if !(c > a && c < b) {
+                    c = 0.5 * (a + b);
+                }
+                let hc = c - bound(c);
+                if hc <= 0.0 {
+                    a = c;
+                    ha = hc;
+                    if side == -1 {
+                        hb *= 0.5;
+                    }
+                    side = -1;
+                } else {
+                    b = c;
+                    hb = hc;
+                    if side == 1 {
+                        ha *= 0.5;
+                    }
+                    side = 1;
+                }
+            }
+            a
+        } else {
+            // Printed sign: lowering S lowers the bound too; x ← bound(x) decreases
+            // monotonically to the largest consistent S below x_hi.
+            let mut x = bound(x_hi).min(x_hi);
+            for _ in 0..500 {
+                let y = bound(x).min(x);
+                if x - y <= 1e-13 * x {
+                    return y;
+                }
+                x = y;
+            }
+            x
+        }
+    }
+
+    /// Node bedload fluxes Q_s(Q_i, S_i) for output.
+    fn refresh_fluxes(&mut self) {
+        for i in 0..self.sediment_flux.len() {
+            self.sediment_flux[i] = self.bedload.flux(self.discharge[i].abs(), self.state.area[i]);
+        }
+    }
+
+    // ---------------------------------------------------------------- Eq 1
+
+    /// One backward-Euler sweep of the Exner equation over Δt = `dt` from `self.old`, with
+    /// bounds `caps` and creep rates `creep`, writing S into `out` and, into `unlimited`, the
+    /// root the node would have without its upper bound (what the limiter may let it rise
+    /// to when the bound moves up). Nodes are visited in flow order, so each node's
+    /// upstream neighbours are final when it is solved.
+    fn sweep(&self, dt: f64, caps: &[f64], creep: &[f64], out: &mut [f64], unlimited: &mut [f64]) -> SweepResult {
+        let n = out.len();
+        let mut res = SweepResult::default();
+        let law = &self.bedload;
+        let phi_s = self.solid_fraction;
+        let creeps = self.closure.creeps();
+        for &iu in &self.order {
+            let i = iu as usize;
+            let left = self.faces[i].discharge; // face i: between node i−1 and i (head face for i = 0)
+            let right = self.faces[i + 1].discharge; // face i+1: between node i and i+1 (terminus face for i = n−1)
+            // Inflow of sediment, m³/s, and the discharges of the outgoing faces.
+            let mut inflow = 0.0;
+            let mut out_q = [0.0f64; 2];
+            let mut n_out = 0;
+            if left > 0.0 {
+                inflow += if i == 0 { self.head_sediment_flux } else { law.flux(left, out[i - 1]) };
+            } else if left < 0.0 {
+                out_q[n_out] = -left;
+                n_out += 1;
+            }
+            if right > 0.0 {
+                out_q[n_out] = right;
+                n_out += 1;
+            } else if right < 0.0 && i + 1 < n {
+                inflow += law.flux(-right, out[i + 1]);
+            }
+            let w = phi_s * self.volume[i];
+            let s_old = self.old[i];
+            let c = if creeps { creep[i] } else { 0.0 };
+            // g(S) = α S + β − Σ_out Q_s(q, S), increasing in S.
+            let (alpha, beta) = if c >= 0.0 {
+                (w / dt + w * c, -w / dt * s_old + inflow)
+            } else {
+                (w / dt, -w / dt * s_old + w * c * s_old + inflow)
+            };
+            let lo = self.min_area;
+            let hi = caps[i].max(lo);
+            let outflow = |x: f64| -> (f64, f64) {
+                let mut q = 0.0;
+                let mut d = 0.0;
+                for &qq in &out_q[..n_out] {
+                    let (a, b) = law.flux_and_slope(qq, x);
+                    q += a;
+                    d += b;
+                }
+                (q, d)
+            };
+            let g = |x: f64| alpha * x + beta - outflow(x).0;
+            // Root of g on [a, b] given g(a) < 0 < g(b). At and beyond the threshold area
+            // there is no transport and g is linear.
+            let thr = out_q[..n_out].iter().map(|&q| law.threshold_area(q)).fold(0.0f64, f64::max);
+            let root = |a: f64, b: f64| -> (f64, u32) {
+                if thr < b {
+                    let t = thr.max(a);
+                    if g(t) <= 0.0 {
+                        return ((-beta / alpha).clamp(t, b), 1);
+                    }
+                    newton(alpha, beta, &outflow, s_old.clamp(a, t), a, t, self.newton_tol)
+                } else {
+                    newton(alpha, beta, &outflow, s_old.clamp(a, b), a, b, self.newton_tol)
+                }
+            };
+            let (x, iters, free) = if n_out == 0 {
+                let r = (-beta / alpha).max(lo);
+                (r.min(hi), 0, r)
+            } else if g(lo) >= 0.0 {
+                (lo, 1, lo)
+            } else if g(hi) <= 0.0 {
+                // Held at the bound; the unlimited root lies in [hi, (out(hi) − β)/α].
+                let ub = ((outflow(hi).0 - beta) / alpha).max(hi);
+                let r = if g(ub) <= 0.0 { ub } else { root(hi, ub).0 };
+                (hi, 2, r)
+            } else {
+                let (r, it) = root(lo, hi);
+                (r, it, r)
+            };
+            unlimited[i] = free;
+            out[i] = x;
+            res.newton_iterations += iters as u64;
+            // Booking: g(x)·Δt is what the projection added (x at a bound) or the Newton
+            // residual (x inside).
+            let gx = g(x) * dt;
+            if x <= lo && gx > 0.0 {
+                res.budget.floor_fill += gx;
+            } else if x >= hi && gx < 0.0 {
+                res.budget.flank_collapse -= gx;
+            } else {
+                res.budget.solver_defect += gx;
+            }
+            let c_term = if c >= 0.0 { w * c * x } else { w * c * s_old };
+            res.budget.creep_inflow += c_term * dt;
+            // Boundary faces.
+            if i == 0 {
+                if left > 0.0 {
+                    res.budget.imported += self.head_sediment_flux * dt;
+                } else if left < 0.0 {
+                    res.budget.imported -= law.flux(-left, x) * dt;
+                }
+            }
+            if i == n - 1 && right > 0.0 {
+                res.budget.exported += law.flux(right, x) * dt;
+            }
+        }
+        res
+    }
+
+    /// Tries one step of length `dt`; on success the state is advanced.
+    fn try_step(&mut self, dt: f64) -> Result<bool, SolverError> {
+        let n = self.state.area.len();
+        self.old.copy_from_slice(&self.state.area);
+        self.iterate.copy_from_slice(&self.state.area);
+        let mut caps = std::mem::take(&mut self.work_cap);
+        let mut creep = std::mem::take(&mut self.work_creep);
+        let mut pc = std::mem::take(&mut self.work_pc);
+        let mut new = std::mem::take(&mut self.work_new);
+        let mut unlimited = std::mem::take(&mut self.work_unlimited);
+        caps.copy_from_slice(&self.max_area);
+        creep.copy_from_slice(&self.creep);
+        let mut result = SweepResult::default();
+        let mut removed = 0.0;
+        let mut residual = f64::INFINITY;
+        let mut last_residual = f64::INFINITY;
+        let mut iterations = 0;
+        let mut newton = 0u64;
+        for k in 0..self.picard_max {
+            iterations = k + 1;
+            // Forward: implicit Exner with the current bounds and creep rates.
+            result = self.sweep(dt, &caps, &creep, &mut new, &mut unlimited);
+            newton += result.newton_iterations;
+            // Backward: P_c and the consistent limit, which also gives the next bounds.
+            removed = self.limit_sweep(&mut new, Some(&unlimited), &mut pc, &mut caps);
+            if self.closure.creeps() {
+                self.closure.creep_rate(&pc, &mut creep);
+            }
+            residual = 0.0;
+            for i in 0..n {
+                residual = f64::max(residual, (new[i] - self.iterate[i]).abs() / new[i]);
+            }
+            self.iterate.copy_from_slice(&new);
+            if residual <= self.picard_tol {
+                break;
+            }
+            // Give up early when the observed contraction cannot reach the tolerance in the
+            // iterations left: a shorter step contracts faster.
+            if k >= 2 {
+                let rate = residual / last_residual;
+                let left = (self.picard_max - k - 1) as i32;
+                if rate >= 1.0 || residual * rate.powi(left) > 10.0 * self.picard_tol {
+                    break;
+                }
+            }
+            last_residual = residual;
+        }
+        let converged = residual <= self.picard_tol;
+        // Accuracy control on the rate-driven part: nodes that end on a bound moved there by
+        // the (instantaneous, exact) limiter, not by integrating a rate.
+        let mut change: f64 = 0.0;
+        for i in 0..n {
+            let hi = caps[i].max(self.min_area);
+            let bound = new[i] <= self.min_area * (1.0 + 1e-12) || new[i] >= hi * (1.0 - 1e-12);
+            if !bound {
+                change = change.max((new[i] - self.old[i]).abs() / self.old[i]);
+            }
+        }
+        let at_min = dt <= self.dt_min * (1.0 + 1e-12);
+        let accept = (converged && change <= self.max_change) || at_min;
+        if accept {
+            let mut budget = result.budget;
+            budget.flank_collapse += self.solid_fraction * removed;
+            for i in 0..n {
+                if !new[i].is_finite() || !pc[i].is_finite() {
+                    return Err(SolverError::NonFinite { what: "S or P_c", s: self.s[i], time: self.state.time });
+                }
+                self.state.rate[i] = (new[i] - self.old[i]) / dt;
+            }
+            std::mem::swap(&mut self.state.area, &mut new);
+            std::mem::swap(&mut self.effective_pressure, &mut pc);
+            std::mem::swap(&mut self.max_area, &mut caps);
+            std::mem::swap(&mut self.creep, &mut creep);
+            self.state.budget.add(&budget);
+            self.state.time += dt;
+            let st = &mut self.state.stats;
+            st.steps += 1;
+            if !converged {
+                st.unconverged_steps += 1;
+            }
+            st.picard_iterations = iterations;
+            st.picard_residual = residual;
+            st.newton_iterations = newton as f64 / (iterations as f64 * n as f64);
+            st.last_change = change;
+            st.last_time_step = dt;
+            self.refresh_fluxes();
+        } else {
+            self.state.stats.rejected_steps += 1;
+        }
+        self.work_new = new;
+        self.work_unlimited = unlimited;
+        self.work_cap = caps;
+        self.work_creep = creep;
+        self.work_pc = pc;
+        // Controller.
+        let grow = if change > 0.0 { (0.9 * self.max_change / change).min(2.0) } else { 2.0 };
+        let factor = if accept {
+            // Many Picard iterations mean a strongly coupled step: do not grow.
+            if iterations * 2 > self.picard_max {
+                grow.clamp(0.5, 1.0)
+            } else {
+                grow.max(0.5)
+            }
+        } else if !converged {
+            0.5
+        } else {
+            grow.clamp(0.1, 0.9)
+        };
+        self.state.time_step = (dt * factor).clamp(self.dt_min, self.dt_max);
+        Ok(accept)
+    }
+
+    /// Advances to `until` (s), landing on it exactly, or until `max_steps` accepted steps
+    /// were taken. Returns the accepted steps taken.
+    pub fn advance(&mut self, until: f64, max_steps: u64) -> Result<u64, SolverError> {
+        let mut taken = 0;
+        if !self.evolve {
+            if until > self.state.time {
+                self.state.time = until;
+                self.state.stats.steps += 1;
+                taken = 1;
+            }
+            return Ok(taken);
+        }
+        while self.state.time < until && taken < max_steps {
+            let remaining = until - self.state.time;
+            let proposed = self.state.time_step;
+            // Land on `until`; avoid leaving a sliver shorter than Δt_min behind.
+            let dt = if remaining <= proposed * (1.0 + 1e-9) || remaining - proposed < self.dt_min {
+                remaining
+            } else {
+                proposed
+            };
+            let clipped_to_target = dt < proposed;
+            if self.try_step(dt)? {
+                taken += 1;
+                if clipped_to_target {
+                    // Keep the controller's proposal: a short landing step says nothing
+                    // about how large the next step may be.
+                    self.state.time_step = self.state.time_step.max(proposed);
+                }
+                if (until - self.state.time).abs() <= 1e-12 * until.abs().max(1.0) {
+                    self.state.time = until;
+                }
+            } else if dt <= self.dt_min {
+                // try_step accepts at dt_min, so this is unreachable; guard against a loop.
+                break;
+            }
+        }
+        Ok(taken)
+    }
+}
+
+/// Safeguarded Newton for α x + β − out(x) = 0 on [lo, hi] where the left side is
+/// increasing, starting at `x0`. Returns the root and the iterations.
+fn newton(alpha: f64, beta: f64, outflow: &dyn Fn(f64) -> (f64, f64), x0: f64, lo: f64, hi: f64, tol: f64) -> (f64, u32) {
+    let (mut a, mut b) = (lo, hi);
+    let mut x = x0;
+    for it in 1..=100 {
+        let (q, dq) = outflow(x);
+        let g = alpha * x + beta - q;
+        if g > 0.0 {
+            b = x;
+        } else {
+            a = x;
+        }
+        let dg = alpha - dq; // > 0
+        let step = g / dg;
+        if step.abs() <= tol * x {
+            return ((x - step).clamp(a, b), it);
+        }
+        let mut next = x - step;
+        if !(next >= a && next <= b) {
+            next = 0.5 * (a + b);
+        }
+        if (b - a) <= tol * a {
+            return (next, it);
+        }
+        x = next;
+    }
+    (x, 100)
+}
+
+/// An order of the nodes in which every node comes after the nodes it receives sediment
+/// from (faces carry sediment in the direction of the water).
+fn flow_order(faces: &[Face]) -> Vec<u32> {
+    let n = faces.len() - 1;
+    // Fast path: all interior faces flow downstream (or not at all).
+    if faces[1..n].iter().all(|f| f.discharge >= 0.0) {
+        return (0..n as u32).collect();
+    }
+    if faces[1..n].iter().all(|f| f.discharge <= 0.0) {
+        return (0..n as u32).rev().collect();
+    }
+    // Kahn's algorithm; each node depends on at most its two neighbours.
+    let mut indeg = vec![0u8; n];
+    for i in 0..n {
+        if i > 0 && faces[i].discharge > 0.0 {
+            indeg[i] += 1;
+        }
+        if i + 1 < n && faces[i + 1].discharge < 0.0 {
+            indeg[i] += 1;
+        }
+    }
+    let mut ready: Vec<usize> = (0..n).filter(|&i| indeg[i] == 0).collect();
+    let mut order = Vec::with_capacity(n);
+    while let Some(i) = ready.pop() {
+        order.push(i as u32);
+        // i feeds i+1 if face i+1 flows downstream, i−1 if face i flows upstream.
+        if i + 1 < n && faces[i + 1].discharge > 0.0 {
+            indeg[i + 1] -= 1;
+            if indeg[i + 1] == 0 {
+                ready.push(i + 1);
+            }
+        }
+        if i > 0 && faces[i].discharge < 0.0 {
+            indeg[i - 1] -= 1;
+            if indeg[i - 1] == 0 {
+                ready.push(i - 1);
+            }
+        }
+    }
+    debug_assert_eq!(order.len(), n, "flow graph along a line has no cycles");
+    order
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flow_order_respects_dependencies() {
+        // Divide at node 2 and confluence at node 5.
+        let q = [1.0, -1.0, -2.0, 1.0, 2.0, 3.0, -1.0, -2.0, -1.0];
+        let faces: Vec<Face> = q.iter().map(|&d| Face { discharge: d }).collect();
+        let order = flow_order(&faces);
+        let n = faces.len() - 1;
+        assert_eq!(order.len(), n);
+        let pos: Vec<usize> = {
+            let mut p = vec![0; n];
+            for (k, &i) in order.iter().enumerate() {
+                p[i as usize] = k;
+            }
+            p
+        };
+        for i in 0..n {
+            if i > 0 && faces[i].discharge > 0.0 {
+                assert!(pos[i - 1] < pos[i]);
+            }
+            if i + 1 < n && faces[i + 1].discharge < 0.0 {
+                assert!(pos[i + 1] < pos[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn newton_finds_root_of_monotone_function() {
+        let out = |x: f64| (1.0 / x, -1.0 / (x * x));
+        // x − 2 − 1/x = 0 → x = 1 + √2.
+        let (x, it) = newton(1.0, -2.0, &out, 0.5, 0.1, 10.0, 1e-14);
+        assert!((x - (1.0 + 2f64.sqrt())).abs() < 1e-12, "{x}");
+        assert!(it < 20);
+    }
+}

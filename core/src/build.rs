@@ -8,6 +8,7 @@ use crate::model::Model;
 use crate::packing;
 use crate::plugin::{BuildContext, ContactLaw, ModuleInstance, World};
 use crate::scenario::{GrainSource, LoadedScenario};
+use std::path::{Path, PathBuf};
 
 /// Builds the model a scenario describes.
 pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError> {
@@ -55,13 +56,22 @@ pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError
     let Some(source) = &s.grains else {
         return Err(ModelError::Setup("the scene has neither grains nor a model module".into()));
     };
-    let grains = match source {
+    let (grains, derived_domain) = match source {
         GrainSource::File(path) => {
             let p = ctx.scenario_dir.join(path);
             let bytes = std::fs::read(&p).map_err(|source| ModelError::Io { path: p.clone(), source })?;
-            load_grains(&bytes).map_err(|e| ModelError::Setup(format!("grain file {}: {e}", p.display())))?
+            (load_grains(&bytes).map_err(|e| ModelError::Setup(format!("grain file {}: {e}", p.display())))?, None)
         }
-        other => packing::generate(other, s.seed)?,
+        GrainSource::Prepared(spec) => {
+            let w = prepared_world(&ctx.scenario_dir.join(&spec.scenario), &loaded.registry)?;
+            (reset_grains(w.grains), Some(w.domain))
+        }
+        GrainSource::Tiled(t) => {
+            let w = prepared_world(&ctx.scenario_dir.join(&t.tile), &loaded.registry)?;
+            let (g, d) = tile(&w, t)?;
+            (g, Some(d))
+        }
+        other => (packing::generate(other, s.seed)?, None),
     };
     if grains.is_empty() {
         return Err(ModelError::Setup("the scene has no grains".into()));
@@ -71,10 +81,153 @@ pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError
             "grains need a contact law: add a module such as `(plugin: \"hookean-coulomb\")`".into(),
         ));
     };
-    let d = s.domain.as_ref().ok_or_else(|| ModelError::Setup("a scene with grains needs a domain".into()))?;
-    let domain = Domain { lo: d.lo, hi: d.hi, periodic: [d.periodic.0, d.periodic.1, d.periodic.2] };
+    let domain = match (&s.domain, derived_domain) {
+        (Some(d), _) => Domain { lo: d.lo, hi: d.hi, periodic: [d.periodic.0, d.periodic.1, d.periodic.2] },
+        (None, Some(d)) => d,
+        (None, None) => return Err(ModelError::Setup("a scene with grains needs a domain".into())),
+    };
     let world = World { grains, domain, ..Default::default() };
     Ok(Box::new(DemScene::new(world, contact, boundaries, fluids, s.integration.clone())))
+}
+
+fn reset_grains(mut g: crate::grains::GrainSet) -> crate::grains::GrainSet {
+    for v in [
+        &mut g.acceleration,
+        &mut g.prev_acceleration,
+        &mut g.angular_acceleration,
+        &mut g.prev_angular_acceleration,
+        &mut g.force,
+        &mut g.torque,
+        &mut g.displacement,
+    ] {
+        v.iter_mut().for_each(|x| *x = glam::DVec3::ZERO);
+    }
+    for f in g.flags.iter_mut() {
+        f.clear(crate::grains::GrainFlags::VERTICAL_ONLY);
+    }
+    g
+}
+
+/// The folder where prepared states are cached: `$ESKER_CACHE_DIR`, or `.esker-cache/`
+/// next to the preparation scenario.
+pub fn cache_dir(scenario: &Path) -> PathBuf {
+    match std::env::var_os("ESKER_CACHE_DIR") {
+        Some(d) => PathBuf::from(d),
+        None => scenario.parent().unwrap_or(Path::new(".")).join(".esker-cache"),
+    }
+}
+
+/// The cache key of a scenario's final state: a hash of its text, its overrides, the
+/// keys of the preparations it depends on, and the esker version. Any change to the
+/// preparation (or to what it builds on) changes the key and so invalidates the cache.
+pub fn cache_key(loaded: &LoadedScenario) -> Result<u64, ModelError> {
+    let mut text = format!("esker-prepared-v1|{}|{}|", env!("CARGO_PKG_VERSION"), loaded.text);
+    text.push_str(&loaded.overrides.join("\u{1f}"));
+    let dir = loaded.dir();
+    let dep = match &loaded.scenario.grains {
+        Some(GrainSource::Prepared(p)) => Some(dir.join(&p.scenario)),
+        Some(GrainSource::Tiled(t)) => Some(dir.join(&t.tile)),
+        Some(GrainSource::File(f)) => {
+            let bytes = std::fs::read(dir.join(f)).unwrap_or_default();
+            text.push_str(&format!("|file:{:016x}", crate::dem::fnv1a(&bytes)));
+            None
+        }
+        _ => None,
+    };
+    if let Some(dep) = dep {
+        let l = load_prep(&dep, &loaded.registry)?;
+        text.push_str(&format!("|dep:{:016x}", cache_key(&l)?));
+    }
+    Ok(crate::dem::fnv1a(text.as_bytes()))
+}
+
+fn load_prep(path: &Path, registry: &crate::plugin::Registry) -> Result<LoadedScenario, ModelError> {
+    crate::scenario::load(path, registry, &[])
+        .map_err(|e| ModelError::Setup(format!("preparation scenario: {e}")))
+}
+
+/// The path a preparation's final state is cached at.
+pub fn cache_path(path: &Path, registry: &crate::plugin::Registry) -> Result<PathBuf, ModelError> {
+    let loaded = load_prep(path, registry)?;
+    let key = cache_key(&loaded)?;
+    Ok(cache_dir(path).join(format!("{}-{key:016x}.esk", loaded.scenario.name)))
+}
+
+/// The final world of a preparation scenario: read from the cache when its key matches,
+/// otherwise run (every stage) and cache it.
+pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result<World, ModelError> {
+    let loaded = load_prep(path, registry)?;
+    let file = cache_path(path, registry)?;
+    if let Ok(bytes) = std::fs::read(&file) {
+        match decode_checkpoint("dem", &bytes).and_then(crate::dem::world_from_checkpoint) {
+            Ok(w) => return Ok(w),
+            Err(e) => eprintln!("esker: ignoring unreadable cache {} ({e}); preparing again", file.display()),
+        }
+    }
+    eprintln!("esker: preparing `{}` from {} (not cached yet) ...", loaded.scenario.name, path.display());
+    let started = std::time::Instant::now();
+    let model = build_model(&loaded)?;
+    let mut ex = crate::runner::Executor::new(model, loaded.scenario.clone(), None);
+    let out = ex.run();
+    if out.status != crate::runner::RunStatus::Completed {
+        return Err(ModelError::Setup(format!("preparation `{}` did not complete: {:?}", loaded.scenario.name, out.status)));
+    }
+    let bytes = ex.model().checkpoint()?;
+    if let Some(d) = file.parent() {
+        std::fs::create_dir_all(d).map_err(|source| ModelError::Io { path: d.to_path_buf(), source })?;
+    }
+    let tmp = file.with_extension("esk.tmp");
+    std::fs::write(&tmp, &bytes).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, &file).map_err(|source| ModelError::Io { path: file.clone(), source })?;
+    eprintln!(
+        "esker: prepared `{}` in {:.1} s ({} steps), cached at {}",
+        loaded.scenario.name,
+        started.elapsed().as_secs_f64(),
+        out.steps,
+        file.display()
+    );
+    let payload = decode_checkpoint("dem", &bytes)?;
+    crate::dem::world_from_checkpoint(payload)
+}
+
+/// Tiles a prepared tile into the channel packing (DESIGN §3). Grains of the outer
+/// columns whose centre lies within a radius of the box's x faces are left out (in the
+/// periodic tile they touched their images across the face).
+pub fn tile(tile: &World, t: &crate::scenario::TiledSpec) -> Result<(crate::grains::GrainSet, Domain), ModelError> {
+    let d = &tile.domain;
+    let size = d.size();
+    let g = &tile.grains;
+    if g.is_empty() {
+        return Err(ModelError::Setup("the tile has no grains".into()));
+    }
+    let height = (0..g.len()).map(|i| g.position[i].z + g.radius[i]).fold(f64::NEG_INFINITY, f64::max) - d.lo.z;
+    let mut out = crate::grains::GrainSet::new();
+    for row in 0..t.rows {
+        for col in 0..t.columns {
+            if row >= t.rows - t.flank_rows && col >= t.flank_columns {
+                continue;
+            }
+            let offset = glam::DVec3::new(col as f64 * size.x, 0.0, row as f64 * height);
+            for i in 0..g.len() {
+                let x = d.wrap(g.position[i]) - d.lo + offset;
+                // Grains that straddle the x faces of the channel box would overlap its
+                // walls (the tile is periodic in x, the channel box is not): leave them out.
+                let lx = t.columns as f64 * size.x;
+                if x.x < g.radius[i] || x.x > lx - g.radius[i] {
+                    continue;
+                }
+                let density = g.mass[i] / (4.0 / 3.0 * std::f64::consts::PI * g.radius[i].powi(3));
+                let k = out.push(x, g.radius[i], density);
+                out.velocity[k] = glam::DVec3::ZERO;
+            }
+        }
+    }
+    let domain = Domain {
+        lo: glam::DVec3::ZERO,
+        hi: glam::DVec3::new(t.columns as f64 * size.x, size.y, (t.rows as f64 + t.headroom) * height),
+        periodic: [false, d.periodic[1], false],
+    };
+    Ok((out, domain))
 }
 
 /// Reads the grains of a DEM checkpoint (`restart.esk`) to start a new scene from them.

@@ -27,6 +27,7 @@
 pub mod build;
 pub mod dem;
 pub mod error;
+pub mod fluid;
 pub mod geometry;
 pub mod grains;
 pub mod model;

@@ -25,7 +25,9 @@ pub fn generate(source: &GrainSource, seed: u64) -> Result<GrainSet, ModelError>
             }
             Ok(g)
         }
-        GrainSource::File(path) => Err(ModelError::Setup(format!("grain file `{path}` must be loaded by the scene builder"))),
+        GrainSource::File(_) | GrainSource::Prepared(_) | GrainSource::Tiled(_) => {
+            Err(ModelError::Setup("file, prepared and tiled grains are built by the scene builder (esker_core::build)".into()))
+        }
     }
 }
 

@@ -53,6 +53,10 @@ pub struct World {
     pub gravity: DVec3,
     /// Name of the current stage.
     pub stage: String,
+    /// Pore-fluid boundary conditions, set by a module such as `channel-bc` and read by
+    /// the fluid solver (None: the solver's default, see [`crate::fluid`]).
+    #[serde(default)]
+    pub fluid_boundary: Option<crate::fluid::FluidBoundary>,
 }
 
 impl Default for Domain {
@@ -350,6 +354,12 @@ pub trait Plugin {
 #[derive(Default, Clone)]
 pub struct Registry {
     factories: BTreeMap<String, Arc<dyn PluginFactory>>,
+}
+
+impl std::fmt::Debug for Registry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Registry").field("plugins", &self.names()).finish()
+    }
 }
 
 impl Registry {

@@ -94,6 +94,44 @@ pub enum GrainSource {
     /// Grains loaded from a checkpoint or grain file written by esker (path relative to
     /// the scenario file).
     File(String),
+    /// The final grains (and box) of another scenario, run once and cached (see
+    /// [`crate::build`]): preparation stages that sweeps and reruns share.
+    Prepared(PreparedSpec),
+    /// The authors' channel packing (DESIGN §3): a prepared tile repeated `columns` × `rows`
+    /// times, the top `flank_rows` rows only over the first `flank_columns` columns; the
+    /// rest is the open channel on the +x side.
+    Tiled(TiledSpec),
+}
+
+/// A preparation scenario whose final state seeds this one.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PreparedSpec {
+    /// The preparation scenario (path relative to this file).
+    pub scenario: String,
+}
+
+/// A tiled packing.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TiledSpec {
+    /// The scenario that settles one tile (periodic in x and y; path relative to this file).
+    pub tile: String,
+    /// Tiles along x.
+    pub columns: usize,
+    /// Tiles along z.
+    pub rows: usize,
+    /// Columns (from x = 0) that the top rows span: the channel flank.
+    pub flank_columns: usize,
+    /// How many of the top rows are limited to the flank.
+    pub flank_rows: usize,
+    /// Height of the box above the packing, as a multiple of the tile height.
+    #[serde(default = "default_headroom")]
+    pub headroom: f64,
+}
+
+fn default_headroom() -> f64 {
+    1.0
 }
 
 /// A jittered simple-cubic lattice of grains.
@@ -441,6 +479,10 @@ pub struct LoadedScenario {
     pub path: PathBuf,
     /// The file's text (for locating fields in messages).
     pub text: String,
+    /// The registry it was parsed with (preparation scenarios are parsed with it too).
+    pub registry: Registry,
+    /// The `--set` overrides applied.
+    pub overrides: Vec<String>,
 }
 
 impl LoadedScenario {
@@ -464,7 +506,13 @@ pub fn load_str(text: &str, path: &Path, registry: &Registry, overrides: &[Strin
     if !overrides.is_empty() {
         scenario = apply_overrides(&scenario, overrides)?;
     }
-    let loaded = LoadedScenario { scenario, path: path.to_path_buf(), text: text.to_string() };
+    let loaded = LoadedScenario {
+        scenario,
+        path: path.to_path_buf(),
+        text: text.to_string(),
+        registry: registry.clone(),
+        overrides: overrides.to_vec(),
+    };
     loaded.validate()?;
     Ok(loaded)
 }
@@ -728,14 +776,29 @@ impl LoadedScenario {
                     }
                 }
             }
-            Some(GrainSource::File(_)) | None => {}
+            Some(GrainSource::Tiled(t)) => {
+                if t.columns == 0 || t.rows == 0 {
+                    bad("grains.columns", "a tiled packing needs at least one column and one row".into());
+                }
+                if t.flank_columns > t.columns {
+                    bad("grains.flank_columns", format!("flank_columns {} exceeds columns {}", t.flank_columns, t.columns));
+                }
+                if t.flank_rows > t.rows {
+                    bad("grains.flank_rows", format!("flank_rows {} exceeds rows {}", t.flank_rows, t.rows));
+                }
+                if !(t.headroom >= 0.0) {
+                    bad("grains.headroom", "headroom must be ≥ 0".into());
+                }
+            }
+            Some(GrainSource::File(_)) | Some(GrainSource::Prepared(_)) | None => {}
         }
         if let Some(d) = &s.domain {
             if (0..3).any(|a| !(d.hi[a] > d.lo[a])) {
                 bad("domain.hi", "the box's upper corner must lie above its lower corner on every axis".into());
             }
         }
-        if s.grains.is_some() && s.domain.is_none() {
+        let derives_domain = matches!(s.grains, Some(GrainSource::Prepared(_)) | Some(GrainSource::Tiled(_)));
+        if s.grains.is_some() && s.domain.is_none() && !derives_domain {
             bad("domain", "a scene with grains needs a `domain`".into());
         }
         for (k, m) in s.modules.iter().enumerate() {

@@ -30,7 +30,8 @@ pub trait SedimentClosure: Send + Sync + std::fmt::Debug {
     /// ≥ 0 and non-increasing in N (a harder squeeze never allows a larger channel); the
     /// solver's limiter relies on this.
     fn max_area_at(&self, effective_pressure: f64) -> f64;
-    /// Creep closure rate c (1/s) at effective pressure N (Pa): dS/dt|creep = −c S.
+    /// Creep closure rate c (1/s) at effective pressure N (Pa): dS/dt|creep = −c (S − S_min)
+    /// (the solver lets creep act on the channel above the S_min floor only).
     /// Positive closes the channel, negative (overpressure) opens it. Zero for a
     /// rate-independent (plastic) bed.
     fn creep_rate_at(&self, effective_pressure: f64) -> f64 {

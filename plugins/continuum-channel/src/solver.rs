@@ -684,12 +684,15 @@ impl ChannelSolver {
             let s_old = self.old[i];
             let c = if creeps { creep[i] } else { 0.0 };
             // g(S) = α S + β − Σ_out Q_s(q, S), increasing in S.
-            let (alpha, beta) = if c >= 0.0 {
-                (w / dt + w * c, -w / dt * s_old + inflow)
-            } else {
-                (w / dt, -w / dt * s_old + w * c * s_old + inflow)
-            };
+            // Creep acts on the channel above the floor, −c (S − S_min): there is nothing to
+            // close in a channel that does not exist. Closing (c ≥ 0) is implicit, opening
+            // (overpressure, c < 0) explicit and bounded by the step control and the guard.
             let lo = self.min_area;
+            let (alpha, beta) = if c >= 0.0 {
+                (w / dt + w * c, -w / dt * s_old - w * c * lo + inflow)
+            } else {
+                (w / dt, -w / dt * s_old + w * c * (s_old - lo) + inflow)
+            };
             let hi = caps[i].max(lo);
             let outflow = |x: f64| -> (f64, f64) {
                 let mut q = 0.0;
@@ -743,7 +746,7 @@ impl ChannelSolver {
             } else {
                 res.budget.solver_defect += gx;
             }
-            let c_term = if c >= 0.0 { w * c * x } else { w * c * s_old };
+            let c_term = if c >= 0.0 { w * c * (x - lo) } else { w * c * (s_old - lo) };
             res.budget.creep_inflow += c_term * dt;
             // Boundary faces.
             if i == 0 {

@@ -1,0 +1,147 @@
+//! Smoke test of the real terminal UI: drives the `esker` binary inside a detached tmux
+//! session at 80×24 (send-keys, capture-pane) on a tiny scene. It starts, shows both
+//! plots, pauses, resumes, stops (outputs and restart.esk written) and quits with the
+//! terminal restored (alternate screen left, echo and canonical mode back on).
+//!
+//! Needs tmux (`apt-get install -y tmux`). Without it the test prints a notice and passes,
+//! except under CI (`CI=true`), where a missing tmux fails it.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn cmd(&self, args: &[&str]) -> std::process::Output {
+        Command::new("tmux").arg("-L").arg(&self.socket).args(args).output().expect("tmux runs")
+    }
+
+    fn capture(&self) -> String {
+        String::from_utf8_lossy(&self.cmd(&["capture-pane", "-p", "-t", "smoke"]).stdout).into_owned()
+    }
+
+    fn keys(&self, keys: &str) {
+        let o = self.cmd(&["send-keys", "-t", "smoke", keys]);
+        assert!(o.status.success(), "send-keys {keys}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+
+    /// Waits until the pane satisfies `pred`; panics with the pane on timeout.
+    fn wait_for(&self, what: &str, timeout: Duration, pred: impl Fn(&str) -> bool) -> String {
+        let start = Instant::now();
+        loop {
+            let pane = self.capture();
+            if pred(&pane) {
+                return pane;
+            }
+            if start.elapsed() > timeout {
+                panic!("timed out after {timeout:?} waiting for {what}; the pane shows:\n{pane}");
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        // Our own server on a private socket: ends only what this test started.
+        let _ = self.cmd(&["kill-server"]);
+    }
+}
+
+fn tmux_available() -> bool {
+    Command::new("tmux").arg("-V").output().is_ok_and(|o| o.status.success())
+}
+
+/// The status line's simulation time, `t 0.123/…`.
+fn sim_time(pane: &str) -> Option<String> {
+    pane.lines().find_map(|l| l.strip_prefix("t ").map(|r| r.split('/').next().unwrap_or("").to_string()))
+}
+
+fn shell_quote(p: &Path) -> String {
+    format!("'{}'", p.display().to_string().replace('\'', r"'\''"))
+}
+
+#[test]
+fn tui_runs_pauses_resumes_and_quits_in_tmux() {
+    if !tmux_available() {
+        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
+            panic!("tmux is not installed, and CI=true: install it (`apt-get install -y tmux`) so the terminal UI is tested");
+        }
+        eprintln!("NOTICE: tmux is not installed; skipping the terminal UI smoke test (apt-get install -y tmux)");
+        return;
+    }
+    let bin = PathBuf::from(env!("CARGO_BIN_EXE_esker"));
+    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny-box.ron");
+    let dir = std::env::temp_dir().join(format!("esker-tmux-smoke-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let out = dir.join("out");
+    // A long settle stage, so the run is still going when we pause and stop it.
+    let script = format!(
+        "{} tui {} --out {} --threads 1 --set 'stages[0].duration=60'; echo ESKER_EXIT=$?; echo MODES $(stty -a | tr ' ;' '\\n\\n' | grep -E '^-?(echo|icanon)$') END; sleep 60",
+        shell_quote(&bin),
+        shell_quote(&scene),
+        shell_quote(&out)
+    );
+    let tmux = Tmux { socket: format!("esker-smoke-{}", std::process::id()) };
+    let o = tmux.cmd(&["new-session", "-d", "-s", "smoke", "-x", "80", "-y", "24", "-c", &dir.display().to_string(), &script]);
+    assert!(o.status.success(), "tmux new-session: {}", String::from_utf8_lossy(&o.stderr));
+
+    let long = Duration::from_secs(30);
+    let pane = tmux.wait_for("the run screen with both plots", long, |p| {
+        p.contains("RUNNING") && p.contains("mean_displacement") && p.contains("channel_width") && sim_time(p).is_some()
+    });
+    assert!(pane.contains("cross-section"), "{pane}");
+    assert!(pane.contains("stage 1/2 settle"), "{pane}");
+
+    tmux.keys("Space");
+    tmux.wait_for("PAUSED", long, |p| p.contains("PAUSED"));
+    // Samples computed before the pause landed arrive in the next batch (≤ 100 ms).
+    std::thread::sleep(Duration::from_millis(500));
+    let paused = tmux.capture();
+    std::thread::sleep(Duration::from_millis(700));
+    let still = tmux.capture();
+    assert_eq!(sim_time(&paused), sim_time(&still), "simulation time stands still while paused:\n{still}");
+
+    tmux.keys("Space");
+    let t_paused = sim_time(&still);
+    tmux.wait_for("RUNNING again with the time moving", long, |p| p.contains("RUNNING") && sim_time(p) != t_paused);
+
+    tmux.keys("q");
+    tmux.wait_for("the stopped run", long, |p| p.contains("STOPPED"));
+    tmux.keys("q");
+    let pane = tmux.wait_for("the program to exit", long, |p| p.contains("ESKER_EXIT=") && p.contains(" END"));
+    // Restored: the alternate screen is gone and the tty is cooked again.
+    assert!(!pane.contains("space pause") && !pane.contains("cross-section"), "the UI is still on the screen:\n{pane}");
+    assert!(pane.contains("ESKER_EXIT=1"), "a stopped run exits 1 like `esker run`:\n{pane}");
+    assert!(pane.contains("stopped at t ="), "the farewell line says where the run stopped:\n{pane}");
+    let modes = pane.lines().find(|l| l.starts_with("MODES ")).unwrap_or("");
+    assert!(modes.contains("icanon") && !modes.contains("-icanon"), "canonical mode restored: {modes:?}\n{pane}");
+    assert!(modes.split_whitespace().any(|w| w == "echo"), "echo restored: {modes:?}\n{pane}");
+    assert!(out.join("restart.esk").exists(), "stop writes restart.esk");
+    assert!(out.join("summary.json").exists(), "stop writes summary.json");
+    drop(tmux);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn not_a_terminal_falls_back_to_headless() {
+    let bin = env!("CARGO_BIN_EXE_esker");
+    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny-box.ron");
+    let dir = std::env::temp_dir().join(format!("esker-fallback-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let o = Command::new(bin).arg("tui").arg(&scene).arg("--out").arg(&dir).arg("--threads").arg("1").output().expect("esker runs");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("stdout is not a terminal"), "{err}");
+    assert!(o.status.success(), "{err}");
+    assert!(dir.join("summary.json").exists());
+    // No scenario and no terminal: a clear message and a non-zero exit, not a hang.
+    let o = Command::new(bin).current_dir(std::env::temp_dir()).output().expect("esker runs");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("stdout is not a terminal") && err.contains("esker run"), "{err}");
+    assert_eq!(o.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}

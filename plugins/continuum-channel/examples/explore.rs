@@ -1,4 +1,5 @@
-//! Runs the solver on a params RON file (or the defaults) and prints a profile summary.
+//! Runs the solver on a params RON file (or the defaults) and prints a profile summary;
+//! with FIG_OUT=DIR it also writes DIR/profiles.png.
 //! `cargo run --release --example explore -p esker-continuum-channel -- [params.ron] [days]`
 use esker_continuum_channel::params::ContinuumChannelParams;
 use esker_continuum_channel::solver::ChannelSolver;
@@ -22,6 +23,11 @@ fn main() {
         s.advance(t, u64::MAX).unwrap();
     }
     let el = t0.elapsed();
+    if let Some(dir) = std::env::var_os("FIG_OUT") {
+        let dir = std::path::PathBuf::from(dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        esker_continuum_channel::output::write_figure(&dir.join("profiles.png"), &s, 900, 1100, "explore").unwrap();
+    }
     let n = s.area().len();
     println!("wall {:?}  stats {:?}", el, s.stats());
     println!("V = {:.4} m3, length = {:.1} m, start = {:.1} m, budget err = {:.3e}, viol = {:.2e}", s.channel_volume(), s.channel_length(), s.channel_start(), s.budget_error(), s.bound_violation());

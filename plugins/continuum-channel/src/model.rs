@@ -46,6 +46,8 @@ pub struct ContinuumChannelModel {
     params: ContinuumChannelParams,
     solver: ChannelSolver,
     stage: String,
+    /// Time of the last profile frame written (the runner may ask twice at the end).
+    last_frame_time: std::cell::Cell<Option<f64>>,
 }
 
 impl ContinuumChannelModel {
@@ -56,7 +58,12 @@ impl ContinuumChannelModel {
             return Err(ModelError::Setup(format!("continuum-channel: {}: {}", e.field, e.message)));
         }
         let closure = params.closure_law(scenario_dir).map_err(|m| ModelError::Setup(format!("continuum-channel: {m}")))?;
-        Ok(Self { params: params.clone(), solver: ChannelSolver::new(params, closure), stage: String::new() })
+        Ok(Self {
+            params: params.clone(),
+            solver: ChannelSolver::new(params, closure),
+            stage: String::new(),
+            last_frame_time: std::cell::Cell::new(None),
+        })
     }
 
     /// The solver (profiles, budget, counters).
@@ -143,6 +150,12 @@ impl Model for ContinuumChannelModel {
     }
     fn write_fields(&self, dir: &Path, frame: usize) -> Result<Vec<PathBuf>, ModelError> {
         let path = dir.join("profiles.csv");
+        // One frame per time: a repeated request at the same time (the runner's final frame
+        // after an interval frame) adds no duplicate rows.
+        if frame > 0 && self.last_frame_time.get() == Some(self.solver.time()) && path.exists() {
+            return Ok(vec![PathBuf::from("profiles.csv")]);
+        }
+        self.last_frame_time.set(Some(self.solver.time()));
         output::append_profiles(&path, &self.solver, frame == 0)
             .map_err(|source| ModelError::Io { path: path.clone(), source })?;
         Ok(vec![PathBuf::from("profiles.csv")])

@@ -42,10 +42,22 @@ pub fn friction_coefficient(rho_water: f64, gravity: f64, manning: f64) -> f64 {
     rho_water * gravity * manning * manning * (2.0 * (pi + 2.0).powi(2) / pi).powf(2.0 / 3.0)
 }
 
-/// S^(8/3) for S > 0, via cube root (cheaper than `powf`).
+/// Cube root of x > 0 (finite, normal): a bit-level first guess (~3 % off) refined by three
+/// Halley steps (cubic convergence) to about one ulp; several times cheaper than libm's.
+#[inline]
+pub fn cbrt_positive(x: f64) -> f64 {
+    let mut y = f64::from_bits(x.to_bits() / 3 + 0x2A9F_7893_782D_A1CE);
+    for _ in 0..3 {
+        let y3 = y * y * y;
+        y *= (y3 + 2.0 * x) / (2.0 * y3 + x);
+    }
+    y
+}
+
+/// S^(8/3) for S > 0.
 #[inline]
 pub fn area_pow_8_3(s: f64) -> f64 {
-    let c = s.cbrt();
+    let c = if s.is_normal() { cbrt_positive(s) } else { s.cbrt() };
     let c2 = c * c;
     s * s * c2
 }
@@ -162,6 +174,19 @@ mod tests {
         let expect = 1000.0 * 9.81 * 0.01 * (2.0 * (std::f64::consts::PI + 2.0).powi(2) / std::f64::consts::PI).powf(2.0 / 3.0);
         assert!((f - expect).abs() < 1e-9);
         assert!((f - 644.28).abs() < 0.5, "F = {f}");
+    }
+
+    #[test]
+    fn fast_cube_root_is_accurate() {
+        let mut x = 1e-300f64;
+        while x < 1e300 {
+            for m in [1.0, 1.37, 2.9, 7.77] {
+                let v = x * m;
+                let r = cbrt_positive(v);
+                assert!((r / v.cbrt() - 1.0).abs() < 4e-16, "cbrt({v}) = {r} vs {}", v.cbrt());
+            }
+            x *= 1e7;
+        }
     }
 
     #[test]

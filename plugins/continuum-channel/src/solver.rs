@@ -593,11 +593,30 @@ impl ChannelSolver {
             // h(x) = x − bound(x) is increasing, h(x_lo) ≤ 0 < h(x_hi): Illinois regula
             // falsi on the bracket, returning the left end (where x ≤ bound(x) holds).
             let (mut a, mut b) = (x_lo, x_hi);
-            let mut ha = a - bound(a);
+            let mut hb = b - bound(b);
+            // The root is usually close to x_hi (the bound moved a little since the last
+            // iteration): try tight brackets first.
+            let mut ha = f64::NAN;
+            for rel in [1e-6, 1e-4, 1e-2] {
+                let c = x_hi * (1.0 - rel);
+                if c <= a {
+                    break;
+                }
+                let hc = c - bound(c);
+                if hc <= 0.0 {
+                    a = c;
+                    ha = hc;
+                    break;
+                }
+                b = c;
+                hb = hc;
+            }
+            if ha.is_nan() {
+                ha = a - bound(a);
+            }
             if ha >= 0.0 {
                 return a.max(lo).min(bound(a)).max(lo);
             }
-            let mut hb = b - bound(b);
             let mut side = 0i8;
             for _ in 0..200 {
                 if b - a <= 1e-13 * a {
@@ -918,7 +937,8 @@ impl ChannelSolver {
 
 /// Safeguarded Newton for α x + β − out(x) = 0 on [lo, hi] where the left side is
 /// increasing, starting at `x0`. Returns the root and the iterations.
-fn newton(alpha: f64, beta: f64, outflow: &dyn Fn(f64) -> (f64, f64), x0: f64, lo: f64, hi: f64, tol: f64) -> (f64, u32) {
+#[inline]
+fn newton<F: Fn(f64) -> (f64, f64)>(alpha: f64, beta: f64, outflow: &F, x0: f64, lo: f64, hi: f64, tol: f64) -> (f64, u32) {
     let (mut a, mut b) = (lo, hi);
     let mut x = x0;
     for it in 1..=100 {

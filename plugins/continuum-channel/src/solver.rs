@@ -810,10 +810,7 @@ impl ChannelSolver {
             if self.closure.creeps() {
                 self.closure.creep_rate(&pc, &mut creep);
             }
-            residual = 0.0;
-            for i in 0..n {
-                residual = f64::max(residual, (new[i] - self.iterate[i]).abs() / new[i]);
-            }
+            residual = new.iter().zip(&self.iterate).fold(0.0, |r, (a, b)| f64::max(r, (a - b).abs() / a));
             self.iterate.copy_from_slice(&new);
             if residual <= self.picard_tol {
                 break;

@@ -128,6 +128,42 @@ fn tui_runs_pauses_resumes_and_quits_in_tmux() {
 }
 
 #[test]
+fn a_panic_restores_the_terminal() {
+    if !tmux_available() {
+        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
+            panic!("tmux is not installed, and CI=true: install it (`apt-get install -y tmux`) so the terminal UI is tested");
+        }
+        eprintln!("NOTICE: tmux is not installed; skipping the terminal UI panic test (apt-get install -y tmux)");
+        return;
+    }
+    let bin = PathBuf::from(env!("CARGO_BIN_EXE_esker"));
+    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny-box.ron");
+    let dir = std::env::temp_dir().join(format!("esker-tmux-panic-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let script = format!(
+        "ESKER_TUI_TEST_PANIC=1 {} tui {} --out {} --threads 1 2>{}; echo ESKER_EXIT=$?; echo MODES $(stty -a | tr ' ;' '\\n\\n' | grep -E '^-?(echo|icanon)$') END; sleep 60",
+        shell_quote(&bin),
+        shell_quote(&scene),
+        shell_quote(&dir.join("out")),
+        shell_quote(&dir.join("stderr.txt")),
+    );
+    let tmux = Tmux { socket: format!("esker-panic-{}", std::process::id()) };
+    let o = tmux.cmd(&["new-session", "-d", "-s", "smoke", "-x", "80", "-y", "24", "-c", &dir.display().to_string(), &script]);
+    assert!(o.status.success(), "tmux new-session: {}", String::from_utf8_lossy(&o.stderr));
+    let pane = tmux.wait_for("the program to exit", Duration::from_secs(30), |p| p.contains("ESKER_EXIT=") && p.contains(" END"));
+    assert!(!pane.contains("space pause"), "the UI is still on the screen:\n{pane}");
+    assert!(!pane.contains("ESKER_EXIT=0"), "a panic exits non-zero:\n{pane}");
+    let modes = pane.lines().find(|l| l.starts_with("MODES ")).unwrap_or("");
+    assert!(modes.contains("icanon") && !modes.contains("-icanon"), "canonical mode restored: {modes:?}\n{pane}");
+    assert!(modes.split_whitespace().any(|w| w == "echo"), "echo restored: {modes:?}\n{pane}");
+    let err = std::fs::read_to_string(dir.join("stderr.txt")).unwrap_or_default();
+    assert!(err.contains("ESKER_TUI_TEST_PANIC is set"), "the panic message is printed after the restore: {err}");
+    drop(tmux);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn not_a_terminal_falls_back_to_headless() {
     let bin = env!("CARGO_BIN_EXE_esker");
     let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny-box.ron");

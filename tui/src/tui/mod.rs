@@ -48,6 +48,10 @@ pub struct TuiOptions {
 /// Default folder of scenarios.
 pub const SCENARIO_DIR: &str = "scenarios";
 
+/// Set in the environment, the UI panics after its first frame (tests check that the
+/// terminal is restored on panic).
+pub const TEST_PANIC_ENV: &str = "ESKER_TUI_TEST_PANIC";
+
 /// Longest gap between two redraws caused by new data (the UI redraws on keys at once).
 pub const FRAME_INTERVAL: Duration = Duration::from_millis(100);
 
@@ -81,7 +85,7 @@ pub fn run(opts: TuiOptions) -> CmdResult {
         event_loop(&mut term.terminal, &mut app, &mut worker, &opts)
     };
     if let Some(w) = worker.as_mut() {
-        if !app.run.as_ref().is_some_and(|r| !r.phase.is_live()) {
+        if app.run.as_ref().is_none_or(|r| r.phase.is_live()) {
             eprintln!("esker: waiting for the simulation to stop and write its outputs…");
             w.stop();
         }
@@ -230,6 +234,9 @@ fn event_loop<W: Write>(
         }
         if redraw || (fresh_data && last_draw.elapsed() >= FRAME_INTERVAL) {
             terminal.draw(|f| ui::draw(f, app))?;
+            if std::env::var_os(TEST_PANIC_ENV).is_some() {
+                panic!("{TEST_PANIC_ENV} is set: panicking on the UI thread after the first frame");
+            }
             last_draw = Instant::now();
             redraw = false;
             fresh_data = false;

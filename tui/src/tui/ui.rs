@@ -319,8 +319,7 @@ fn draw_status(f: &mut Frame, area: Rect, app: &App, run: &RunView) {
             parts.push(format!("max overlap {}", fmt_num(v)));
         }
         for (n, v) in run.residuals() {
-            let short = if n == "residual" || n.ends_with("_residual") && n.len() > 20 { "residual".to_string() } else { n.clone() };
-            parts.push(format!("{short} {}", fmt_num(v)));
+            parts.push(format!("{n} {}", fmt_num(v)));
         }
         if let Some(s) = &run.last {
             if s.particle_steps > 0 {
@@ -634,11 +633,11 @@ fn draw_grains(f: &mut Frame, area: Rect, gv: Option<&GrainView>) {
             }
         });
     f.render_widget(canvas, canvas_area);
-    let mut spans = vec![Span::raw(format!("dz −{} ", fmt_num(m)))];
+    let mut spans = vec![Span::raw(format!("dz ±{} m ", fmt_num(m)))];
     for c in DZ_PALETTE {
         spans.push(Span::styled("█", Style::new().fg(c)));
     }
-    spans.push(Span::raw(format!(" +{} m ", fmt_num(m))));
+    spans.push(Span::raw(" "));
     if gv.wall_height.is_some() {
         spans.push(Span::styled("━ ice ", Style::new().fg(Color::White)));
     }
@@ -752,12 +751,12 @@ fn draw_help(f: &mut Frame, area: Rect, run: bool) {
     if run {
         lines.push(Line::from(""));
         lines.push(Line::from(Span::styled(
-            " Band on a plot: the stage's steady test (range over the window vs tolerance); green when it holds.",
+            " Band: the stage's steady test (window × tolerance); green when it holds.",
             Style::new().fg(Color::DarkGray),
         )));
-        lines.push(Line::from(Span::styled(" Grain colours: cumulative vertical displacement dz (blue down, red up).", Style::new().fg(Color::DarkGray))));
+        lines.push(Line::from(Span::styled(" Grains: coloured by vertical displacement dz (blue down, red up).", Style::new().fg(Color::DarkGray))));
     }
-    let r = centered(area, 72, lines.len() as u16 + 2);
+    let r = centered(area, 76, lines.len() as u16 + 2);
     f.render_widget(Clear, r);
     f.render_widget(
         Paragraph::new(lines).wrap(Wrap { trim: false }).block(Block::bordered().borders(Borders::ALL).title(" esker keys ").title_alignment(Alignment::Center)),

@@ -64,7 +64,14 @@ pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError
         }
         GrainSource::Prepared(spec) => {
             let w = prepared_world(&ctx.scenario_dir.join(&spec.scenario), &loaded.registry)?;
-            (reset_grains(w.grains), Some(w.domain))
+            let mut g = reset_grains(w.grains);
+            if let Some(cut) = &spec.cut {
+                let keep: Vec<u32> = (0..g.len() as u32)
+                    .filter(|&i| cut.keeps(g.position[i as usize].x, g.position[i as usize].z))
+                    .collect();
+                g.permute(&keep);
+            }
+            (g, Some(w.domain))
         }
         GrainSource::Tiled(t) => {
             let w = prepared_world(&ctx.scenario_dir.join(&t.tile), &loaded.registry)?;
@@ -121,7 +128,7 @@ pub fn cache_dir(scenario: &Path) -> PathBuf {
 /// keys of the preparations it depends on, and the esker version. Any change to the
 /// preparation (or to what it builds on) changes the key and so invalidates the cache.
 pub fn cache_key(loaded: &LoadedScenario) -> Result<u64, ModelError> {
-    let mut text = format!("esker-prepared-v1|{}|{}|", env!("CARGO_PKG_VERSION"), loaded.text);
+    let mut text = format!("esker-prepared-v2|{}|{}|", env!("CARGO_PKG_VERSION"), loaded.text);
     text.push_str(&loaded.overrides.join("\u{1f}"));
     let dir = loaded.dir();
     let dep = match &loaded.scenario.grains {
@@ -215,6 +222,17 @@ pub fn tile(tile: &World, t: &crate::scenario::TiledSpec) -> Result<(crate::grai
                 let lx = t.columns as f64 * size.x;
                 if x.x < g.radius[i] || x.x > lx - g.radius[i] {
                     continue;
+                }
+                // A flank face below 90° is a plane through the flank's foot.
+                if t.flank_angle < 90.0 && row >= t.rows - t.flank_rows {
+                    let cut = crate::scenario::FlankCut {
+                        foot_x: t.flank_columns as f64 * size.x,
+                        foot_z: (t.rows - t.flank_rows) as f64 * height,
+                        angle: t.flank_angle,
+                    };
+                    if !cut.keeps(x.x, x.z) {
+                        continue;
+                    }
                 }
                 let density = g.mass[i] / (4.0 / 3.0 * std::f64::consts::PI * g.radius[i].powi(3));
                 let k = out.push(x, g.radius[i], density);

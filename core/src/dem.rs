@@ -96,7 +96,10 @@ struct Checkpoint {
     fluid_states: Vec<Vec<u8>>,
 }
 
-const CHECKPOINT_MAGIC: &[u8; 8] = b"ESKERCK1";
+/// Magic number and format version of checkpoints. postcard is not self-describing:
+/// bump the digit whenever a checkpointed struct (World, GrainSet, NeighborList, ...)
+/// changes, so old files are refused with a clear message instead of misread.
+const CHECKPOINT_MAGIC: &[u8; 8] = b"ESKERCK2";
 
 /// FNV-1a 64-bit hash (checkpoint integrity).
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -122,6 +125,9 @@ pub fn encode_checkpoint(kind: &str, payload: &[u8]) -> Vec<u8> {
 /// Checks and strips the wrapper of [`encode_checkpoint`].
 pub fn decode_checkpoint<'a>(kind: &str, bytes: &'a [u8]) -> Result<&'a [u8], ModelError> {
     let bad = |m: &str| ModelError::Checkpoint(m.to_string());
+    if bytes.len() >= 8 && &bytes[..7] == b"ESKERCK" && &bytes[..8] != CHECKPOINT_MAGIC {
+        return Err(bad("written by another version of esker (checkpoint format differs); rerun the scene that wrote it"));
+    }
     if bytes.len() < 20 || &bytes[..8] != CHECKPOINT_MAGIC {
         return Err(bad("not an esker checkpoint (bad magic number)"));
     }
@@ -668,6 +674,10 @@ impl Model for DemScene {
             wall_height,
             extent: [d.lo.x, d.hi.x, d.lo.z, d.hi.z],
         })
+    }
+
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
     }
 
     fn checkpoint(&self) -> Result<Vec<u8>, ModelError> {

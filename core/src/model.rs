@@ -112,6 +112,11 @@ pub trait Model: Send {
     fn profile_view(&self) -> Option<ProfileView> {
         None
     }
+    /// The concrete model, for tests and tools that need more than the trait (e.g.
+    /// `downcast_ref::<esker_core::dem::DemScene>()`).
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        None
+    }
     /// Serialises the full state (restart file body).
     fn checkpoint(&self) -> Result<Vec<u8>, ModelError>;
     /// Restores a state written by [`Model::checkpoint`] of the same scenario.

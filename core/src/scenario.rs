@@ -109,6 +109,35 @@ pub enum GrainSource {
 pub struct PreparedSpec {
     /// The preparation scenario (path relative to this file).
     pub scenario: String,
+    /// Carve a flank out of the prepared bed: keep grains below z = foot_z and, above it,
+    /// those left of a face through (foot_x, foot_z) rising at `angle` degrees.
+    #[serde(default)]
+    pub cut: Option<FlankCut>,
+}
+
+/// A flank face cut into a bed (see [`PreparedSpec::cut`]).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlankCut {
+    /// x of the flank's foot, m.
+    pub foot_x: f64,
+    /// Height of the flank's foot (the channel floor), m.
+    pub foot_z: f64,
+    /// Angle of the face from the horizontal, degrees, in (0, 90].
+    pub angle: f64,
+}
+
+impl FlankCut {
+    /// Whether a grain centre at (x, z) stays.
+    pub fn keeps(&self, x: f64, z: f64) -> bool {
+        if z <= self.foot_z {
+            return true;
+        }
+        if self.angle >= 90.0 {
+            return x <= self.foot_x;
+        }
+        x <= self.foot_x - (z - self.foot_z) / self.angle.to_radians().tan()
+    }
 }
 
 /// A tiled packing.
@@ -128,6 +157,15 @@ pub struct TiledSpec {
     /// Height of the box above the packing, as a multiple of the tile height.
     #[serde(default = "default_headroom")]
     pub headroom: f64,
+    /// Angle of the flank face from the horizontal, degrees (90: the vertical cut of the
+    /// authors' setup). Below 90 the face is cut as a plane through the flank's foot, so
+    /// the crest moves towards −x.
+    #[serde(default = "default_flank_angle")]
+    pub flank_angle: f64,
+}
+
+fn default_flank_angle() -> f64 {
+    90.0
 }
 
 fn default_headroom() -> f64 {
@@ -518,6 +556,12 @@ pub fn load_str(text: &str, path: &Path, registry: &Registry, overrides: &[Strin
 }
 
 fn parse_ron(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
+    parse_ron_text(text, path)
+}
+
+/// Parses any RON document with the scenario loader's error reporting (file,
+/// line:column, field path). Used for sweep and study files too.
+pub fn parse_ron_text<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T, ScenarioError> {
     let mut de = ron::Deserializer::from_str(text).map_err(|e| ScenarioError::Parse {
         location: SourceLocation {
             file: path.to_path_buf(),
@@ -526,7 +570,7 @@ fn parse_ron(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
         },
         message: e.code.to_string(),
     })?;
-    let result: Result<Scenario, serde_path_to_error::Error<ron::Error>> = serde_path_to_error::deserialize(&mut de);
+    let result: Result<T, serde_path_to_error::Error<ron::Error>> = serde_path_to_error::deserialize(&mut de);
     match result {
         Ok(s) => {
             de.end().map_err(|e| {
@@ -786,11 +830,21 @@ impl LoadedScenario {
                 if t.flank_rows > t.rows {
                     bad("grains.flank_rows", format!("flank_rows {} exceeds rows {}", t.flank_rows, t.rows));
                 }
+                if !(t.flank_angle > 0.0 && t.flank_angle <= 90.0) {
+                    bad("grains.flank_angle", format!("flank angle {}° must lie in (0, 90]", t.flank_angle));
+                }
                 if !(t.headroom >= 0.0) {
                     bad("grains.headroom", "headroom must be ≥ 0".into());
                 }
             }
-            Some(GrainSource::File(_)) | Some(GrainSource::Prepared(_)) | None => {}
+            Some(GrainSource::Prepared(p)) => {
+                if let Some(c) = &p.cut {
+                    if !(c.angle > 0.0 && c.angle <= 90.0) {
+                        bad("grains.cut.angle", format!("flank angle {}° must lie in (0, 90]", c.angle));
+                    }
+                }
+            }
+            Some(GrainSource::File(_)) | None => {}
         }
         if let Some(d) = &s.domain {
             if (0..3).any(|a| !(d.hi[a] > d.lo[a])) {

@@ -223,7 +223,7 @@ fn collect_scenarios(paths: &[PathBuf], out: &mut Vec<PathBuf>) -> Result<()> {
             entries.sort();
             let files: Vec<PathBuf> = entries.iter().filter(|e| e.is_file()).cloned().collect();
             let dirs: Vec<PathBuf> = entries.iter().filter(|e| e.is_dir()).cloned().collect();
-            out.extend(files.into_iter().filter(|e| e.extension().is_some_and(|x| x == "ron")));
+            out.extend(files.into_iter().filter(|e| is_scenario_file(e)));
             collect_scenarios(&dirs, out)?;
         } else if p.exists() {
             out.push(p.clone());
@@ -232,6 +232,13 @@ fn collect_scenarios(paths: &[PathBuf], out: &mut Vec<PathBuf>) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Whether a path names a scenario: `*.ron` but not a sweep (`*.sweep.ron`) or a study
+/// (`*.study.ron`) file.
+pub fn is_scenario_file(p: &Path) -> bool {
+    let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    name.ends_with(".ron") && !name.ends_with(".sweep.ron") && !name.ends_with(".study.ron")
 }
 
 /// `esker test`.

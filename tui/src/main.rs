@@ -3,7 +3,10 @@
 //! See `esker --help` and the README for the commands.
 
 mod bench;
+mod figures;
 mod headless;
+mod sweep;
+mod tui;
 
 use std::path::PathBuf;
 
@@ -38,6 +41,21 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Open the terminal UI on a scenario file (runs it at once) or a folder of them
+    /// (default: scenarios/). Falls back to `esker run` when stdout is not a terminal.
+    Tui {
+        /// A scenario file (.ron) or a folder of them.
+        scenario: Option<PathBuf>,
+        /// Output folder (default: runs/<scenario name>; for a folder, one sub-folder per scenario).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Override a scenario value (repeatable), as for `esker run`.
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        overrides: Vec<String>,
+    },
     /// Check scenario files without running them.
     Validate {
         /// Scenario files.
@@ -57,6 +75,25 @@ enum Command {
         /// Keep outputs here (default: a temporary folder).
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Run a scenario over a list of parameter values (a sweep file), in parallel, and
+    /// write sweep.csv, fit.json and figures.
+    Sweep {
+        /// The sweep file (.ron).
+        sweep: PathBuf,
+        /// Output folder (default: runs/<sweep name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at a time (default: one per core, each on cores/jobs threads).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run only every n-th value starting at the i-th (`i/n`), for splitting a sweep
+        /// over machines; finish with --merge.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Do not run anything: build the table, fit and figures from DIR/runs.
+        #[arg(long)]
+        merge: bool,
     },
     /// Measure particle-steps per second and memory per grain on a dense packing.
     Bench {
@@ -84,13 +121,12 @@ fn main() {
         Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
         Some(Command::Plugins) => headless::plugins(),
         Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
+        Some(Command::Sweep { sweep, out, jobs, shard, merge }) => sweep::sweep(&sweep, out, jobs, shard, merge),
         Some(Command::Bench { grains, steps, repeats, threads }) => bench::bench(grains, steps, repeats, &threads),
-        None => {
-            use clap::CommandFactory;
-            Cli::command().print_help().ok();
-            println!();
-            Ok(0)
+        Some(Command::Tui { scenario, out, threads, overrides }) => {
+            tui::run(tui::TuiOptions { target: scenario, out, threads, overrides })
         }
+        None => tui::run(tui::TuiOptions::default()),
     };
     match result {
         Ok(code) => std::process::exit(code),

@@ -250,7 +250,69 @@ impl BoundaryCondition for FrozenLayers {
     }
 }
 
-/// Registers `gravity`, `lateral-walls` and `frozen-layers`.
+/// Parameters of `plane-wall`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlaneWallParams {
+    /// Name of the wall (unique among the scene's walls).
+    pub name: String,
+    /// A point on the plane, m.
+    pub point: DVec3,
+    /// Normal pointing into the grains (normalised).
+    pub normal: DVec3,
+}
+
+impl Default for PlaneWallParams {
+    fn default() -> Self {
+        Self { name: "plane".into(), point: DVec3::ZERO, normal: DVec3::Z }
+    }
+}
+
+impl PluginConfig for PlaneWallParams {
+    fn validate(&self) -> Vec<ParamError> {
+        let mut e = Vec::new();
+        if !(self.normal.is_finite() && self.normal.length() > 0.0) {
+            e.push(ParamError::new("normal", "the normal must be a non-zero vector"));
+        }
+        if !self.point.is_finite() {
+            e.push(ParamError::new("point", "must be finite"));
+        }
+        if self.name.is_empty() {
+            e.push(ParamError::new("name", "must not be empty"));
+        }
+        e
+    }
+    fn build(&self, _ctx: &BuildContext) -> Result<ModuleInstance, ModelError> {
+        Ok(ModuleInstance::Boundary(Box::new(PlaneWall { params: self.clone() })))
+    }
+}
+
+/// A static frictionless plane anywhere in the box, removed when its last stage ends
+/// (e.g. a temporary support of a flank face during relaxation).
+pub struct PlaneWall {
+    params: PlaneWallParams,
+}
+
+impl BoundaryCondition for PlaneWall {
+    fn name(&self) -> &str {
+        "plane-wall"
+    }
+    fn begin_stage(&mut self, world: &mut World) -> Result<(), ModelError> {
+        if world.walls.find(&self.params.name).is_none() {
+            let size = world.domain.size();
+            let area = size.x * size.y * size.z / size.max_element();
+            world.walls.add(Wall::fixed(&self.params.name, self.params.normal, self.params.point, area));
+        }
+        Ok(())
+    }
+    fn end_stage(&mut self, world: &mut World) {
+        if let Some(k) = world.walls.find(&self.params.name) {
+            world.walls.walls.remove(k);
+        }
+    }
+}
+
+/// Registers `gravity`, `lateral-walls`, `plane-wall` and `frozen-layers`.
 pub struct BoundariesPlugin;
 
 impl Plugin for BoundariesPlugin {
@@ -266,6 +328,14 @@ impl Plugin for BoundariesPlugin {
             ModuleKind::Boundary,
             "static frictionless walls on faces of the box",
             "faces: list of x-, x+, y-, y+, z-, z+ (default: all but z+)",
+        ))?;
+        registry.register(TypedFactory::<PlaneWallParams>::new(
+            "plane-wall",
+            ModuleKind::Boundary,
+            "a static frictionless plane anywhere (removed when its stages end)",
+            "name: wall name (\"plane\")\n\
+             point: m, a point on the plane\n\
+             normal: unit normal pointing into the grains",
         ))?;
         registry.register(TypedFactory::<FrozenLayersParams>::new(
             "frozen-layers",

@@ -3,8 +3,9 @@
 //! The paper does not say how W_max was measured; esker uses this definition (DESIGN §3):
 //!
 //! 1. The sediment surface height in x-bins of width `bin_width` (default: the mean grain
-//!    diameter d̄): the highest grain top, max(z + r), of the grains whose centre lies in
-//!    the bin (the box floor where a bin is empty).
+//!    diameter d̄, rounded so that a whole number of bins spans the box): the highest grain
+//!    top, max(z + r), of the grains whose centre lies in the bin (the box floor where a
+//!    bin is empty).
 //! 2. The reference height z_ref is the ice wall (the wall named `ice`) when it exists,
 //!    otherwise the highest grain top (the flank crest, before the wall is placed).
 //! 3. A bin is open when its surface lies more than `depth_threshold` (default d̄) below
@@ -89,10 +90,11 @@ impl ChannelWidth {
             return ChannelMeasure { width: 0.0, depth: 0.0, reference: d.lo.z };
         }
         let mean_d = 2.0 * g.radius.iter().sum::<f64>() / g.len() as f64;
-        let bin = params.bin_width.unwrap_or(mean_d);
         let threshold = params.depth_threshold.unwrap_or(mean_d);
         let lx = d.hi.x - d.lo.x;
-        let nbins = ((lx / bin).ceil() as usize).max(1);
+        // The bins tile the box exactly: the width is adjusted to a whole number of bins.
+        let nbins = ((lx / params.bin_width.unwrap_or(mean_d)).round() as usize).max(1);
+        let bin = lx / nbins as f64;
         let mut surface = vec![d.lo.z; nbins];
         let mut top = f64::NEG_INFINITY;
         for i in 0..g.len() {

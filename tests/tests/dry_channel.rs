@@ -1,0 +1,166 @@
+//! The dry channel's pieces: flank failure against the angle of repose, the channel-width
+//! observer on a hand-built geometry, and the preparation cache.
+
+use std::path::{Path, PathBuf};
+
+use esker_channel_width::{ChannelWidth, ChannelWidthParams};
+use esker_core::build::{build_model, cache_path};
+use esker_core::dem::DemScene;
+use esker_core::geometry::{Domain, Wall, WallMotion};
+use esker_core::grains::GrainSet;
+use esker_core::plugin::World;
+use esker_core::runner::{Executor, RunStatus};
+use glam::DVec3;
+
+fn scenarios() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")
+}
+
+/// Runs a scenario and returns (mean displacement of the flank grains, initial W, final W), m.
+fn run_flank(file: &str) -> (f64, f64, f64) {
+    let path = scenarios().join("flank").join(file);
+    let loaded = esker_core::scenario::load(&path, &esker_tests::registry(), &[]).expect("loads");
+    let model = build_model(&loaded).expect("builds");
+    let mut ex = Executor::new(model, loaded.scenario.clone(), None);
+    let out = ex.run();
+    assert_eq!(out.status, RunStatus::Completed);
+    let w_final = out.final_value("channel_width").unwrap();
+    let scene = ex.model().as_any().and_then(|a| a.downcast_ref::<DemScene>()).expect("a DEM scene");
+    let g = &scene.world.grains;
+    // The flank: grains that started above its foot (foot_z = 0.03 m in both scenes).
+    let start_z: Vec<f64> = (0..g.len()).map(|i| g.position[i].z - g.displacement[i].z).collect();
+    let flank: Vec<usize> = (0..g.len()).filter(|&i| start_z[i] > 0.03).collect();
+    assert!(flank.len() > 50, "no flank in {file}");
+    // Failure is transport towards the channel: count the flank grains that moved more
+    // than one mean diameter (0.02 m) in +x.
+    let moved = flank.iter().filter(|&&i| g.displacement[i].x > 0.02).count();
+    eprintln!("{file}: {} flank grains, {moved} moved > 1 d towards the channel, final W {w_final} m", flank.len());
+    (moved as f64, flank.len() as f64, w_final)
+}
+
+#[test]
+fn a_flank_steeper_than_the_angle_of_repose_fails_and_a_gentle_one_stands() {
+    let (steep, n_steep, w_steep) = run_flank("steep.ron");
+    let (gentle, _, _) = run_flank("gentle.ron");
+    // Both flanks carry only their own weight (a frictionless ice wall with N = 0 would
+    // change nothing; under N > 0 even a gentle flank yields at its crest, which is the N
+    // sweep's subject). Failure: the vertical face slumps, flank grains move a large
+    // fraction of a grain diameter towards the channel on average. Stability: the 12°
+    // face (below the ~20-25° repose angle of μ = 0.5 spheres) only settles elastically
+    // and by small rearrangements, far less than a diameter.
+    assert!(steep > 0.05 * n_steep, "steep flank: only {steep} of {n_steep} grains slumped, expected failure");
+    assert!(gentle == 0.0, "gentle flank: {gentle} grains slid more than a diameter, expected it to stand");
+    assert!(w_steep.is_finite());
+}
+
+fn grain_row(g: &mut GrainSet, x0: f64, x1: f64, z: f64, r: f64) {
+    let mut x = x0 + r;
+    while x <= x1 - r + 1e-12 {
+        g.push(DVec3::new(x, 0.05, z), r, 2600.0);
+        x += 2.0 * r;
+    }
+}
+
+#[test]
+fn channel_width_matches_a_hand_built_geometry() {
+    let r = 0.01;
+    let mut g = GrainSet::new();
+    // A bed of one layer over x in [0, 1] m, and a flank 10 layers high over [0, 0.4] m.
+    // (The bed row is spaced at one radius so that no one-diameter bin is left empty.)
+    let mut x = r;
+    while x <= 1.0 - r + 1e-9 {
+        g.push(DVec3::new(x, 0.05, r), r, 2600.0);
+        x += r;
+    }
+    for k in 1..10 {
+        grain_row(&mut g, 0.0, 0.4, r + 2.0 * r * k as f64, r);
+    }
+    let domain = Domain { lo: DVec3::ZERO, hi: DVec3::new(1.0, 0.1, 0.5), periodic: [false, true, false] };
+    let mut world = World { grains: g, domain, ..Default::default() };
+    let p = ChannelWidthParams::default();
+    let bin = 2.0 * r;
+    // Without an ice wall the reference is the flank crest: half-width 0.6 m, W = 1.2 m.
+    let m = ChannelWidth::measure(&p, &world);
+    assert!((m.width - 1.2).abs() <= 2.0 * bin + 1e-9, "W = {} m, expected 1.2 m", m.width);
+    assert!((m.depth - 18.0 * r).abs() < 1e-9, "depth {} m (reference {})", m.depth, m.reference);
+    // Without mirroring the width is the extent.
+    let half = ChannelWidth::measure(&ChannelWidthParams { mirror: false, ..p.clone() }, &world);
+    assert!((half.width - 0.6).abs() <= bin + 1e-9);
+    // The ice wall is the reference when present; lowering it below the flank crest does
+    // not change the open extent, raising the bed to it closes the channel.
+    let mut wall = Wall::fixed("ice", DVec3::new(0.0, 0.0, -1.0), DVec3::new(0.0, 0.0, 0.2), 0.1);
+    wall.motion = WallMotion::Dynamic { mass: 1.0 };
+    world.walls.add(wall);
+    let m = ChannelWidth::measure(&p, &world);
+    assert!((m.width - 1.2).abs() <= 2.0 * bin + 1e-9 && (m.reference - 0.2).abs() < 1e-12);
+    let k = world.walls.find("ice").unwrap();
+    world.walls.walls[k].offset = -0.03; // wall at z = 0.03, within a diameter of the bed
+    assert_eq!(ChannelWidth::measure(&p, &world).width, 0.0);
+}
+
+#[test]
+fn the_preparation_cache_is_reused_and_invalidated() {
+    let dir = std::env::temp_dir().join(format!("esker-cache-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let prep = r#"(
+        name: "prep",
+        grains: Some(Lattice((lo: (0.0, 0.0, 0.0), counts: (3, 3, 3), spacing: 0.025, radius: (0.008, 0.012)))),
+        domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.075, 0.075, 0.2))),
+        modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+        stages: [(name: "settle", duration: 0.002)],
+        output: (interval: 0.001, fields: false),
+    )"#;
+    let main = r#"(
+        name: "main",
+        grains: Some(Prepared((scenario: "prep.ron"))),
+        modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+        stages: [(name: "run", duration: 0.0005)],
+        output: (interval: 0.0005, fields: false),
+    )"#;
+    std::fs::write(dir.join("prep.ron"), prep).unwrap();
+    std::fs::write(dir.join("main.ron"), main).unwrap();
+    let reg = esker_tests::registry();
+    let grains_of = |model: &dyn esker_core::model::Model| -> Vec<DVec3> {
+        let s = model.as_any().and_then(|a| a.downcast_ref::<DemScene>()).unwrap();
+        let mut v: Vec<(u32, DVec3)> = s.world.grains.id.iter().copied().zip(s.world.grains.position.iter().copied()).collect();
+        v.sort_by_key(|p| p.0);
+        v.into_iter().map(|p| p.1).collect()
+    };
+    let build = || {
+        let l = esker_core::scenario::load(&dir.join("main.ron"), &reg, &[]).unwrap();
+        build_model(&l).unwrap()
+    };
+    // First build: the preparation runs and is cached.
+    let cache = cache_path(&dir.join("prep.ron"), &reg).unwrap();
+    assert!(!cache.exists());
+    let first = grains_of(&*build());
+    assert!(cache.exists(), "no cache file at {}", cache.display());
+    // Reuse: tamper with the cached state; a rebuild must read it, not recompute.
+    let bytes = std::fs::read(&cache).unwrap();
+    let payload = esker_core::dem::decode_checkpoint("dem", &bytes).unwrap();
+    let mut world = esker_core::dem::world_from_checkpoint(payload).unwrap();
+    for p in world.grains.position.iter_mut() {
+        p.x += 1e-4;
+    }
+    let mut scene = DemScene::new(
+        world,
+        Box::new(esker_hookean_coulomb::HookeanCoulomb::new(Default::default())),
+        vec![],
+        vec![],
+        Default::default(),
+    );
+    scene.world.time = 0.0;
+    std::fs::write(&cache, esker_core::model::Model::checkpoint(&scene).unwrap()).unwrap();
+    let second = grains_of(&*build());
+    let shift = second[0].x - first[0].x;
+    assert!((shift - 1e-4).abs() < 1e-9, "the cache was not reused (shift {shift:e})");
+    // Invalidation: any change to the preparation changes the key and reruns it.
+    std::fs::write(dir.join("prep.ron"), prep.replace("duration: 0.002", "duration: 0.003")).unwrap();
+    let cache2 = cache_path(&dir.join("prep.ron"), &reg).unwrap();
+    assert_ne!(cache, cache2);
+    let third = grains_of(&*build());
+    assert!(cache2.exists());
+    assert!((third[0].x - second[0].x).abs() > 1e-6, "a changed preparation reused the stale cache");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -13,6 +13,8 @@ pub fn builtin_plugins() -> Vec<Box<dyn Plugin>> {
         Box::new(esker_hookean_coulomb::HookeanCoulombPlugin),
         Box::new(esker_boundaries::BoundariesPlugin),
         Box::new(esker_ice_wall::IceWallPlugin),
+        Box::new(esker_darcy::DarcyPlugin),
+        Box::new(esker_channel_bc::ChannelBcPlugin),
         Box::new(esker_channel_width::ChannelWidthPlugin),
         Box::new(esker_continuum_channel::ContinuumChannelPlugin),
     ]

@@ -196,6 +196,12 @@ struct History {
 }
 
 impl Executor {
+    /// Uses an existing control handle (so a UI can hold it before the model is built).
+    pub fn with_control(mut self, control: Arc<Control>) -> Self {
+        self.control = control;
+        self
+    }
+
     /// An executor for `model` following `scenario`; `out_dir` (if any) receives
     /// `observables.csv`, `series.pvd`, `snapshots/`, `summary.json` and `restart.esk`.
     pub fn new(model: Box<dyn Model>, scenario: Scenario, out_dir: Option<PathBuf>) -> Self {
@@ -255,6 +261,7 @@ impl Executor {
         let mut particle_steps = 0u64;
         let mut reports = Vec::new();
         let mut frame = 0usize;
+        let mut last_frame_time = f64::NAN;
         let mut status = RunStatus::Completed;
         let interval = self.scenario.output.interval;
         let fields_interval = self.scenario.output.fields_interval;
@@ -304,7 +311,10 @@ impl Executor {
                 hist.values.push(values.clone());
                 if write_fields && (frame == 0 || fields_interval.is_some_and(|_| t >= next_field - 1e-12)) {
                     match self.write_frame(frame) {
-                        Ok(()) => frame += 1,
+                        Ok(()) => {
+                            frame += 1;
+                            last_frame_time = t;
+                        }
                         Err(e) => {
                             status = RunStatus::Failed(e.to_string());
                             break 'stages;
@@ -367,7 +377,7 @@ impl Executor {
 
         // Final frame, end-of-run products and the restart point.
         if let Some(dir) = self.out_dir.clone() {
-            if write_fields && frame > 0 && !matches!(status, RunStatus::Failed(_)) {
+            if write_fields && frame > 0 && last_frame_time != self.model.time() && !matches!(status, RunStatus::Failed(_)) {
                 if let Err(e) = self.write_frame(frame) {
                     eprintln!("warning: cannot write the final frame: {e}");
                 }

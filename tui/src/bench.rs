@@ -56,8 +56,64 @@ fn scene(grains: usize) -> Result<DemScene> {
     Ok(DemScene::new(world, law, Vec::new(), Vec::new(), params))
 }
 
+/// Times `steps` steps of a scenario's grain scene (its first stage's modules), built
+/// afresh for each repetition; returns the median particle-steps/s per thread count.
+fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &[usize]) -> CmdResult {
+    let loaded = crate::headless::load(path, &[])?;
+    println!(
+        "esker bench: scenario {} (its first stage's modules), {steps} steps × {repeats} repeats",
+        path.display()
+    );
+    println!("machine: {} logical cores available", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let stage = loaded.scenario.stages[0].clone();
+    let mut base = None;
+    for &t in threads {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
+        let mut rates = Vec::new();
+        let (mut mem, mut pairs, mut n) = (0usize, 0usize, 0usize);
+        for _ in 0..repeats.max(1) {
+            let mut model = pool.install(|| esker_core::build::build_model(&loaded)).map_err(|e| anyhow!("{e}"))?;
+            let rate = pool.install(|| -> Result<f64> {
+                model.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;
+                model.advance(f64::INFINITY, 20).map_err(|e| anyhow!("{e}"))?;
+                let t0 = Instant::now();
+                let r = model.advance(f64::INFINITY, steps).map_err(|e| anyhow!("{e}"))?;
+                Ok(r.particle_steps as f64 / t0.elapsed().as_secs_f64())
+            })?;
+            if let Some(s) = model.as_any().and_then(|a| a.downcast_ref::<DemScene>()) {
+                mem = s.memory_bytes();
+                pairs = s.neighbors.pairs.len();
+                n = s.world.grains.len();
+            }
+            rates.push(rate);
+        }
+        report(t, &mut rates, &mut base, pairs, mem, n);
+    }
+    Ok(0)
+}
+
+fn report(t: usize, rates: &mut [f64], base: &mut Option<f64>, pairs: usize, mem: usize, grains: usize) {
+    rates.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
+    let median = rates[rates.len() / 2];
+    let speedup = base.map(|b: f64| median / b).unwrap_or(1.0);
+    if base.is_none() {
+        *base = Some(median);
+    }
+    let n = grains.max(1) as f64;
+    println!(
+        "threads {t}: median {median:.3e} particle-steps/s (min {:.3e}, max {:.3e}), speed-up {speedup:.2}×; {grains} grains, {:.2} pairs/grain in the half list; {:.0} bytes/grain",
+        rates[0],
+        rates[rates.len() - 1],
+        pairs as f64 / n,
+        mem as f64 / n
+    );
+}
+
 /// Runs the benchmark and prints a table.
-pub fn bench(grains: usize, steps: u64, repeats: usize, threads: &[usize]) -> CmdResult {
+pub fn bench(grains: usize, steps: u64, repeats: usize, threads: &[usize], scenario: Option<std::path::PathBuf>) -> CmdResult {
+    if let Some(path) = scenario {
+        return bench_scenario(&path, steps, repeats, threads);
+    }
     println!("esker bench: {grains} grains, Hookean-Coulomb (Table 1: E = 7e8 Pa, μ = 0.5), ε = 0.07, {steps} steps × {repeats} repeats");
     println!("machine: {} logical cores available", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     let mut base = None;
@@ -81,20 +137,7 @@ pub fn bench(grains: usize, steps: u64, repeats: usize, threads: &[usize]) -> Cm
             pairs = s.neighbors.pairs.len();
             rates.push(rate);
         }
-        rates.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
-        let median = rates[rates.len() / 2];
-        let n = grains as f64;
-        let speedup = base.map(|b: f64| median / b).unwrap_or(1.0);
-        if base.is_none() {
-            base = Some(median);
-        }
-        println!(
-            "threads {t}: median {median:.3e} particle-steps/s (min {:.3e}, max {:.3e}), speed-up {speedup:.2}×; {:.2} pairs/grain in the half list; {:.0} bytes/grain",
-            rates[0],
-            rates[rates.len() - 1],
-            pairs as f64 / n,
-            mem as f64 / n
-        );
+        report(t, &mut rates, &mut base, pairs, mem, grains);
     }
     Ok(0)
 }

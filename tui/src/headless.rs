@@ -79,20 +79,20 @@ impl Observer for Progress {
         let width = 24;
         let filled = (s.progress * width as f64).round() as usize;
         let bar: String = "#".repeat(filled) + &"-".repeat(width - filled.min(width));
+        let steps_rate = s.steps as f64 / wall.max(1e-9);
         let rate = if self.grains > 0 {
-            format!("{:.2e} particle-steps/s", s.particle_steps as f64 / wall.max(1e-9))
+            format!("{steps_rate:.0} steps/s | {:.2e} particle-steps/s", s.particle_steps as f64 / wall.max(1e-9))
         } else {
-            format!("{:.0} steps/s", s.steps as f64 / wall.max(1e-9))
+            format!("{} steps, {steps_rate:.1} steps/s | Δt {:.3e} s", s.steps, s.time_step)
         };
         let line = format!(
-            "[{bar}] {:5.1}% t = {:.4e}/{:.4e} s | stage {}/{} {} | {:.0} steps/s | {rate} | ETA {}",
+            "[{bar}] {:5.1}% t = {:.4e}/{:.4e} s | stage {}/{} {} | {rate} | ETA {}",
             100.0 * s.progress,
             s.time,
             self.total,
             s.stage_index + 1,
             self.stages,
             s.stage,
-            s.steps as f64 / wall.max(1e-9),
             fmt_duration(eta)
         );
         let mut err = std::io::stderr().lock();

@@ -109,6 +109,11 @@ enum Command {
         /// Thread counts to measure.
         #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
         threads: Vec<usize>,
+        /// Time a scenario's grain scene instead of the synthetic lattice, e.g. the
+        /// paper's 58,000-grain packing `scenarios/prep/dry-channel-paper-relax.ron`
+        /// (its preparation runs once and is cached).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
     },
 }
 
@@ -122,7 +127,9 @@ fn main() {
         Some(Command::Plugins) => headless::plugins(),
         Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
         Some(Command::Sweep { sweep, out, jobs, shard, merge }) => sweep::sweep(&sweep, out, jobs, shard, merge),
-        Some(Command::Bench { grains, steps, repeats, threads }) => bench::bench(grains, steps, repeats, &threads),
+        Some(Command::Bench { grains, steps, repeats, threads, scenario }) => {
+            bench::bench(grains, steps, repeats, &threads, scenario)
+        }
         Some(Command::Tui { scenario, out, threads, overrides }) => {
             tui::run(tui::TuiOptions { target: scenario, out, threads, overrides })
         }

@@ -45,7 +45,12 @@ pub struct SweepSpec {
     /// A time series to plot for every value (e.g. `mean_displacement`).
     #[serde(default)]
     pub series: Option<String>,
-    /// Fit result = a · parameter + b.
+    /// Unit of the series.
+    #[serde(default)]
+    pub series_unit: String,
+    /// Fit result = a · parameter + b over the runs whose result is positive (for the
+    /// channel width: the runs where a channel survives; a closed channel, W = 0, lies
+    /// off the linear law). The fit over every run is reported beside it.
     #[serde(default)]
     pub fit: bool,
     /// Extra `--set` overrides applied to every run.
@@ -302,21 +307,39 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
     let pts: Vec<(f64, f64)> = results.iter().map(|r| (r.parameter, r.value)).collect();
     let mut figure = vec![Series { label: format!("{} (runs)", spec.observable), points: pts.clone(), style: Style::Points }];
     if spec.fit {
-        let fit = linear_fit(&pts).ok_or_else(|| anyhow!("cannot fit: need at least two distinct parameter values"))?;
+        let open: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.1 > 0.0).collect();
+        let fit = linear_fit(&open)
+            .ok_or_else(|| anyhow!("cannot fit: need at least two runs with a positive {}", spec.observable))?;
+        let all = linear_fit(&pts);
         let doc = serde_json::json!({
             "a": fit.a, "b": fit.b, "a_std": fit.a_std, "b_std": fit.b_std,
             "model": format!("{} = a * {} + b", spec.observable, spec.label),
             "a_unit": format!("{}/{}", spec.observable_unit, spec.unit), "b_unit": spec.observable_unit,
-            "points": pts.len(),
+            "points": open.len(),
+            "excluded": format!("{} runs with {} <= 0 (closed)", pts.len() - open.len(), spec.observable),
+            "all_runs": all.map(|f| serde_json::json!({"a": f.a, "b": f.b, "a_std": f.a_std, "b_std": f.b_std, "points": pts.len()})),
         });
         std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&doc)?)?;
         println!(
-            "fit: {} = a·{} + b with a = {:.4e} ± {:.2e} {}/{}, b = {:.4} ± {:.3} {}",
-            spec.observable, spec.label, fit.a, fit.a_std, spec.observable_unit, spec.unit, fit.b, fit.b_std, spec.observable_unit
+            "fit over the {} runs with {} > 0: {} = a·{} + b with a = {:.4e} ± {:.2e} {}/{}, b = {:.4} ± {:.3} {}",
+            open.len(),
+            spec.observable,
+            spec.observable,
+            spec.label,
+            fit.a,
+            fit.a_std,
+            spec.observable_unit,
+            spec.unit,
+            fit.b,
+            fit.b_std,
+            spec.observable_unit
         );
-        let (lo, hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.0), h.max(p.0)));
+        if let Some(f) = all {
+            println!("fit over all {} runs: a = {:.4e} ± {:.2e}, b = {:.4} ± {:.3}", pts.len(), f.a, f.a_std, f.b, f.b_std);
+        }
+        let (lo, hi) = open.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.0), h.max(p.0)));
         figure.push(Series {
-            label: format!("fit a = {:.3e}, b = {:.3}", fit.a, fit.b),
+            label: format!("fit (W > 0) a = {:.3e}, b = {:.3}", fit.a, fit.b),
             points: vec![(lo, fit.a * lo + fit.b), (hi, fit.a * hi + fit.b)],
             style: Style::Line,
         });
@@ -338,7 +361,7 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
             &out.join(format!("{series}.png")),
             &format!("{}: {series} against time", spec.name),
             "time since the stage began [s]",
-            series,
+            &if spec.series_unit.is_empty() { series.clone() } else { format!("{series} [{}]", spec.series_unit) },
             &lines,
             true,
         )?;

@@ -1,0 +1,92 @@
+//! The headless command-line contract that scripts rely on: `esker run` outputs,
+//! `esker test` lines and exit codes, `esker validate` errors.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn esker() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_esker"))
+}
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cli")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("esker-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn run_writes_csv_vtk_pvd_and_a_summary_with_the_csv_names() {
+    let out = tmp("run");
+    let o = esker().args(["run", "--quiet", "--threads", "1", "--out"]).arg(&out).arg(fixtures().join("pass.ron")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("observables.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert_eq!(&header[..2], &["time", "stage"]);
+    assert!(csv.lines().count() > 5);
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["scenario"], "cli-pass");
+    assert_eq!(summary["status"], "completed");
+    assert!(summary["steps"].as_u64().unwrap() > 0);
+    assert!(summary["wall_time_s"].as_f64().unwrap() > 0.0);
+    assert!(summary["particle_steps_per_s"].as_f64().unwrap() > 0.0);
+    let fin = summary["final"].as_object().unwrap();
+    for name in &header[2..] {
+        assert!(fin.contains_key(*name), "summary.json final lacks `{name}`");
+    }
+    assert_eq!(fin.len(), header.len() - 2);
+    let pvd = std::fs::read_to_string(out.join("series.pvd")).unwrap();
+    let frames = pvd.matches("<DataSet").count();
+    assert!(frames >= 3, "{pvd}");
+    for line in pvd.lines().filter(|l| l.contains("file=")) {
+        let file = line.split("file=\"").nth(1).unwrap().split('"').next().unwrap();
+        let vtu = std::fs::read_to_string(out.join(file)).unwrap();
+        assert!(vtu.contains("NumberOfPoints=\"20\"") && vtu.contains("contact_pressure"));
+    }
+    assert!(out.join("restart.esk").exists());
+}
+
+#[test]
+fn test_command_prints_one_line_per_expectation_and_the_totals() {
+    let out = tmp("test");
+    let o = esker().args(["test", "--threads", "1", "--out"]).arg(&out).arg(fixtures()).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{stdout}");
+    assert_eq!(stdout.lines().filter(|l| l.starts_with("PASS ")).count(), 5, "{stdout}");
+    let fails: Vec<&str> = stdout.lines().filter(|l| l.starts_with("FAIL ")).collect();
+    assert_eq!(fails.len(), 1, "{stdout}");
+    assert!(fails[0].contains("cli-fail") && fails[0].contains("kinetic_energy"));
+    assert_eq!(stdout.lines().last(), Some("5 passed, 1 failed"));
+    // Only the passing file: exit 0.
+    let o = esker().args(["test", "--threads", "1", "--out"]).arg(&out).arg(fixtures().join("pass.ron")).output().unwrap();
+    assert!(o.status.success());
+    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().last(), Some("3 passed, 0 failed"));
+}
+
+#[test]
+fn bad_input_exits_non_zero_with_one_paragraph() {
+    let dir = tmp("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.ron");
+    let text = std::fs::read_to_string(fixtures().join("pass.ron")).unwrap().replace("(plugin: \"gravity\")", "(plugin: \"gravty\")");
+    std::fs::write(&bad, text).unwrap();
+    for args in [vec!["validate"], vec!["run", "--quiet"]] {
+        let o = esker().args(&args).arg(&bad).output().unwrap();
+        assert!(!o.status.success());
+        let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(all.contains("bad.ron:6:") && all.contains("unknown plugin `gravty`") && all.contains("gravity"), "{all}");
+        assert!(!all.contains("panicked"), "{all}");
+    }
+    let o = esker().args(["run", "--quiet"]).arg(dir.join("missing.ron")).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.ron"));
+    let o = esker().args(["run", "--quiet", "--set", "nonsense"]).arg(fixtures().join("pass.ron")).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--set nonsense: expected `path=value`"));
+    let o = esker().args(["run", "--quiet", "--threads", "0"]).arg(fixtures().join("pass.ron")).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--threads must be at least 1"));
+}

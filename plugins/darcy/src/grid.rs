@@ -38,7 +38,7 @@ pub struct Stencil {
 
 impl Stencil {
     /// Calls `f(cell, weight)` for the eight cells.
-    #[inline]
+    #[inline(always)]
     pub fn for_each(&self, mut f: impl FnMut(usize, f64)) {
         let b = self.base as i64;
         let [ux, uy, uz] = [self.up[0] as i64, self.up[1] as i64, self.up[2] as i64];
@@ -54,7 +54,7 @@ impl Stencil {
     }
 
     /// The kernel-weighted value of a cell field (trilinear interpolation).
-    #[inline]
+    #[inline(always)]
     pub fn gather<T>(&self, field: &[T]) -> T
     where
         T: Copy + Default + std::ops::Add<Output = T> + std::ops::Mul<f64, Output = T>,
@@ -132,7 +132,7 @@ impl Grid {
     /// point closer to the face than the first centre gives all its weight to the
     /// boundary cell (the kernel is continuous in `x`, and every point's weights sum to
     /// one); along a periodic axis the kernel wraps.
-    #[inline]
+    #[inline(always)]
     pub fn stencil(&self, x: DVec3) -> Stencil {
         let mut base = 0i64;
         let mut up = [0i32; 3];
@@ -145,10 +145,19 @@ impl Grid {
             let stride = self.stride(a) as i64;
             let s = (x[a] - self.lo[a]) / self.h[a] - 0.5;
             let (i0, wa) = if self.periodic[a] {
-                // floor without a libm call
+                // floor without a libm call; positions are wrapped into the box, so the
+                // cell index is off by at most one period
                 let t = s as i64;
                 let f = if (t as f64) > s { t - 1 } else { t };
-                (f.rem_euclid(n as i64), s - f as f64)
+                let n = n as i64;
+                let i = if f < 0 {
+                    (f % n + n) % n
+                } else if f >= n {
+                    f % n
+                } else {
+                    f
+                };
+                (i, s - f as f64)
             } else {
                 let s = s.clamp(0.0, (n - 1) as f64);
                 let i0 = (s as usize).min(n - 2);

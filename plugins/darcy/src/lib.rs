@@ -176,6 +176,10 @@ struct State {
     fluid_steps: u64,
     total_iterations: u64,
     last: SolveReport,
+    /// Kernel stencils of the grains at the last deposit, for the grain order
+    /// `stencil_ids` (the Eq 12 forces are evaluated there until the next fluid step).
+    stencils: Vec<grid::Stencil>,
+    stencil_ids: Vec<u32>,
 }
 
 /// The Darcy solver module.
@@ -185,11 +189,6 @@ pub struct Darcy {
     state: State,
     solver: Solver,
     chunk_buffers: Vec<Vec<[f64; 4]>>,
-    /// Kernel stencils of the grains at the last deposit, for the grain order
-    /// `stencil_ids`; `stencils_fresh` while no grain has moved since.
-    stencils: Vec<grid::Stencil>,
-    stencil_ids: Vec<u32>,
-    stencils_fresh: bool,
     links: Vec<[u32; 6]>,
     solid: Vec<f64>,
     velocity: Vec<DVec3>,
@@ -212,9 +211,6 @@ impl Darcy {
             state: State::default(),
             solver: Solver::new(),
             chunk_buffers: Vec::new(),
-            stencils: Vec::new(),
-            stencil_ids: Vec::new(),
-            stencils_fresh: false,
             links: Vec::new(),
             solid: Vec::new(),
             velocity: Vec::new(),
@@ -275,12 +271,12 @@ impl Darcy {
         let grid = self.state.grid.as_ref().expect("grid built");
         let ncell = grid.len();
         let g = &world.grains;
-        self.stencils.resize(g.len(), grid::Stencil::default());
+        self.state.stencils.resize(g.len(), grid::Stencil::default());
         let nchunks = g.len().div_ceil(DEPOSIT_CHUNK);
         self.chunk_buffers.resize_with(nchunks, Vec::new);
         // One pass per fixed chunk of grains: the kernel stencil of each grain, then its
         // volume and momentum scattered into the chunk's own cell buffer.
-        self.chunk_buffers.par_iter_mut().zip(self.stencils.par_chunks_mut(DEPOSIT_CHUNK)).enumerate().for_each(|(ci, (buf, sts))| {
+        self.chunk_buffers.par_iter_mut().zip(self.state.stencils.par_chunks_mut(DEPOSIT_CHUNK)).enumerate().for_each(|(ci, (buf, sts))| {
             buf.clear();
             buf.resize(ncell, [0.0; 4]);
             let start = ci * DEPOSIT_CHUNK;
@@ -300,9 +296,8 @@ impl Darcy {
                 });
             }
         });
-        self.stencil_ids.clear();
-        self.stencil_ids.extend_from_slice(&g.id);
-        self.stencils_fresh = true;
+        self.state.stencil_ids.clear();
+        self.state.stencil_ids.extend_from_slice(&g.id);
         let vol = grid.cell_volume();
         let (lo, hi) = (self.params.porosity_min, self.params.porosity_max);
         self.solid.resize(ncell, 0.0);
@@ -508,20 +503,20 @@ impl FluidCoupling for Darcy {
 
     fn apply_forces(&mut self, world: &mut World) {
         let Some(grid) = self.state.grid.as_ref() else { return };
-        // Right after a fluid step the grains stand where the deposit saw them, so its
-        // kernel stencils are reused unless the grains were reordered since (a
-        // neighbour-list rebuild); otherwise the stencils are evaluated at the current
-        // positions. One pass: f += −V ∇p(x) − ρ_f V g.
-        let reuse = self.stencils_fresh && self.stencil_ids == world.grains.id;
-        self.stencils_fresh = false;
+        // The fluid is evaluated at fluid steps: the force uses the kernel stencils of the
+        // last deposit (the grains' positions at the last fluid step; exactly the current
+        // ones with step_interval 1), unless the grains were reordered since (a
+        // neighbour-list rebuild): then the stencils are taken at the current positions
+        // and kept. One pass: f += −V ∇p(x) − ρ_f V g.
+        let reuse = self.state.stencil_ids == world.grains.id;
         let gravity = world.gravity;
         let rho = self.params.density;
         let grad = &self.state.gradient;
         let g = &mut world.grains;
-        self.stencils.resize(g.len(), grid::Stencil::default());
+        self.state.stencils.resize(g.len(), grid::Stencil::default());
         g.force
             .par_iter_mut()
-            .zip(self.stencils.par_iter_mut())
+            .zip(self.state.stencils.par_iter_mut())
             .zip(g.position.par_iter().zip(g.radius.par_iter()))
             .with_min_len(esker_core::dem::GRAIN_CHUNK)
             .for_each(|((f, st), (x, r))| {
@@ -531,6 +526,10 @@ impl FluidCoupling for Darcy {
                 let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
                 *f += -v * st.gather(grad) - rho * v * gravity;
             });
+        if !reuse {
+            self.state.stencil_ids.clear();
+            self.state.stencil_ids.extend_from_slice(&g.id);
+        }
     }
 
     fn observables(&self) -> Vec<ObservableInfo> {

@@ -192,6 +192,7 @@ impl DemScene {
 
     fn choose_time_step(&self) -> Result<f64, ModelError> {
         let limit = self.stable_time_step();
+        self.contact_failure()?;
         let mut dt = match self.params.time_step {
             Some(dt) => {
                 if dt > limit {
@@ -215,6 +216,15 @@ impl DemScene {
             return Err(ModelError::Setup("no finite time step: the scene has no grains with stiffness".into()));
         }
         Ok(dt)
+    }
+
+    /// Stops the run when the contact law reported a failure (e.g. a dynamic plugin
+    /// that panicked).
+    fn contact_failure(&self) -> Result<(), ModelError> {
+        match self.contact.failure() {
+            Some(message) => Err(ModelError::Module { module: self.contact.name().to_string(), message }),
+            None => Ok(()),
+        }
     }
 
     fn unstable(&self, cause: String, hint: &str) -> ModelError {
@@ -267,6 +277,7 @@ impl DemScene {
                 .zip(self.pair_out.par_chunks_mut(PAIR_CHUNK))
                 .for_each(|((p, h), o)| law.pair_forces(&ctx, p, h, o));
         }
+        self.contact_failure()?;
         let max_overlap = self
             .pair_out
             .par_iter()
@@ -340,6 +351,7 @@ impl DemScene {
             }
             let ctx = ContactContext { grains: g, domain: &self.world.domain, dt };
             self.contact.wall_forces(&ctx, &mut self.wall_contacts);
+            self.contact_failure()?;
             for wall in self.world.walls.walls.iter_mut() {
                 wall.grain_force = 0.0;
             }
@@ -663,9 +675,10 @@ impl Model for DemScene {
     fn grain_view(&self) -> Option<GrainView> {
         let g = &self.world.grains;
         let d: &Domain = &self.world.domain;
+        // A horizontal wall: n_z z = offset.
         let wall_height = self.world.walls.find("ice").map(|k| {
             let w = &self.world.walls.walls[k];
-            -w.offset * w.normal.z.signum()
+            w.offset / w.normal.z
         });
         Some(GrainView {
             xz: g.position.iter().map(|p| [p.x, p.z]).collect(),

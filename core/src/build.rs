@@ -168,10 +168,10 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
     if let Ok(bytes) = std::fs::read(&file) {
         match decode_checkpoint("dem", &bytes).and_then(crate::dem::world_from_checkpoint) {
             Ok(w) => return Ok(w),
-            Err(e) => eprintln!("esker: ignoring unreadable cache {} ({e}); preparing again", file.display()),
+            Err(e) => crate::log::message(&format!("esker: ignoring unreadable cache {} ({e}); preparing again", file.display())),
         }
     }
-    eprintln!("esker: preparing `{}` from {} (not cached yet) ...", loaded.scenario.name, path.display());
+    crate::log::message(&format!("esker: preparing `{}` from {} (not cached yet) ...", loaded.scenario.name, path.display()));
     let started = std::time::Instant::now();
     let model = build_model(&loaded)?;
     let mut ex = crate::runner::Executor::new(model, loaded.scenario.clone(), None);
@@ -186,13 +186,13 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
     let tmp = file.with_extension("esk.tmp");
     std::fs::write(&tmp, &bytes).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
     std::fs::rename(&tmp, &file).map_err(|source| ModelError::Io { path: file.clone(), source })?;
-    eprintln!(
+    crate::log::message(&format!(
         "esker: prepared `{}` in {:.1} s ({} steps), cached at {}",
         loaded.scenario.name,
         started.elapsed().as_secs_f64(),
         out.steps,
         file.display()
-    );
+    ));
     let payload = decode_checkpoint("dem", &bytes)?;
     crate::dem::world_from_checkpoint(payload)
 }

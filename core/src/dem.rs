@@ -207,7 +207,7 @@ impl DemScene {
         for f in self.fluids.iter().filter(|f| f.active) {
             if let Some(fdt) = f.module.max_time_step(&self.world) {
                 if fdt < dt {
-                    eprintln!("warning: fluid `{}` limits the time step to {fdt:.3e} s (grain limit {dt:.3e} s)", f.module.name());
+                    crate::log::message(&format!("warning: fluid `{}` limits the time step to {fdt:.3e} s (grain limit {dt:.3e} s)", f.module.name()));
                     dt = fdt;
                 }
             }

@@ -227,7 +227,7 @@ impl Executor {
     fn each(&mut self, mut f: impl FnMut(&mut dyn Observer) -> io::Result<()>) {
         for o in self.observers.iter_mut() {
             if let Err(e) = f(&mut **o) {
-                eprintln!("warning: an output writer failed: {e}");
+                crate::log::message(&format!("warning: an output writer failed: {e}"));
             }
         }
     }
@@ -302,7 +302,7 @@ impl Executor {
                 };
                 for o in self.observers.iter_mut() {
                     if let Err(e) = o.on_sample(&sample) {
-                        eprintln!("warning: an output writer failed: {e}");
+                        crate::log::message(&format!("warning: an output writer failed: {e}"));
                     }
                     o.on_model(&*self.model);
                 }
@@ -379,7 +379,7 @@ impl Executor {
         if let Some(dir) = self.out_dir.clone() {
             if write_fields && frame > 0 && last_frame_time != self.model.time() && !matches!(status, RunStatus::Failed(_)) {
                 if let Err(e) = self.write_frame(frame) {
-                    eprintln!("warning: cannot write the final frame: {e}");
+                    crate::log::message(&format!("warning: cannot write the final frame: {e}"));
                 }
             }
             match self.model.finish(&dir) {
@@ -388,16 +388,16 @@ impl Executor {
                     self.each(|o| o.on_fields(t, &files));
                 }
                 Ok(_) => {}
-                Err(e) => eprintln!("warning: {e}"),
+                Err(e) => crate::log::message(&format!("warning: {e}")),
             }
             if !matches!(status, RunStatus::Failed(_)) {
                 match self.model.checkpoint() {
                     Ok(bytes) => {
                         if let Err(e) = std::fs::write(dir.join("restart.esk"), bytes) {
-                            eprintln!("warning: cannot write restart.esk: {e}");
+                            crate::log::message(&format!("warning: cannot write restart.esk: {e}"));
                         }
                     }
-                    Err(e) => eprintln!("warning: {e}"),
+                    Err(e) => crate::log::message(&format!("warning: {e}")),
                 }
             }
         }
@@ -419,7 +419,7 @@ impl Executor {
         };
         if let Some(dir) = &self.out_dir {
             if let Err(e) = write_summary(dir, &info, &outcome) {
-                eprintln!("warning: cannot write summary.json: {e}");
+                crate::log::message(&format!("warning: cannot write summary.json: {e}"));
             }
         }
         self.each(|o| o.on_finish(&outcome));

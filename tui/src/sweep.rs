@@ -15,6 +15,7 @@ use serde::Deserialize;
 
 use crate::figures::{chart, Series, Style};
 use crate::headless;
+use esker_core::scenario::LoadedScenario;
 use crate::CmdResult;
 
 /// A sweep file.
@@ -118,7 +119,9 @@ pub fn linear_fit(points: &[(f64, f64)]) -> Option<LinearFit> {
 }
 
 fn run_dir(out: &Path, spec: &SweepSpec, value: f64) -> PathBuf {
-    out.join("runs").join(format!("{}={value:e}", spec.label))
+    // A label such as `dp/dx` must not nest folders.
+    let label: String = spec.label.chars().map(|c| if c.is_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect();
+    out.join("runs").join(format!("{label}={value:e}"))
 }
 
 /// Parses `i/n` (1-based).
@@ -153,42 +156,16 @@ pub fn sweep(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, shard: Opti
             None => (1, 1),
         };
         let mine: Vec<_> = loaded.iter().enumerate().filter(|(k, _)| k % sn == si - 1).map(|(_, x)| x).collect();
-        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-        let jobs = jobs.unwrap_or(cores).clamp(1, mine.len().max(1));
-        let threads = (cores / jobs).max(1);
+        let runs: Vec<(String, PathBuf, &LoadedScenario)> =
+            mine.iter().map(|(v, l)| (format!("{} = {v:e}", spec.label), run_dir(&out, &spec, *v), l)).collect();
         eprintln!(
-            "esker sweep `{}`: {} runs of {} ({} jobs × {threads} threads){}",
+            "esker sweep `{}`: {} runs of {}{}",
             spec.name,
             mine.len(),
             scenario.display(),
-            jobs,
             shard.as_ref().map(|s| format!(", shard {s}")).unwrap_or_default()
         );
-        // Prepare shared stages once before the parallel runs (they are cached).
-        if let Some((_, first)) = mine.first() {
-            let pool = headless::pool(Some(cores))?;
-            pool.install(|| esker_core::build::build_model(first)).map_err(|e| anyhow!("{e}"))?;
-        }
-        let next = AtomicUsize::new(0);
-        let failures = Mutex::new(Vec::new());
-        std::thread::scope(|s| {
-            for _ in 0..jobs {
-                s.spawn(|| loop {
-                    let k = next.fetch_add(1, Ordering::SeqCst);
-                    let Some((v, l)) = mine.get(k) else { break };
-                    let dir = run_dir(&out, &spec, *v);
-                    eprintln!("  {} = {v:e}: running → {}", spec.label, dir.display());
-                    match headless::execute(l, &dir, Some(threads), false) {
-                        Ok(o) => eprintln!("  {} = {v:e}: {:?} in {:.1} s", spec.label, o.status, o.wall_time_s),
-                        Err(e) => failures.lock().unwrap().push(format!("{} = {v:e}: {e:#}", spec.label)),
-                    }
-                });
-            }
-        });
-        let failures = failures.into_inner().unwrap();
-        if !failures.is_empty() {
-            bail!("some runs could not start:\n{}", failures.join("\n"));
-        }
+        run_parallel(&runs, jobs)?;
         if sn > 1 {
             eprintln!("shard {si}/{sn} done; copy every shard's {}/runs into one folder and run with --merge", out.display());
             return Ok(0);
@@ -214,59 +191,142 @@ fn collect(out: &Path, spec: &SweepSpec) -> Result<Vec<RunResult>> {
     Ok(results)
 }
 
+/// Runs scenarios into their folders, `jobs` at a time (default: one per core, each on
+/// cores/jobs threads), after building each distinct scenario once so that shared
+/// preparation stages are run and cached before the parallel runs. `runs` holds
+/// (label for the log, output folder, scenario). Fails if a run could not start; a run
+/// that starts and fails leaves its status in its folder's summary.json.
+pub fn run_parallel(runs: &[(String, PathBuf, &LoadedScenario)], jobs: Option<usize>) -> Result<()> {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let jobs = jobs.unwrap_or(cores).clamp(1, runs.len().max(1));
+    let threads = (cores / jobs).max(1);
+    eprintln!("  {} runs: {jobs} jobs × {threads} threads", runs.len());
+    let mut prepared: Vec<&Path> = Vec::new();
+    for (_, _, l) in runs {
+        if !prepared.contains(&l.path.as_path()) {
+            prepared.push(&l.path);
+            let pool = headless::pool(Some(cores))?;
+            pool.install(|| esker_core::build::build_model(l)).map_err(|e| anyhow!("{e}"))?;
+        }
+    }
+    let next = AtomicUsize::new(0);
+    let failures = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                let Some((label, dir, l)) = runs.get(k) else { break };
+                eprintln!("  {label}: running → {}", dir.display());
+                match headless::execute(l, dir, Some(threads), false) {
+                    Ok(o) => eprintln!("  {label}: {:?} in {:.1} s", o.status, o.wall_time_s),
+                    Err(e) => failures.lock().unwrap().push(format!("{label}: {e:#}")),
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap();
+    if !failures.is_empty() {
+        bail!("some runs could not start:\n{}", failures.join("\n"));
+    }
+    Ok(())
+}
+
+/// A run folder written by `esker run --out DIR`: its summary.json and observables.csv,
+/// with the last stage's window (the steady window, or its last 10 % when it did not
+/// become steady).
+pub struct RunFolder {
+    /// summary.json.
+    pub summary: serde_json::Value,
+    /// Run status (`completed`, `stopped`, `failed`).
+    pub status: String,
+    /// Start of the last stage, s.
+    pub stage_start: f64,
+    /// End of the last stage, s.
+    pub stage_end: f64,
+    /// Whether the last stage ended steady.
+    pub steady: bool,
+    /// The averaging window at the end of the last stage, s.
+    pub window: f64,
+    header: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+impl RunFolder {
+    /// Reads `dir`.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).context("no summary.json")?)?;
+        let status = summary["status"].as_str().unwrap_or("unknown").to_string();
+        let stage = summary["stages"].as_array().and_then(|s| s.last()).cloned().unwrap_or_default();
+        let t0 = stage["start_time"].as_f64().unwrap_or(0.0);
+        let t1 = stage["end_time"].as_f64().unwrap_or(0.0);
+        let steady = stage["steady"].as_bool().unwrap_or(false);
+        let window = if steady {
+            stage["steady_reason"]
+                .as_str()
+                .and_then(|r| r.rsplit("over the last ").next())
+                .and_then(|w| w.trim_end_matches(" s").parse::<f64>().ok())
+                .unwrap_or(0.1 * (t1 - t0))
+        } else {
+            0.1 * (t1 - t0)
+        };
+        let csv = std::fs::read_to_string(dir.join("observables.csv")).context("no observables.csv")?;
+        let mut lines = csv.lines();
+        let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
+        let rows = lines.map(|l| l.split(',').map(|f| f.parse::<f64>().unwrap_or(f64::NAN)).collect()).collect();
+        Ok(Self { summary, status, stage_start: t0, stage_end: t1, steady, window, header, rows })
+    }
+
+    fn col(&self, name: &str) -> Result<usize> {
+        self.header.iter().position(|h| h == name).ok_or_else(|| anyhow!("observable `{name}` is not in observables.csv"))
+    }
+
+    /// (time since the last stage began, value) of an observable over the last stage.
+    pub fn series(&self, name: &str) -> Result<Vec<(f64, f64)>> {
+        let c = self.col(name)?;
+        Ok(self
+            .rows
+            .iter()
+            .filter(|r| r[0] >= self.stage_start - 1e-12)
+            .filter_map(|r| r.get(c).copied().filter(|y| !y.is_nan()).map(|y| (r[0] - self.stage_start, y)))
+            .collect())
+    }
+
+    /// Mean of an observable over the window at the end of the last stage.
+    pub fn steady_mean(&self, name: &str) -> Result<f64> {
+        let from = self.stage_end - self.window - 1e-12 - self.stage_start;
+        let win: Vec<f64> = self.series(name)?.into_iter().filter(|p| p.0 >= from).map(|p| p.1).collect();
+        if win.is_empty() {
+            bail!("no samples of `{name}` in the last stage");
+        }
+        Ok(win.iter().sum::<f64>() / win.len() as f64)
+    }
+
+    /// Time from the start of the last stage to steady state, s (None: not steady).
+    pub fn time_to_steady(&self) -> Option<f64> {
+        self.steady.then_some(self.stage_end - self.stage_start)
+    }
+
+    /// Wall time of the run, s.
+    pub fn wall_time_s(&self) -> f64 {
+        self.summary["wall_time_s"].as_f64().unwrap_or(f64::NAN)
+    }
+}
+
 /// Reads one run folder: the result is the mean of the observable over the steady
 /// window of the last stage (or over its last 10 % when it did not become steady).
 fn read_run(dir: &Path, spec: &SweepSpec, value: f64) -> Result<RunResult> {
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).context("no summary.json")?)?;
-    let status = summary["status"].as_str().unwrap_or("unknown").to_string();
-    let stage = summary["stages"].as_array().and_then(|s| s.last()).cloned().unwrap_or_default();
-    let t0 = stage["start_time"].as_f64().unwrap_or(0.0);
-    let t1 = stage["end_time"].as_f64().unwrap_or(0.0);
-    let steady = stage["steady"].as_bool().unwrap_or(false);
-    let window = if steady {
-        stage["steady_reason"]
-            .as_str()
-            .and_then(|r| r.rsplit("over the last ").next())
-            .and_then(|w| w.trim_end_matches(" s").parse::<f64>().ok())
-            .unwrap_or(0.1 * (t1 - t0))
-    } else {
-        0.1 * (t1 - t0)
+    let run = RunFolder::read(dir)?;
+    let series = match &spec.series {
+        Some(name) => run.series(name).unwrap_or_default(),
+        None => Vec::new(),
     };
-    let csv = std::fs::read_to_string(dir.join("observables.csv")).context("no observables.csv")?;
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name);
-    let c = col(&spec.observable).ok_or_else(|| anyhow!("observable `{}` is not in observables.csv", spec.observable))?;
-    let cs = spec.series.as_deref().and_then(col);
-    let mut win = Vec::new();
-    let mut series = Vec::new();
-    for line in lines {
-        let f: Vec<&str> = line.split(',').collect();
-        let t: f64 = f[0].parse().unwrap_or(f64::NAN);
-        if t < t0 - 1e-12 {
-            continue;
-        }
-        if let Some(cs) = cs {
-            if let Ok(y) = f[cs].parse::<f64>() {
-                series.push((t - t0, y));
-            }
-        }
-        if t >= t1 - window - 1e-12 {
-            if let Ok(y) = f[c].parse::<f64>() {
-                win.push(y);
-            }
-        }
-    }
-    if win.is_empty() {
-        bail!("no samples of `{}` in the last stage", spec.observable);
-    }
     Ok(RunResult {
         parameter: value * spec.scale,
-        value: win.iter().sum::<f64>() / win.len() as f64,
-        time_to_steady: steady.then_some(t1 - t0),
-        wall_time_s: summary["wall_time_s"].as_f64().unwrap_or(f64::NAN),
-        status,
+        value: run.steady_mean(&spec.observable)?,
+        time_to_steady: run.time_to_steady(),
+        wall_time_s: run.wall_time_s(),
+        status: run.status.clone(),
         series,
     })
 }

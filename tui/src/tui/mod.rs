@@ -74,6 +74,30 @@ pub fn run(opts: TuiOptions) -> CmdResult {
             target.display()
         );
     };
+    // Engine messages (preparation progress, warnings) must not write over the screen:
+    // keep them while the UI is open and print them when it closes.
+    let held: std::sync::Arc<std::sync::Mutex<Vec<String>>> = Default::default();
+    {
+        let held = held.clone();
+        esker_core::log::set_sink(Some(Box::new(move |m: &str| {
+            if let Ok(mut v) = held.lock() {
+                v.push(m.to_string());
+            }
+        })));
+    }
+    let result = run_ui(&opts, &target, &mut app);
+    esker_core::log::set_sink(None);
+    if let Ok(v) = held.lock() {
+        for m in v.iter() {
+            eprintln!("{m}");
+        }
+    }
+    result
+}
+
+fn run_ui(opts: &TuiOptions, target: &Path, app: &mut App) -> CmdResult {
+    let (opts, target) = (opts.clone(), target.to_path_buf());
+    let mut app = std::mem::replace(app, App::new(PathBuf::new(), Vec::new()));
     let mut worker: Option<WorkerHandle> = None;
     if app.single {
         // Load before taking the terminal, so a bad file is a plain error message.
@@ -122,7 +146,8 @@ fn fallback(opts: &TuiOptions, target: &Path) -> CmdResult {
     }
 }
 
-/// Loads every `*.ron` under `dir` (sorted, folders after files) into browser entries.
+/// Loads every scenario `*.ron` under `dir` (sorted, folders after files; sweep and study
+/// files are skipped) into browser entries.
 pub fn scan(dir: &Path, overrides: &[String]) -> Vec<ScenarioEntry> {
     let mut files = Vec::new();
     collect(dir, &mut files, 0);
@@ -139,7 +164,7 @@ fn collect(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) {
     let Ok(rd) = std::fs::read_dir(dir) else { return };
     let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
     entries.sort();
-    out.extend(entries.iter().filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "ron")).cloned());
+    out.extend(entries.iter().filter(|p| p.is_file() && crate::headless::is_scenario_file(p)).cloned());
     if depth < 4 {
         for d in entries.iter().filter(|p| p.is_dir()) {
             collect(d, out, depth + 1);

@@ -117,6 +117,13 @@ pub trait ContactLaw: Send + Sync {
     fn pair_forces(&self, ctx: &ContactContext<'_>, pairs: &[Pair], history: &mut [DVec3], out: &mut [PairForce]);
     /// Normal forces of a chunk of grain-wall contacts (walls are frictionless).
     fn wall_forces(&self, ctx: &ContactContext<'_>, contacts: &mut [WallContact]);
+    /// The error that stopped the law, if any (a dynamic plugin that failed or panicked
+    /// inside [`ContactLaw::pair_forces`] or another call). The scene checks it after each
+    /// batch of calls and stops the run with [`ModelError::Module`]. Laws that cannot fail
+    /// keep the default.
+    fn failure(&self) -> Option<String> {
+        None
+    }
 }
 
 /// Walls, body forces and constraints. Each hook is called once per step.

@@ -17,6 +17,8 @@
 //! - [`scenario`]: RON scenario schema, errors with file:line:column and field path,
 //!   `--set` overrides, validation.
 //! - [`build`]: scenario → model, building only what the scene declares.
+//! - [`dynamic`]: contact laws from plugin libraries loaded at run time (C ABI of
+//!   `esker-plugin-abi`), listed in a scenario's `plugins`.
 //! - [`runner`]: the [`runner::Executor`] with observers, steady-state stops,
 //!   expectations and checkpoints; [`output`]: CSV, VTK and summary writers.
 //!
@@ -26,6 +28,7 @@
 
 pub mod build;
 pub mod dem;
+pub mod dynamic;
 pub mod error;
 pub mod fluid;
 pub mod geometry;

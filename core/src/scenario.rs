@@ -56,6 +56,11 @@ pub struct Scenario {
     /// Seed of every random choice (grain radii, jitter).
     #[serde(default = "default_seed")]
     pub seed: u64,
+    /// Plugin libraries (cdylibs built against `esker-plugin-abi`) whose plugins the
+    /// modules use, paths relative to this file. They are loaded before the modules are
+    /// parsed (see [`crate::dynamic`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plugins: Vec<String>,
     /// Where the grains come from (grain scenes only).
     #[serde(default)]
     pub grains: Option<GrainSource>,
@@ -539,6 +544,8 @@ pub fn load(path: &Path, registry: &Registry, overrides: &[String]) -> Result<Lo
 
 /// Like [`load`] from text already read; `path` names it in messages.
 pub fn load_str(text: &str, path: &Path, registry: &Registry, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
+    let with_plugins = registry_with_scenario_plugins(text, path, registry)?;
+    let registry = with_plugins.as_ref().unwrap_or(registry);
     let _guard = RegistryGuard::set(registry);
     let mut scenario = parse_ron(text, path)?;
     if !overrides.is_empty() {
@@ -553,6 +560,36 @@ pub fn load_str(text: &str, path: &Path, registry: &Registry, overrides: &[Strin
     };
     loaded.validate()?;
     Ok(loaded)
+}
+
+/// The `plugins` field alone, read in a first lightweight pass: the libraries must be
+/// registered before the modules (which may name their plugins) are parsed.
+#[derive(Deserialize)]
+struct PluginsOnly {
+    #[serde(default)]
+    plugins: Vec<String>,
+}
+
+/// `registry` plus the plugin libraries the scenario lists (None when it lists none).
+/// A file that does not parse here is left to the full parse to report.
+fn registry_with_scenario_plugins(text: &str, path: &Path, registry: &Registry) -> Result<Option<Registry>, ScenarioError> {
+    let plugins = match ron::from_str::<PluginsOnly>(text) {
+        Ok(p) if !p.plugins.is_empty() => p.plugins,
+        _ => return Ok(None),
+    };
+    let dir = path.parent().unwrap_or(Path::new(""));
+    let mut reg = registry.clone();
+    for (k, lib) in plugins.iter().enumerate() {
+        crate::dynamic::register_library(&mut reg, &dir.join(lib)).map_err(|e| ScenarioError::Invalid {
+            location: SourceLocation {
+                file: path.to_path_buf(),
+                line_col: find_key(text, "plugins", 0).map(|p| line_col(text, p)),
+                field: Some(format!("plugins[{k}]")),
+            },
+            message: e.to_string(),
+        })?;
+    }
+    Ok(Some(reg))
 }
 
 fn parse_ron(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {

@@ -63,7 +63,12 @@ enum Command {
         scenarios: Vec<PathBuf>,
     },
     /// List the registered plugins and their parameters.
-    Plugins,
+    Plugins {
+        /// List what a plugin library (a cdylib built against esker-plugin-abi) provides
+        /// instead of the built-in plugins (repeatable).
+        #[arg(long = "load", value_name = "LIBRARY")]
+        load: Vec<PathBuf>,
+    },
     /// Run every scenario with expectations under the given paths and report
     /// `N passed, M failed`; exits non-zero on any failure.
     Test {
@@ -124,7 +129,7 @@ fn main() {
             headless::run(&scenario, out, threads, &overrides, quiet)
         }
         Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
-        Some(Command::Plugins) => headless::plugins(),
+        Some(Command::Plugins { load }) => headless::plugins(&load),
         Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
         Some(Command::Sweep { sweep, out, jobs, shard, merge }) => sweep::sweep(&sweep, out, jobs, shard, merge),
         Some(Command::Bench { grains, steps, repeats, threads, scenario }) => {

@@ -5,6 +5,7 @@
 mod bench;
 mod figures;
 mod headless;
+mod study;
 mod sweep;
 mod tui;
 
@@ -100,6 +101,12 @@ enum Command {
         #[arg(long)]
         merge: bool,
     },
+    /// Studies of the numerics: `esker study accuracy STUDY.ron` measures what accuracy
+    /// costs in time (accuracy.csv, accuracy.md, error-against-wall-time PNGs).
+    Study {
+        #[command(subcommand)]
+        study: StudyCommand,
+    },
     /// Measure particle-steps per second and memory per grain on a dense packing.
     Bench {
         /// Number of grains (default: the paper's 58,000).
@@ -122,6 +129,26 @@ enum Command {
     },
 }
 
+#[derive(Subcommand, Debug)]
+enum StudyCommand {
+    /// Run a scenario at a ladder of settings per accuracy knob; write the error of each
+    /// quantity against the most accurate setting and the cost (DIR/accuracy.csv,
+    /// DIR/accuracy.md, DIR/pareto_*.png).
+    Accuracy {
+        /// The study file (.study.ron).
+        study: PathBuf,
+        /// Output folder (default: runs/<study name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at a time (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Do not run anything: build the tables and figures from DIR/runs.
+        #[arg(long)]
+        merge: bool,
+    },
+}
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -132,6 +159,9 @@ fn main() {
         Some(Command::Plugins { load }) => headless::plugins(&load),
         Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
         Some(Command::Sweep { sweep, out, jobs, shard, merge }) => sweep::sweep(&sweep, out, jobs, shard, merge),
+        Some(Command::Study { study: StudyCommand::Accuracy { study, out, jobs, merge } }) => {
+            study::accuracy(&study, out, jobs, merge)
+        }
         Some(Command::Bench { grains, steps, repeats, threads, scenario }) => {
             bench::bench(grains, steps, repeats, &threads, scenario)
         }

@@ -125,12 +125,18 @@ pub fn cache_dir(scenario: &Path) -> PathBuf {
 }
 
 /// The cache key of a scenario's final state: a hash of its text, its overrides, the
-/// keys of the preparations it depends on, and the esker version. Any change to the
+/// bytes of the plugin libraries it loads, the keys of the preparations it depends on, and
+/// the esker version. Any change to the
 /// preparation (or to what it builds on) changes the key and so invalidates the cache.
 pub fn cache_key(loaded: &LoadedScenario) -> Result<u64, ModelError> {
     let mut text = format!("esker-prepared-v2|{}|{}|", env!("CARGO_PKG_VERSION"), loaded.text);
     text.push_str(&loaded.overrides.join("\u{1f}"));
     let dir = loaded.dir();
+    // A rebuilt plugin library changes the physics: its bytes are part of the key.
+    for lib in &loaded.scenario.plugins {
+        let bytes = std::fs::read(dir.join(lib)).unwrap_or_default();
+        text.push_str(&format!("|lib:{lib}:{:016x}", crate::dem::fnv1a(&bytes)));
+    }
     let dep = match &loaded.scenario.grains {
         Some(GrainSource::Prepared(p)) => Some(dir.join(&p.scenario)),
         Some(GrainSource::Tiled(t)) => Some(dir.join(&t.tile)),

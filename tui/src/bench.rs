@@ -12,36 +12,19 @@ use glam::DVec3;
 
 use crate::CmdResult;
 
-/// A dense packing: a simple-cubic lattice with spacing 1.95 r̄... so neighbours overlap
-/// slightly, as in a settled pack under load (about 3 contacts per grain in a half list).
+/// A dense packing: a simple-cubic lattice with spacing 0.0205 m (below the mean diameter
+/// of r = 8-12 mm grains), so neighbours overlap as in a pack under load.
 fn scene(grains: usize) -> Result<DemScene> {
     let side = ((grains as f64) / 4.0).cbrt();
     let nx = (side * 2.0).round().max(1.0) as usize;
     let ny = (side).round().max(1.0) as usize;
     let nz = grains.div_ceil(nx * ny);
     let spacing = 0.0205;
-    let spec = LatticeSpec {
-        lo: DVec3::ZERO,
-        counts: (nx, ny, nz),
-        spacing: 0.024,
-        radius: (0.008, 0.012),
-        density: 2600.0,
-        jitter: 0.0,
-    };
-    let src = esker_core::scenario::GrainSource::Lattice(spec);
-    let mut g = esker_core::packing::generate(&src, 1).map_err(|e| anyhow!("{e}"))?;
-    // Compress the lattice to the dense spacing (overlaps up to ~15 % of the smaller radius).
-    for p in g.position.iter_mut() {
-        *p *= spacing / 0.024;
-    }
-    g.position.truncate(grains);
-    let keep = g.position.len();
-    for v in [&mut g.velocity, &mut g.acceleration, &mut g.prev_acceleration, &mut g.angular_velocity] {
-        v.truncate(keep);
-    }
+    let spec = LatticeSpec { lo: DVec3::ZERO, counts: (nx, ny, nz), spacing, radius: (0.008, 0.012), density: 2600.0, jitter: 0.0 };
+    let all = esker_core::packing::generate(&esker_core::scenario::GrainSource::Lattice(spec), 1).map_err(|e| anyhow!("{e}"))?;
     let mut g2 = esker_core::grains::GrainSet::new();
-    for i in 0..keep {
-        g2.push(g.position[i], g.radius[i], 2600.0);
+    for i in 0..grains.min(all.len()) {
+        g2.push(all.position[i], all.radius[i], 2600.0);
     }
     let hi = DVec3::new(nx as f64, ny as f64, nz as f64) * spacing + DVec3::splat(0.05);
     let domain = esker_core::geometry::Domain { lo: DVec3::splat(-0.05), hi, periodic: [false; 3] };

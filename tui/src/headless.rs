@@ -6,7 +6,6 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Context, Result};
 use esker_core::build::build_model;
-use esker_core::model::ObservableInfo;
 use esker_core::runner::{Executor, Observer, RunInfo, RunOutcome, RunStatus, Sample};
 use esker_core::scenario::{self, LoadedScenario};
 
@@ -232,7 +231,6 @@ pub fn plugins(load: &[PathBuf]) -> CmdResult {
     for f in r.iter() {
         print_factory(&**f);
     }
-    let _ = ObservableInfo::new("", "", "");
     Ok(0)
 }
 

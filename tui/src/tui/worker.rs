@@ -223,16 +223,8 @@ impl Observer for UiObserver {
     }
 }
 
-/// The message of a panic payload.
-pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "unknown panic".into()
-    }
-}
+/// The message of a panic payload (shared with the plugin boundary).
+pub use esker_plugin_abi::panic_message;
 
 /// Starts the simulation thread for `loaded`, writing outputs into `out`, on a pool of
 /// `threads` workers (all cores by default).

@@ -100,9 +100,7 @@ pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError
 fn reset_grains(mut g: crate::grains::GrainSet) -> crate::grains::GrainSet {
     for v in [
         &mut g.acceleration,
-        &mut g.prev_acceleration,
         &mut g.angular_acceleration,
-        &mut g.prev_angular_acceleration,
         &mut g.force,
         &mut g.torque,
         &mut g.displacement,
@@ -129,7 +127,7 @@ pub fn cache_dir(scenario: &Path) -> PathBuf {
 /// the esker version. Any change to the
 /// preparation (or to what it builds on) changes the key and so invalidates the cache.
 pub fn cache_key(loaded: &LoadedScenario) -> Result<u64, ModelError> {
-    let mut text = format!("esker-prepared-v2|{}|{}|", env!("CARGO_PKG_VERSION"), loaded.text);
+    let mut text = format!("esker-prepared-v3|{}|{}|", env!("CARGO_PKG_VERSION"), loaded.text);
     text.push_str(&loaded.overrides.join("\u{1f}"));
     let dir = loaded.dir();
     // A rebuilt plugin library changes the physics: its bytes are part of the key.
@@ -260,7 +258,7 @@ pub fn load_grains(bytes: &[u8]) -> Result<crate::grains::GrainSet, ModelError> 
     let payload = decode_checkpoint("dem", bytes)?;
     let world: World = crate::dem::world_from_checkpoint(payload)?;
     let mut g = world.grains;
-    for v in [&mut g.acceleration, &mut g.prev_acceleration, &mut g.angular_acceleration, &mut g.prev_angular_acceleration, &mut g.force, &mut g.torque, &mut g.displacement] {
+    for v in [&mut g.acceleration, &mut g.angular_acceleration, &mut g.force, &mut g.torque, &mut g.displacement] {
         v.iter_mut().for_each(|x| *x = glam::DVec3::ZERO);
     }
     Ok(g)

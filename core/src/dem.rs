@@ -2,15 +2,25 @@
 //! fluid with the modules a scenario declares.
 //!
 //! One step (all sweeps are parallel and deterministic):
-//! 1. rebuild the neighbour list if some grain moved half the skin ([`NeighborList`]);
+//! 1. rebuild the neighbour list if some grain moved half the skin since the last build
+//!    ([`NeighborList`]; the drift comes out of the previous step's sweep);
 //! 2. pair forces of every candidate pair, chunk by chunk, through the [`ContactLaw`]
-//!    into a pair array; then a gather per grain in a fixed order (no atomics);
-//! 3. grain-wall contacts (frictionless walls), the wall reactions summed in grain order;
-//! 4. boundary-condition and fluid forces (gravity, ice-wall load, Eq 12);
-//! 5. accelerations, constraints (fixed grains, frozen layers), dynamic walls;
-//! 6. the explicit third-order Taylor update (Kruggel-Emden et al. 2008) with the jerk
-//!    from the backward difference of accelerations;
-//! 7. the fluid advances over the step.
+//!    into a pair array;
+//! 3. the non-contact forces start each grain's accumulators: grain-wall contacts
+//!    (frictionless walls, the wall reactions summed in grain order), then the
+//!    boundary-condition and fluid modules' forces (ice-wall load, Eq 12);
+//! 4. dynamic walls' accelerations;
+//! 5. one fused sweep per grain: gather its pair forces in a fixed order (no atomics),
+//!    add gravity m g (`world.gravity`, set by the `gravity` module), the acceleration
+//!    under the grain's constraints (flags: fixed, vertical only, no rotation), and the
+//!    explicit third-order Taylor update (Kruggel-Emden et al. 2008) with the jerk from
+//!    the backward difference of accelerations; the sweep also returns the largest
+//!    overlap, move and drift;
+//! 6. the fluid advances over the step.
+//!
+//! Fusing the gather, the accelerations and the update into one sweep reads each
+//! grain's state once per step instead of five times: the scene is memory-bound at
+//! paper scale (58,000 grains × 0.8 kB do not fit in cache).
 //!
 //! Δt follows Eq 13, Δt = ε / sqrt(max k / min m). The run is stopped with a message that
 //! names the cause and the fix when overlaps grow beyond `max_overlap` of a radius, a
@@ -84,6 +94,9 @@ pub struct DemScene {
     last_max_overlap: f64,
     last_max_step_move: f64,
     stage_index: usize,
+    /// Largest squared drift since the neighbour build numbered `.0`, from the last
+    /// step's sweep (None: unknown, measure it).
+    drift: Option<(u64, f64)>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -99,7 +112,7 @@ struct Checkpoint {
 /// Magic number and format version of checkpoints. postcard is not self-describing:
 /// bump the digit whenever a checkpointed struct (World, GrainSet, NeighborList, ...)
 /// changes, so old files are refused with a clear message instead of misread.
-const CHECKPOINT_MAGIC: &[u8; 8] = b"ESKERCK2";
+const CHECKPOINT_MAGIC: &[u8; 8] = b"ESKERCK3";
 
 /// FNV-1a 64-bit hash (checkpoint integrity).
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -175,7 +188,15 @@ impl DemScene {
             last_max_overlap: 0.0,
             last_max_step_move: 0.0,
             stage_index: 0,
+            drift: None,
         }
+    }
+
+    /// Forgets the drift measured by the last step. Call it after moving grains outside
+    /// [`DemScene::step`] (through `world`), so the next step measures the drift itself
+    /// and rebuilds the neighbour list if needed.
+    pub fn invalidate_drift(&mut self) {
+        self.drift = None;
     }
 
     /// The Eq 13 time step for the current grains, s.
@@ -258,13 +279,21 @@ impl DemScene {
     /// One time step.
     pub fn step(&mut self) -> Result<(), ModelError> {
         let dt = self.world.dt;
-        if self.neighbors.needs_rebuild(&self.world.grains, &self.world.domain) {
+        // 1. The drift since the last build comes from the previous step's sweep (a
+        //    pass of its own only after a stage change, a restore or a forced rebuild).
+        let drift_sq = match self.drift {
+            Some((builds, d)) if builds == self.neighbors.builds => d,
+            _ => self.neighbors.max_drift_sq(&self.world.grains, &self.world.domain),
+        };
+        let half_skin = 0.5 * self.neighbors.skin;
+        if !(drift_sq <= half_skin * half_skin) {
             self.check_state()?;
             self.neighbors.rebuild(&mut self.world.grains, &self.world.domain, self.params.reorder);
         }
         let n = self.world.grains.len();
 
-        // 2. Pair forces into the pair array, then a fixed-order gather.
+        // 2. Pair forces into the pair array (the gather onto grains is fused into the
+        //    integration sweep, step 5).
         let npairs = self.neighbors.pairs.len();
         self.pair_out.resize(npairs, PairForce::default());
         {
@@ -278,49 +307,15 @@ impl DemScene {
                 .for_each(|((p, h), o)| law.pair_forces(&ctx, p, h, o));
         }
         self.contact_failure()?;
-        let max_overlap = self
-            .pair_out
-            .par_iter()
-            .zip(self.neighbors.pairs.par_iter())
-            .with_min_len(PAIR_CHUNK)
-            .map(|(f, p)| {
-                let g = &self.world.grains;
-                f.overlap.max(0.0) / g.radius[p.i as usize].min(g.radius[p.j as usize])
-            })
-            .reduce(|| 0.0, f64::max);
+
+        // 3. Non-contact forces start the accumulators: grain-wall contacts, then the
+        //    boundary-condition and fluid modules add theirs (ice-wall load, Eq 12, ...).
         {
             let g = &mut self.world.grains;
-            let offsets = &self.neighbors.offsets;
-            let inc = &self.neighbors.incidence;
-            let out = &self.pair_out;
-            g.force
-                .par_iter_mut()
-                .zip(g.torque.par_iter_mut())
-                .zip(g.normal_force_sum.par_iter_mut())
-                .enumerate()
-                .with_min_len(GRAIN_CHUNK)
-                .for_each(|(i, ((f, t), nf))| {
-                    let mut fs = DVec3::ZERO;
-                    let mut ts = DVec3::ZERO;
-                    let mut ns = 0.0;
-                    for &e in &inc[offsets[i] as usize..offsets[i + 1] as usize] {
-                        let pf = &out[(e & !AS_J) as usize];
-                        if e & AS_J == 0 {
-                            fs += pf.force;
-                            ts += pf.torque_i;
-                        } else {
-                            fs -= pf.force;
-                            ts += pf.torque_j;
-                        }
-                        ns += pf.normal_force;
-                    }
-                    *f = fs;
-                    *t = ts;
-                    *nf = ns;
-                });
+            g.force.fill(DVec3::ZERO);
+            g.torque.fill(DVec3::ZERO);
+            g.normal_force_sum.fill(0.0);
         }
-
-        // 3. Grain-wall contacts.
         let mut wall_overlap = 0.0f64;
         if !self.world.walls.walls.is_empty() {
             let walls = &self.world.walls.walls;
@@ -329,9 +324,9 @@ impl DemScene {
                 .into_par_iter()
                 .with_min_len(GRAIN_CHUNK)
                 .fold_chunks(GRAIN_CHUNK, Vec::new, |mut acc, i| {
+                    let (x, r) = (g.position[i], g.radius[i]);
                     for (w, wall) in walls.iter().enumerate() {
-                        let d = wall.distance(g.position[i]);
-                        let overlap = g.radius[i] - d;
+                        let overlap = r - wall.distance(x);
                         if overlap > 0.0 {
                             acc.push(WallContact {
                                 grain: i as u32,
@@ -363,19 +358,6 @@ impl DemScene {
                 wall_overlap = wall_overlap.max(c.overlap / self.world.grains.radius[c.grain as usize]);
             }
         }
-        self.last_max_overlap = max_overlap.max(wall_overlap);
-        if self.last_max_overlap > self.params.max_overlap {
-            return Err(self.unstable(
-                format!(
-                    "an overlap reached {:.1} % of a grain radius (limit {:.0} %)",
-                    100.0 * self.last_max_overlap,
-                    100.0 * self.params.max_overlap
-                ),
-                "The contacts are too soft for the load or the step too long: lower integration.safety_factor (ε), raise youngs_modulus, or start from a packing with smaller overlaps.",
-            ));
-        }
-
-        // 4. Boundary-condition and fluid forces.
         for b in self.boundaries.iter_mut().filter(|b| b.active) {
             b.module.apply_forces(&mut self.world);
         }
@@ -383,106 +365,136 @@ impl DemScene {
             f.module.apply_forces(&mut self.world);
         }
 
-        // 5. Accelerations and constraints.
-        {
-            let g = &mut self.world.grains;
-            let rotation = self.params.rotation;
-            g.acceleration
-                .par_iter_mut()
-                .zip(g.angular_acceleration.par_iter_mut())
-                .zip(g.force.par_iter().zip(g.torque.par_iter()))
-                .zip(g.mass.par_iter().zip(g.inertia.par_iter()).zip(g.flags.par_iter()))
-                .with_min_len(GRAIN_CHUNK)
-                .for_each(|(((a, al), (f, t)), ((m, inertia), flags))| {
-                    let mut acc = *f / *m;
-                    let mut ang = if rotation { *t / *inertia } else { DVec3::ZERO };
-                    if flags.has(GrainFlags::FIXED) {
-                        acc = DVec3::ZERO;
-                        ang = DVec3::ZERO;
-                    } else {
-                        if flags.has(GrainFlags::VERTICAL_ONLY) {
-                            acc.x = 0.0;
-                            acc.y = 0.0;
-                            ang = DVec3::ZERO;
-                        }
-                        if flags.has(GrainFlags::NO_ROTATION) {
-                            ang = DVec3::ZERO;
-                        }
-                    }
-                    *a = acc;
-                    *al = ang;
-                });
-        }
-        for b in self.boundaries.iter_mut().filter(|b| b.active) {
-            b.module.constrain(&mut self.world);
-        }
-        if !self.has_prev_acceleration {
-            let g = &mut self.world.grains;
-            g.prev_acceleration.copy_from_slice(&g.acceleration);
-            g.prev_angular_acceleration.copy_from_slice(&g.angular_acceleration);
-        }
+        // 4. Dynamic walls: accelerations from the external load and the grains' push.
+        let first = !self.has_prev_acceleration;
         for wall in self.world.walls.walls.iter_mut() {
             if let WallMotion::Dynamic { mass } = wall.motion {
                 wall.acceleration = (wall.external_force - wall.grain_force) / mass;
-                if !self.has_prev_acceleration {
+                if first {
                     wall.prev_acceleration = wall.acceleration;
                 }
             }
         }
 
-        // 6. Third-order Taylor update.
+        // 5. One sweep per grain: gather its pair forces in the fixed incidence order,
+        //    add gravity (world.gravity, set by the `gravity` module), take the
+        //    acceleration under the grain's constraints (flags), and make the third-order
+        //    Taylor update with the jerk from the previous step's acceleration. The sweep
+        //    also finds the largest overlap, the largest move and the largest drift since
+        //    the last neighbour build (maxima are exact in any order, so the result does
+        //    not depend on the thread count).
         let domain = self.world.domain;
-        let max_move = {
+        let (max_overlap, max_move_sq, max_drift_sq) = {
             let g = &mut self.world.grains;
             let rotation = self.params.rotation;
+            let gravity = self.world.gravity;
             let inv_dt = 1.0 / dt;
             let (dt2, dt3) = (dt * dt / 2.0, dt * dt * dt / 6.0);
+            let offsets = &self.neighbors.offsets;
+            let inc = &self.neighbors.incidence;
+            let reference = &self.neighbors.reference;
+            let out = &self.pair_out;
+            let (mass, inertia, radius, flags) = (&g.mass, &g.inertia, &g.radius, &g.flags);
+            const C: usize = GRAIN_CHUNK;
             g.position
-                .par_iter_mut()
-                .zip(g.velocity.par_iter_mut())
-                .zip(g.displacement.par_iter_mut())
-                .zip(g.acceleration.par_iter().zip(g.prev_acceleration.par_iter_mut()))
-                .zip(
-                    g.angular_velocity
-                        .par_iter_mut()
-                        .zip(g.angular_acceleration.par_iter().zip(g.prev_angular_acceleration.par_iter_mut())),
-                )
-                .zip(g.radius.par_iter().zip(g.flags.par_iter()))
-                .with_min_len(GRAIN_CHUNK)
-                .map(|(((((x, v), disp), (a, ap)), (w, (al, alp))), (r, flags))| {
-                    let jerk = (*a - *ap) * inv_dt;
-                    let mut dx = *v * dt + *a * dt2 + jerk * dt3;
-                    let mut nv = *v + *a * dt + jerk * (dt * dt / 2.0);
-                    if flags.has(GrainFlags::FIXED) {
-                        dx = DVec3::ZERO;
-                        nv = DVec3::ZERO;
-                    } else if flags.has(GrainFlags::VERTICAL_ONLY) {
-                        dx.x = 0.0;
-                        dx.y = 0.0;
-                        nv.x = 0.0;
-                        nv.y = 0.0;
-                    }
-                    *x = domain.wrap(*x + dx);
-                    *v = nv;
-                    *disp += dx;
-                    *ap = *a;
-                    if rotation {
-                        let ajerk = (*al - *alp) * inv_dt;
-                        *w += *al * dt + ajerk * (dt * dt / 2.0);
-                        if flags.has(GrainFlags::FIXED | GrainFlags::VERTICAL_ONLY | GrainFlags::NO_ROTATION) {
-                            *w = DVec3::ZERO;
+                .par_chunks_mut(C)
+                .zip(g.velocity.par_chunks_mut(C))
+                .zip(g.displacement.par_chunks_mut(C))
+                .zip(g.acceleration.par_chunks_mut(C))
+                .zip(g.angular_velocity.par_chunks_mut(C))
+                .zip(g.angular_acceleration.par_chunks_mut(C))
+                .zip(g.force.par_chunks_mut(C))
+                .zip(g.torque.par_chunks_mut(C))
+                .zip(g.normal_force_sum.par_chunks_mut(C))
+                .enumerate()
+                .map(|(c, ((((((((xs, vs), ds), acs), ws), als), fs), ts), nss))| {
+                    let (mut max_ov, mut max_mv, mut max_dr) = (0.0f64, 0.0f64, 0.0f64);
+                    for k in 0..xs.len() {
+                        let i = c * C + k;
+                        let r = radius[i];
+                        let mut f = fs[k];
+                        let mut t = ts[k];
+                        let mut nsum = nss[k];
+                        let mut ov = 0.0f64;
+                        for &e in &inc[offsets[i] as usize..offsets[i + 1] as usize] {
+                            let pf = &out[(e & !AS_J) as usize];
+                            if e & AS_J == 0 {
+                                f += pf.force;
+                                t += pf.torque_i;
+                            } else {
+                                f -= pf.force;
+                                t += pf.torque_j;
+                            }
+                            nsum += pf.normal_force;
+                            ov = ov.max(pf.overlap);
                         }
-                        *alp = *al;
+                        // max over pairs of δ/min(r_i, r_j) = max over grains of δ/r.
+                        let inv_r = 1.0 / r;
+                        max_ov = max_ov.max(ov * inv_r);
+                        let m = mass[i];
+                        f += gravity * m;
+                        fs[k] = f;
+                        ts[k] = t;
+                        nss[k] = nsum;
+
+                        let fl = flags[i];
+                        let mut acc = f * (1.0 / m);
+                        let mut ang = if rotation { t * (1.0 / inertia[i]) } else { DVec3::ZERO };
+                        if fl.has(GrainFlags::FIXED) {
+                            acc = DVec3::ZERO;
+                            ang = DVec3::ZERO;
+                        } else {
+                            if fl.has(GrainFlags::VERTICAL_ONLY) {
+                                acc.x = 0.0;
+                                acc.y = 0.0;
+                                ang = DVec3::ZERO;
+                            }
+                            if fl.has(GrainFlags::NO_ROTATION) {
+                                ang = DVec3::ZERO;
+                            }
+                        }
+                        let prev = if first { acc } else { acs[k] };
+                        let jerk = (acc - prev) * inv_dt;
+                        let v = vs[k];
+                        let mut dx = v * dt + acc * dt2 + jerk * dt3;
+                        let mut nv = v + acc * dt + jerk * dt2;
+                        if fl.has(GrainFlags::FIXED) {
+                            dx = DVec3::ZERO;
+                            nv = DVec3::ZERO;
+                        } else if fl.has(GrainFlags::VERTICAL_ONLY) {
+                            dx.x = 0.0;
+                            dx.y = 0.0;
+                            nv.x = 0.0;
+                            nv.y = 0.0;
+                        }
+                        let x = domain.wrap(xs[k] + dx);
+                        xs[k] = x;
+                        vs[k] = nv;
+                        ds[k] += dx;
+                        acs[k] = acc;
+                        if rotation {
+                            let aprev = if first { ang } else { als[k] };
+                            let ajerk = (ang - aprev) * inv_dt;
+                            ws[k] += ang * dt + ajerk * dt2;
+                            if fl.has(GrainFlags::FIXED | GrainFlags::VERTICAL_ONLY | GrainFlags::NO_ROTATION) {
+                                ws[k] = DVec3::ZERO;
+                            }
+                        }
+                        als[k] = ang;
+                        let moved = dx.length_squared() * (inv_r * inv_r);
+                        max_mv = max_mv.max(if moved.is_nan() { f64::INFINITY } else { moved });
+                        if let Some(x0) = reference.get(i) {
+                            let d = domain.min_image(x - *x0).length_squared();
+                            max_dr = max_dr.max(if d.is_nan() { f64::INFINITY } else { d });
+                        } else {
+                            max_dr = f64::INFINITY;
+                        }
                     }
-                    let moved = dx.length() / *r;
-                    if moved.is_nan() {
-                        f64::INFINITY
-                    } else {
-                        moved
-                    }
+                    (max_ov, max_mv, max_dr)
                 })
-                .reduce(|| 0.0, f64::max)
+                .reduce(|| (0.0, 0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1), a.2.max(b.2)))
         };
+        self.drift = Some((self.neighbors.builds, max_drift_sq));
         for wall in self.world.walls.walls.iter_mut() {
             if let WallMotion::Dynamic { .. } = wall.motion {
                 let jerk = (wall.acceleration - wall.prev_acceleration) / dt;
@@ -493,7 +505,19 @@ impl DemScene {
             }
         }
         self.has_prev_acceleration = true;
+        self.last_max_overlap = max_overlap.max(wall_overlap);
+        let max_move = max_move_sq.sqrt();
         self.last_max_step_move = max_move;
+        if self.last_max_overlap > self.params.max_overlap {
+            return Err(self.unstable(
+                format!(
+                    "an overlap reached {:.1} % of a grain radius (limit {:.0} %)",
+                    100.0 * self.last_max_overlap,
+                    100.0 * self.params.max_overlap
+                ),
+                "The contacts are too soft for the load or the step too long: lower integration.safety_factor (ε), raise youngs_modulus, or start from a packing with smaller overlaps.",
+            ));
+        }
         if max_move > 0.5 {
             return Err(self.unstable(
                 format!("a grain moved {:.2} radii in one step", max_move),
@@ -501,7 +525,7 @@ impl DemScene {
             ));
         }
 
-        // 7. Fluid.
+        // 6. Fluid.
         for f in self.fluids.iter_mut().filter(|f| f.active) {
             f.module.step(&self.world)?;
         }
@@ -558,6 +582,7 @@ impl Model for DemScene {
         let active_in = |s: &Option<Vec<String>>| s.as_ref().is_none_or(|v| v.iter().any(|n| n == &stage.name));
         self.world.stage = stage.name.clone();
         self.stage_index = index;
+        self.drift = None;
         for b in self.boundaries.iter_mut() {
             let now = active_in(&b.stages);
             if b.active && !now {
@@ -722,6 +747,7 @@ impl Model for DemScene {
         self.neighbors = ck.neighbors;
         self.has_prev_acceleration = ck.has_prev_acceleration;
         self.stage_index = ck.stage_index;
+        self.drift = None;
         Ok(())
     }
 }

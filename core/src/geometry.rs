@@ -9,6 +9,42 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+/// Minimum image of one component `d` along a periodic axis of length `l` (> 0).
+#[inline(always)]
+fn min_image_1d(d: f64, l: f64) -> f64 {
+    let half = 0.5 * l;
+    if d > half {
+        if d <= 1.5 * l {
+            d - l
+        } else {
+            d - l * (d / l).round()
+        }
+    } else if d < -half {
+        if d >= -1.5 * l {
+            d + l
+        } else {
+            d - l * (d / l).round()
+        }
+    } else {
+        d
+    }
+}
+
+/// `x` wrapped into `[lo, hi)` along a periodic axis of length `l = hi − lo`.
+#[inline(always)]
+fn wrap_1d(x: f64, lo: f64, hi: f64, l: f64) -> f64 {
+    if x >= lo && x < hi {
+        x
+    } else {
+        let shifted = if x >= hi { x - l } else { x + l };
+        if shifted >= lo && shifted < hi {
+            shifted
+        } else {
+            lo + (x - lo).rem_euclid(l)
+        }
+    }
+}
+
 /// The box the grains live in, with periodic axes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Domain {
@@ -28,33 +64,40 @@ impl Domain {
     }
 
     /// The minimum-image form of a separation vector along periodic axes.
-    #[inline]
+    ///
+    /// Separations within 1.5 box lengths (every pair and skin test) take a compare and
+    /// one add; larger ones fall back to rounding.
+    #[inline(always)]
     pub fn min_image(&self, mut d: DVec3) -> DVec3 {
         let l = self.size();
         if self.periodic[0] {
-            d.x -= l.x * (d.x / l.x).round();
+            d.x = min_image_1d(d.x, l.x);
         }
         if self.periodic[1] {
-            d.y -= l.y * (d.y / l.y).round();
+            d.y = min_image_1d(d.y, l.y);
         }
         if self.periodic[2] {
-            d.z -= l.z * (d.z / l.z).round();
+            d.z = min_image_1d(d.z, l.z);
         }
         d
     }
 
     /// Wraps a position into the box along periodic axes.
-    #[inline]
+    ///
+    /// A grain that crossed a face by less than a box length (every step: grains move
+    /// less than half a radius) is shifted by one length; farther ones fall back to the
+    /// Euclidean remainder.
+    #[inline(always)]
     pub fn wrap(&self, mut x: DVec3) -> DVec3 {
         let l = self.size();
         if self.periodic[0] {
-            x.x = self.lo.x + (x.x - self.lo.x).rem_euclid(l.x);
+            x.x = wrap_1d(x.x, self.lo.x, self.hi.x, l.x);
         }
         if self.periodic[1] {
-            x.y = self.lo.y + (x.y - self.lo.y).rem_euclid(l.y);
+            x.y = wrap_1d(x.y, self.lo.y, self.hi.y, l.y);
         }
         if self.periodic[2] {
-            x.z = self.lo.z + (x.z - self.lo.z).rem_euclid(l.z);
+            x.z = wrap_1d(x.z, self.lo.z, self.hi.z, l.z);
         }
         x
     }

@@ -54,19 +54,17 @@ pub struct GrainSet {
     pub position: Vec<DVec3>,
     /// Velocity v, m/s.
     pub velocity: Vec<DVec3>,
-    /// Acceleration of the current step, m/s².
+    /// Acceleration of the last step (F/m after the grain's constraints), m/s². The next
+    /// step's Taylor update takes its jerk from the difference to this value.
     pub acceleration: Vec<DVec3>,
-    /// Acceleration of the previous step (for the jerk of the Taylor scheme), m/s².
-    pub prev_acceleration: Vec<DVec3>,
     /// Angular velocity ω, rad/s.
     pub angular_velocity: Vec<DVec3>,
-    /// Angular acceleration of the current step, rad/s².
+    /// Angular acceleration of the last step, rad/s².
     pub angular_acceleration: Vec<DVec3>,
-    /// Angular acceleration of the previous step, rad/s².
-    pub prev_angular_acceleration: Vec<DVec3>,
-    /// Force accumulator of the current step, N.
+    /// Total force on the grain in the last step (contacts, walls, body and fluid
+    /// forces), N. During a step, modules add their forces to it before the contact sums.
     pub force: Vec<DVec3>,
-    /// Torque accumulator of the current step, N m.
+    /// Total torque on the grain in the last step, N m.
     pub torque: Vec<DVec3>,
     /// Displacement accumulated since the start of the current stage (unwrapped), m.
     pub displacement: Vec<DVec3>,
@@ -106,10 +104,8 @@ impl GrainSet {
         for v in [
             &mut self.velocity,
             &mut self.acceleration,
-            &mut self.prev_acceleration,
             &mut self.angular_velocity,
             &mut self.angular_acceleration,
-            &mut self.prev_angular_acceleration,
             &mut self.force,
             &mut self.torque,
             &mut self.displacement,
@@ -139,10 +135,8 @@ impl GrainSet {
         apply(&mut self.position, perm);
         apply(&mut self.velocity, perm);
         apply(&mut self.acceleration, perm);
-        apply(&mut self.prev_acceleration, perm);
         apply(&mut self.angular_velocity, perm);
         apply(&mut self.angular_acceleration, perm);
-        apply(&mut self.prev_angular_acceleration, perm);
         apply(&mut self.force, perm);
         apply(&mut self.torque, perm);
         apply(&mut self.displacement, perm);
@@ -152,6 +146,6 @@ impl GrainSet {
 
     /// Bytes of heap memory held per grain by the arrays (for the memory benchmark).
     pub fn bytes_per_grain() -> usize {
-        4 + 3 * 8 + 11 * 24 + 8 + 1
+        4 + 3 * 8 + 9 * 24 + 8 + 1
     }
 }

@@ -49,7 +49,8 @@ pub struct World {
     pub dt: f64,
     /// Steps taken.
     pub step: u64,
-    /// Gravitational acceleration set by the gravity module (zero without it), m/s².
+    /// Uniform gravitational acceleration g, set by the gravity module (zero without it);
+    /// the core applies m g to every grain in its integration sweep, m/s².
     pub gravity: DVec3,
     /// Name of the current stage.
     pub stage: String,
@@ -136,10 +137,14 @@ pub trait BoundaryCondition: Send + Sync {
     }
     /// A stage in which the module was active ends (remove walls, release grains...).
     fn end_stage(&mut self, _world: &mut World) {}
-    /// Adds forces (body forces, wall loads) after contacts were computed.
+    /// Adds forces (body forces, wall loads) to `world.grains.force` and `torque`, or sets
+    /// a wall's `external_force`. Called once per step after the grain-wall contacts and
+    /// before the contact forces are gathered, the accelerations taken and the grains
+    /// moved in one fused sweep; grain-grain contact forces are not in the accumulators
+    /// yet. Uniform gravity is not a force to add here: set `world.gravity` in
+    /// [`BoundaryCondition::begin_stage`] and the core applies m g in that sweep.
+    /// Constrain motion through the grains' `flags` ([`crate::grains::GrainFlags`]).
     fn apply_forces(&mut self, _world: &mut World) {}
-    /// Constrains accelerations after they were computed from the forces.
-    fn constrain(&mut self, _world: &mut World) {}
     /// Observables this module adds.
     fn observables(&self) -> Vec<ObservableInfo> {
         Vec::new()

@@ -1,6 +1,7 @@
 //! # Gravity, lateral walls and frozen layers
 //!
-//! - `gravity`: body force m g on every grain.
+//! - `gravity`: body force m g on every grain (sets `world.gravity`; the core applies it
+//!   in its integration sweep, without a pass of its own).
 //! - `lateral-walls`: static frictionless planes on chosen faces of the box (the paper's
 //!   frictionless lateral boundaries, Fig 3, and the bed floor).
 //! - `frozen-layers`: the authors' frozen bed base and till frozen to the ice (DESIGN §3):
@@ -16,7 +17,6 @@ use esker_core::plugin::{
     TypedFactory, World,
 };
 use glam::DVec3;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `gravity`.
@@ -62,11 +62,7 @@ impl BoundaryCondition for Gravity {
     fn end_stage(&mut self, world: &mut World) {
         world.gravity = DVec3::ZERO;
     }
-    fn apply_forces(&mut self, world: &mut World) {
-        let g = self.g;
-        let grains = &mut world.grains;
-        grains.force.par_iter_mut().zip(grains.mass.par_iter()).with_min_len(esker_core::dem::GRAIN_CHUNK).for_each(|(f, m)| *f += g * *m);
-    }
+    // No apply_forces: the core applies m·world.gravity in its integration sweep.
 }
 
 /// Parameters of `lateral-walls`.

@@ -119,7 +119,7 @@ pub fn hookean_coulomb_pair(
         return PairForce { overlap: reach - dist2.sqrt(), ..Default::default() };
     }
     let dist = dist2.sqrt();
-    let n = d / dist; // from i to j
+    let n = d * (1.0 / dist); // from i to j (one division, not three)
     let overlap = reach - dist;
     let v_rel = vi - vj + (wi * ri + wj * rj).cross(n);
     let vn = v_rel.dot(n); // > 0: closing
@@ -128,24 +128,26 @@ pub fn hookean_coulomb_pair(
 
     // Rotate the spring onto the current tangent plane, keeping its length.
     let mut s = *history;
-    let len = s.length();
-    if len > 0.0 {
+    let len2 = s.length_squared();
+    if len2 > 0.0 {
         s -= n * s.dot(n);
-        let l2 = s.length();
+        let l2 = s.length_squared();
         if l2 > 0.0 {
-            s *= len / l2;
+            s *= (len2 / l2).sqrt();
         }
     }
     s += vt * dt;
     let mut ft = -(s * k) - vt * gamma_t;
-    let ft_len = ft.length();
+    let ft2 = ft.length_squared();
     let cap = mu * fn_mag;
-    if ft_len > cap {
+    // Compared squared: the square root is only taken for sliding contacts.
+    if ft2 > cap * cap {
+        let ft_len = ft2.sqrt();
         if ft_len > 0.0 {
             ft *= cap / ft_len;
         }
         // Spring consistent with the Coulomb condition (Luding 2008).
-        s = -(ft + vt * gamma_t) / k;
+        s = -(ft + vt * gamma_t) * (1.0 / k);
     }
     *history = s;
     let force = -n * fn_mag + ft;

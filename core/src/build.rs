@@ -179,6 +179,7 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
     let started = std::time::Instant::now();
     let model = build_model(&loaded)?;
     let mut ex = crate::runner::Executor::new(model, loaded.scenario.clone(), None);
+    ex.observe(Box::new(PrepProgress::new(&loaded.scenario.name)));
     let out = ex.run();
     if out.status != crate::runner::RunStatus::Completed {
         return Err(ModelError::Setup(format!("preparation `{}` did not complete: {:?}", loaded.scenario.name, out.status)));
@@ -262,4 +263,51 @@ pub fn load_grains(bytes: &[u8]) -> Result<crate::grains::GrainSet, ModelError> 
         v.iter_mut().for_each(|x| *x = glam::DVec3::ZERO);
     }
     Ok(g)
+}
+
+/// Progress of a preparation (which writes no files of its own): one engine message about
+/// every `PREP_PROGRESS_S` of wall time with the simulated time, the stage, the rate, the
+/// kinetic energy and an estimate of the time left, so a long preparation (the paper's
+/// relaxation takes hours on a laptop) is not silent.
+struct PrepProgress {
+    name: String,
+    total: f64,
+    last: f64,
+    ke: Option<usize>,
+}
+
+/// Wall seconds between progress messages of a preparation.
+const PREP_PROGRESS_S: f64 = 60.0;
+
+impl PrepProgress {
+    fn new(name: &str) -> Self {
+        Self { name: name.to_string(), total: 0.0, last: 0.0, ke: None }
+    }
+}
+
+impl crate::runner::Observer for PrepProgress {
+    fn on_start(&mut self, info: &crate::runner::RunInfo) -> std::io::Result<()> {
+        self.total = info.total_duration;
+        self.ke = info.observables.iter().position(|o| o.name == "kinetic_energy");
+        Ok(())
+    }
+    fn on_sample(&mut self, s: &crate::runner::Sample<'_>) -> std::io::Result<()> {
+        if s.wall_s - self.last < PREP_PROGRESS_S {
+            return Ok(());
+        }
+        self.last = s.wall_s;
+        let rate = s.particle_steps as f64 / s.wall_s.max(1e-9);
+        let left = if s.progress > 0.0 { s.wall_s * (1.0 - s.progress) / s.progress } else { f64::NAN };
+        let ke = self.ke.and_then(|k| s.values.get(k)).map(|v| format!(", kinetic energy {v:.3e} J")).unwrap_or_default();
+        crate::log::message(&format!(
+            "esker: preparing `{}`: t = {:.4} of {:.4} s (stage `{}`), {:.3e} particle-steps/s{ke}, at most {:.0} min left",
+            self.name,
+            s.time,
+            self.total,
+            s.stage,
+            rate,
+            left / 60.0
+        ));
+        Ok(())
+    }
 }

@@ -147,6 +147,21 @@ pub trait Observer: Send {
     }
 }
 
+static STOP_ALL: AtomicBool = AtomicBool::new(false);
+
+/// Asks every run of this process to stop at its next check, as [`Control::stop`] does
+/// for one: outputs, `summary.json` and `restart.esk` are written. For signal handlers
+/// (Ctrl-C, SIGTERM, a dropped SSH session's SIGHUP); a preparation that is stopped is
+/// not cached.
+pub fn stop_all() {
+    STOP_ALL.store(true, Ordering::SeqCst);
+}
+
+/// Whether [`stop_all`] was called.
+pub fn stop_all_requested() -> bool {
+    STOP_ALL.load(Ordering::SeqCst)
+}
+
 /// Commands from another thread: pause, single step, stop.
 #[derive(Debug, Default)]
 pub struct Control {
@@ -160,9 +175,9 @@ impl Control {
     pub fn stop(&self) {
         self.stop.store(true, Ordering::SeqCst);
     }
-    /// Whether a stop was asked for.
+    /// Whether a stop was asked for (for this run, or for all runs by [`stop_all`]).
     pub fn stop_requested(&self) -> bool {
-        self.stop.load(Ordering::SeqCst)
+        self.stop.load(Ordering::SeqCst) || STOP_ALL.load(Ordering::SeqCst)
     }
     /// Pauses or resumes.
     pub fn set_paused(&self, paused: bool) {

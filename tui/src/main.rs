@@ -149,8 +149,40 @@ enum StudyCommand {
     },
 }
 
+/// Ctrl-C, SIGTERM (a batch scheduler's time limit) and SIGHUP (a dropped SSH session)
+/// stop every run at its next check, which writes its outputs, `summary.json` and
+/// `restart.esk` as the TUI's `q` does; a second signal quits at once. In the TUI the
+/// terminal is raw, so Ctrl-C arrives as a key, not as SIGINT.
+fn install_signal_handlers() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    use std::io::Write;
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        for (count, sig) in signals.forever().enumerate() {
+            let name = match sig {
+                SIGINT => "SIGINT (Ctrl-C)",
+                SIGTERM => "SIGTERM",
+                _ => "SIGHUP",
+            };
+            if count == 0 {
+                esker_core::runner::stop_all();
+                // The terminal may be gone (SIGHUP): ignore write errors.
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "\nesker: {name}: stopping at the next check; outputs, summary.json and restart.esk are written (send it again to quit at once)"
+                );
+            } else {
+                std::process::exit(128 + sig);
+            }
+        }
+    });
+}
+
 fn main() {
     let cli = Cli::parse();
+    install_signal_handlers();
     let result = match cli.command {
         Some(Command::Run { scenario, out, threads, overrides, quiet }) => {
             headless::run(&scenario, out, threads, &overrides, quiet)

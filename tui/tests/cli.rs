@@ -90,3 +90,39 @@ fn bad_input_exits_non_zero_with_one_paragraph() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--threads must be at least 1"));
 }
+
+/// Ctrl-C / SIGTERM / SIGHUP on a long headless run stop it cleanly: it exits 1 with a
+/// "stopped" summary, keeps the CSV written so far and leaves a restart file.
+#[test]
+fn a_signal_stops_a_headless_run_and_keeps_its_outputs_and_restart_file() {
+    for sig in ["INT", "TERM", "HUP"] {
+        let out = tmp(&format!("signal-{sig}"));
+        let mut child = esker()
+            .args(["run", "--quiet", "--threads", "1", "--set", "stages[0].duration=1000", "--out"])
+            .arg(&out)
+            .arg(fixtures().join("pass.ron"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Wait until the run is writing samples.
+        let csv = out.join("observables.csv");
+        let started = std::time::Instant::now();
+        while std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0) < 5 {
+            assert!(started.elapsed().as_secs() < 60, "the run did not start");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let ok = Command::new("kill").arg(format!("-{sig}")).arg(child.id().to_string()).status().unwrap();
+        assert!(ok.success());
+        let o = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "SIG{sig}: {stderr}");
+        assert!(stderr.contains(&format!("SIG{sig}")) && stderr.contains("stopped at t ="), "SIG{sig}: {stderr}");
+        let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["status"], "stopped", "SIG{sig}");
+        let t = summary["time"].as_f64().unwrap();
+        assert!(t > 0.0 && t < 1000.0, "SIG{sig}: stopped at {t}");
+        assert!(std::fs::read_to_string(&csv).unwrap().lines().count() >= 5);
+        assert!(out.join("restart.esk").exists(), "SIG{sig}: no restart file");
+    }
+}

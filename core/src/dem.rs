@@ -694,7 +694,12 @@ impl Model for DemScene {
         let mut w = std::io::BufWriter::new(file);
         crate::output::write_vtu_points(&mut w, &g.position, &scalars, &vectors).map_err(io)?;
         w.flush().map_err(io)?;
-        Ok(vec![rel])
+        let mut files = vec![rel];
+        // The fluid modules' own grid files (the Darcy pressure field, Fig 10).
+        for f in self.fluids.iter().filter(|f| f.active) {
+            files.extend(f.module.write_fields(&self.world, dir, frame)?);
+        }
+        Ok(files)
     }
 
     fn grain_view(&self) -> Option<GrainView> {

@@ -114,7 +114,10 @@ impl Observer for CsvWriter {
 /// frame so it is valid at any moment.
 pub struct PvdWriter {
     path: PathBuf,
-    entries: Vec<(f64, PathBuf)>,
+    /// (time, part, file): part is the file's place among the VTK files of its frame
+    /// (0: the grains; 1: e.g. the fluid grid), so ParaView reads a frame with several
+    /// files as one multiblock dataset.
+    entries: Vec<(f64, usize, PathBuf)>,
 }
 
 impl PvdWriter {
@@ -127,8 +130,8 @@ impl PvdWriter {
         let mut f = BufWriter::new(File::create(&self.path)?);
         writeln!(f, "<?xml version=\"1.0\"?>")?;
         writeln!(f, "<VTKFile type=\"Collection\" version=\"0.1\"><Collection>")?;
-        for (t, p) in &self.entries {
-            writeln!(f, "<DataSet timestep=\"{t:e}\" part=\"0\" file=\"{}\"/>", p.display())?;
+        for (t, part, p) in &self.entries {
+            writeln!(f, "<DataSet timestep=\"{t:e}\" part=\"{part}\" file=\"{}\"/>", p.display())?;
         }
         writeln!(f, "</Collection></VTKFile>")?;
         f.flush()
@@ -137,8 +140,9 @@ impl PvdWriter {
 
 impl Observer for PvdWriter {
     fn on_fields(&mut self, time: f64, files: &[PathBuf]) -> io::Result<()> {
-        for p in files.iter().filter(|p| p.extension().is_some_and(|e| e == "vtu")) {
-            self.entries.push((time, p.clone()));
+        let vtk = |p: &&PathBuf| p.extension().is_some_and(|e| e == "vtu" || e == "vti" || e == "vtr");
+        for (part, p) in files.iter().filter(vtk).enumerate() {
+            self.entries.push((time, part, p.clone()));
         }
         if !self.entries.is_empty() {
             self.rewrite()?;

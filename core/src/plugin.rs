@@ -185,6 +185,13 @@ pub trait FluidCoupling: Send + Sync {
     fn grain_fields(&self, _world: &World) -> Vec<(String, Vec<f64>)> {
         Vec::new()
     }
+    /// Writes the module's own field files of output frame `frame` (e.g. the fluid grid
+    /// as `snapshots/fluid_00012.vti`) under the run folder `dir`, next to the grain
+    /// snapshot, and returns their paths relative to `dir` (listed in `series.pvd`).
+    /// Default: nothing.
+    fn write_fields(&self, _world: &World, _dir: &std::path::Path, _frame: usize) -> Result<Vec<PathBuf>, ModelError> {
+        Ok(Vec::new())
+    }
     /// Module state for checkpoints.
     fn save_state(&self) -> Vec<u8> {
         Vec::new()

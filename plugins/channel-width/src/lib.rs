@@ -15,7 +15,8 @@
 //!    (the simulated domain is one side of a symmetric channel), otherwise the extent.
 //!
 //! Observables: `channel_width` (W, m), `channel_depth` (z_ref minus the lowest surface
-//! in the channel, m; 0 without a channel). The module only observes: it adds no forces
+//! in the channel, m; 0 without a channel), `channel_closed` (1 when no bin is open: the
+//! channel is filled in, W = 0; its last value is summary.json's closure flag). The module only observes: it adds no forces
 //! and costs nothing between samples.
 
 use esker_core::error::{ModelError, ParamError};
@@ -132,12 +133,14 @@ impl BoundaryCondition for ChannelWidth {
         vec![
             ObservableInfo::new("channel_width", "m", "channel width W at the ice-bed interface (see the channel-width docs)"),
             ObservableInfo::new("channel_depth", "m", "depth of the channel below the ice wall"),
+            ObservableInfo::new("channel_closed", "1", "1 when the channel is filled in (W = 0), else 0"),
         ]
     }
     fn sample(&self, world: &World, out: &mut Vec<f64>) {
         let m = Self::measure(&self.params, world);
         out.push(m.width);
         out.push(m.depth);
+        out.push(if m.width > 0.0 { 0.0 } else { 1.0 });
     }
 }
 

@@ -162,6 +162,30 @@ pub fn stop_all_requested() -> bool {
     STOP_ALL.load(Ordering::SeqCst)
 }
 
+static RUNS_ACTIVE: AtomicU64 = AtomicU64::new(0);
+
+/// Number of [`Executor::run`] calls in progress in this process; a run counts until its
+/// outputs, `summary.json` and `restart.esk` are written (for a signal handler that must
+/// not end the process before that).
+pub fn runs_active() -> u64 {
+    RUNS_ACTIVE.load(Ordering::SeqCst)
+}
+
+struct ActiveRun;
+
+impl ActiveRun {
+    fn start() -> Self {
+        RUNS_ACTIVE.fetch_add(1, Ordering::SeqCst);
+        ActiveRun
+    }
+}
+
+impl Drop for ActiveRun {
+    fn drop(&mut self) {
+        RUNS_ACTIVE.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
 /// Commands from another thread: pause, single step, stop.
 #[derive(Debug, Default)]
 pub struct Control {
@@ -250,6 +274,7 @@ impl Executor {
     /// Runs every stage and returns how it went. Errors inside the run end it with
     /// [`RunStatus::Failed`]; what was written so far stays.
     pub fn run(&mut self) -> RunOutcome {
+        let _active = ActiveRun::start();
         let started = Instant::now();
         if let Some(d) = &self.out_dir {
             if let Err(e) = std::fs::create_dir_all(d) {

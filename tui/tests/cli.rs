@@ -126,3 +126,35 @@ fn a_signal_stops_a_headless_run_and_keeps_its_outputs_and_restart_file() {
         assert!(out.join("restart.esk").exists(), "SIG{sig}: no restart file");
     }
 }
+
+/// `nohup esker run ...`: a SIGHUP that was ignored when esker started stays ignored (the
+/// run goes on after the SSH session ends); SIGINT still stops it cleanly.
+#[test]
+fn an_ignored_hangup_stays_ignored() {
+    let out = tmp("nohup");
+    let cmd = format!(
+        "trap '' HUP; exec '{}' run --quiet --threads 1 --set 'stages[0].duration=1000' --out '{}' '{}'",
+        env!("CARGO_BIN_EXE_esker"),
+        out.display(),
+        fixtures().join("pass.ron").display()
+    );
+    let mut child = Command::new("sh").arg("-c").arg(&cmd).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let csv = out.join("observables.csv");
+    let lines = || std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0);
+    let started = std::time::Instant::now();
+    while lines() < 5 {
+        assert!(started.elapsed().as_secs() < 60, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-HUP", &pid]).status().unwrap().success());
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    assert!(child.try_wait().unwrap().is_none(), "an ignored SIGHUP ended the run");
+    let before = lines();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(lines() > before, "the run stopped sampling after an ignored SIGHUP");
+    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("restart.esk").exists());
+}

@@ -181,3 +181,59 @@ fn not_a_terminal_falls_back_to_headless() {
     assert_eq!(o.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A dropped SSH session: the terminal goes away under a running TUI (tmux kills the
+/// pane, the kernel sends SIGHUP). The run must stop as `q` does, write its outputs and
+/// `restart.esk`, and the process must end instead of waiting for a key.
+#[test]
+fn a_hangup_stops_the_tui_run_and_writes_the_restart_file() {
+    if !tmux_available() {
+        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
+            panic!("tmux is not installed, and CI=true: install it (`apt-get install -y tmux`) so the terminal UI is tested");
+        }
+        eprintln!("NOTICE: tmux is not installed; skipping the terminal UI hangup test (apt-get install -y tmux)");
+        return;
+    }
+    let bin = PathBuf::from(env!("CARGO_BIN_EXE_esker"));
+    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny-box.ron");
+    let dir = std::env::temp_dir().join(format!("esker-tmux-hup-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let out = dir.join("out");
+    let script = format!(
+        "{} tui {} --out {} --threads 1 --set 'stages[0].duration=60'",
+        shell_quote(&bin),
+        shell_quote(&scene),
+        shell_quote(&out)
+    );
+    let tmux = Tmux { socket: format!("esker-hup-{}", std::process::id()) };
+    let o = tmux.cmd(&["new-session", "-d", "-s", "smoke", "-x", "80", "-y", "24", "-c", &dir.display().to_string(), &script]);
+    assert!(o.status.success(), "tmux new-session: {}", String::from_utf8_lossy(&o.stderr));
+    let long = Duration::from_secs(30);
+    tmux.wait_for("the run screen", long, |p| p.contains("RUNNING") && sim_time(p).is_some());
+    let o = tmux.cmd(&["kill-server"]);
+    assert!(o.status.success(), "tmux kill-server: {}", String::from_utf8_lossy(&o.stderr));
+    let started = std::time::Instant::now();
+    let summary = out.join("summary.json");
+    while !(summary.exists() && out.join("restart.esk").exists()) {
+        assert!(started.elapsed() < long, "no summary.json and restart.esk {} s after the hangup", long.as_secs());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // The summary is written in one go; give the process a moment to leave.
+    let status = loop {
+        let s = std::fs::read_to_string(&summary).unwrap_or_default();
+        if let Ok(v) = serde_json::from_str::<serde_json::Value>(&s) {
+            break v["status"].clone();
+        }
+        assert!(started.elapsed() < long, "summary.json unreadable: {s}");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(status, "stopped");
+    let gone = |pat: &str| Command::new("pgrep").arg("-f").arg(pat).output().map(|o| o.stdout.is_empty()).unwrap_or(true);
+    while !gone(&out.display().to_string()) {
+        assert!(started.elapsed() < long, "esker is still running after the hangup");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    drop(tmux);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -110,7 +110,9 @@ fn run_ui(opts: &TuiOptions, target: &Path, app: &mut App) -> CmdResult {
     };
     if let Some(w) = worker.as_mut() {
         if app.run.as_ref().is_none_or(|r| r.phase.is_live()) {
-            eprintln!("esker: waiting for the simulation to stop and write its outputs…");
+            // The terminal may be gone (SIGHUP): a failed write must not end the process
+            // before the simulation has written its outputs.
+            let _ = writeln!(io::stderr(), "esker: waiting for the simulation to stop and write its outputs…");
             w.stop();
         }
         w.join();
@@ -254,7 +256,9 @@ fn event_loop<W: Write>(
                 w.join();
             }
         }
-        if app.should_quit {
+        // A signal (SIGHUP from a dropped SSH session, SIGTERM) stopped the run: leave
+        // once the simulation has ended, nobody may be there to press a key.
+        if app.should_quit || (esker_core::runner::stop_all_requested() && worker.as_ref().is_none_or(|w| w.is_finished())) {
             return Ok(());
         }
         if redraw || (fresh_data && last_draw.elapsed() >= FRAME_INTERVAL) {

@@ -175,14 +175,37 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
             Err(e) => crate::log::message(&format!("esker: ignoring unreadable cache {} ({e}); preparing again", file.display())),
         }
     }
-    crate::log::message(&format!("esker: preparing `{}` from {} (not cached yet) ...", loaded.scenario.name, path.display()));
+    // An interrupted preparation left a checkpoint next to the cache entry: go on from it.
+    let partial = file.with_extension("partial");
+    let resume = partial.join("restart.json").exists();
+    crate::log::message(&format!(
+        "esker: preparing `{}` from {} ({}) ...",
+        loaded.scenario.name,
+        path.display(),
+        if resume { "resuming the interrupted preparation" } else { "not cached yet" }
+    ));
     let started = std::time::Instant::now();
     let model = build_model(&loaded)?;
-    let mut ex = crate::runner::Executor::new(model, loaded.scenario.clone(), None);
+    let key = cache_key(&loaded)?;
+    let spec = crate::runner::CheckpointSpec {
+        dir: partial.clone(),
+        interval_s: loaded.scenario.output.checkpoint_interval,
+        resume,
+        key,
+    };
+    let mut ex = crate::runner::Executor::new(model, loaded.scenario.clone(), None).with_checkpoints(spec);
     ex.observe(Box::new(PrepProgress::new(&loaded.scenario.name)));
     let out = ex.run();
     if out.status != crate::runner::RunStatus::Completed {
-        return Err(ModelError::Setup(format!("preparation `{}` did not complete: {:?}", loaded.scenario.name, out.status)));
+        let kept = if partial.join("restart.json").exists() {
+            format!("; its checkpoint in {} is resumed the next time it is needed", partial.display())
+        } else {
+            String::new()
+        };
+        return Err(ModelError::Setup(match &out.status {
+            crate::runner::RunStatus::Failed(m) => format!("preparation `{}` failed: {m}", loaded.scenario.name),
+            s => format!("preparation `{}` did not complete: {s:?}{kept}", loaded.scenario.name),
+        }));
     }
     let bytes = ex.model().checkpoint()?;
     if let Some(d) = file.parent() {
@@ -191,6 +214,7 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
     let tmp = file.with_extension("esk.tmp");
     std::fs::write(&tmp, &bytes).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
     std::fs::rename(&tmp, &file).map_err(|source| ModelError::Io { path: file.clone(), source })?;
+    let _ = std::fs::remove_dir_all(&partial);
     crate::log::message(&format!(
         "esker: prepared `{}` in {:.1} s ({} steps), cached at {}",
         loaded.scenario.name,

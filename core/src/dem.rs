@@ -611,6 +611,28 @@ impl Model for DemScene {
         Ok(())
     }
 
+    fn resume_stage(&mut self, stage: &StageSpec, index: usize) -> Result<(), ModelError> {
+        let active_in = |s: &Option<Vec<String>>| s.as_ref().is_none_or(|v| v.iter().any(|n| n == &stage.name));
+        if self.stage_index != index || self.world.stage != stage.name {
+            return Err(ModelError::Checkpoint(format!(
+                "the checkpoint is in stage {} `{}`, not in stage {index} `{}`",
+                self.stage_index, self.world.stage, stage.name
+            )));
+        }
+        for b in self.boundaries.iter_mut() {
+            b.active = active_in(&b.stages);
+        }
+        for f in self.fluids.iter_mut() {
+            f.active = active_in(&f.stages);
+        }
+        self.drift = None;
+        if self.neighbors.reference.len() != self.world.grains.len() {
+            self.check_state()?;
+            self.neighbors.rebuild(&mut self.world.grains, &self.world.domain, self.params.reorder);
+        }
+        Ok(())
+    }
+
     fn advance(&mut self, until: f64, max_steps: u64) -> Result<AdvanceReport, ModelError> {
         let mut steps = 0;
         while self.world.time < until && steps < max_steps {

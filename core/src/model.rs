@@ -121,4 +121,10 @@ pub trait Model: Send {
     fn checkpoint(&self) -> Result<Vec<u8>, ModelError>;
     /// Restores a state written by [`Model::checkpoint`] of the same scenario.
     fn restore(&mut self, bytes: &[u8]) -> Result<(), ModelError>;
+    /// After [`Model::restore`] of a checkpoint taken inside stage `index`: make that
+    /// stage current again without its start-of-stage actions (walls are not placed
+    /// again, displacements not reset), so the run continues where it was interrupted.
+    fn resume_stage(&mut self, _stage: &StageSpec, _index: usize) -> Result<(), ModelError> {
+        Err(ModelError::Setup(format!("a `{}` model cannot resume an interrupted run; start it again", self.kind())))
+    }
 }

@@ -81,12 +81,33 @@ impl CsvWriter {
 
 impl Observer for CsvWriter {
     fn on_start(&mut self, info: &RunInfo) -> io::Result<()> {
-        let mut f = BufWriter::new(File::create(&self.path)?);
-        write!(f, "time,stage")?;
+        let mut header = String::from("time,stage");
         for o in &info.observables {
-            write!(f, ",{}", o.name)?;
+            header.push(',');
+            header.push_str(&o.name);
         }
-        writeln!(f)?;
+        // A resumed run keeps the rows up to its checkpoint and appends.
+        if let Some(t_resume) = info.resumed_at {
+            if let Ok(old) = std::fs::read_to_string(&self.path) {
+                let mut lines = old.lines();
+                if lines.next() == Some(header.as_str()) {
+                    let mut f = BufWriter::new(File::create(&self.path)?);
+                    writeln!(f, "{header}")?;
+                    for l in lines {
+                        let t: f64 = l.split(',').next().and_then(|v| v.parse().ok()).unwrap_or(f64::INFINITY);
+                        if t <= t_resume * (1.0 + 1e-12) {
+                            writeln!(f, "{l}")?;
+                        }
+                    }
+                    f.flush()?;
+                    let f = std::fs::OpenOptions::new().append(true).open(&self.path)?;
+                    self.file = Some(BufWriter::new(f));
+                    return Ok(());
+                }
+            }
+        }
+        let mut f = BufWriter::new(File::create(&self.path)?);
+        writeln!(f, "{header}")?;
         f.flush()?;
         self.file = Some(f);
         Ok(())
@@ -139,9 +160,28 @@ impl PvdWriter {
 }
 
 impl Observer for PvdWriter {
+    fn on_start(&mut self, info: &RunInfo) -> io::Result<()> {
+        // A resumed run keeps the frames written up to its checkpoint.
+        if let Some(t_resume) = info.resumed_at {
+            let old = std::fs::read_to_string(&self.path).unwrap_or_default();
+            for l in old.lines().filter(|l| l.contains("<DataSet")) {
+                let attr = |name: &str| l.split(&format!("{name}=\"")).nth(1).and_then(|v| v.split('"').next()).map(str::to_string);
+                let (Some(t), Some(part), Some(file)) = (attr("timestep"), attr("part"), attr("file")) else { continue };
+                if let (Ok(t), Ok(part)) = (t.parse::<f64>(), part.parse::<usize>()) {
+                    if t <= t_resume * (1.0 + 1e-12) {
+                        self.entries.push((t, part, PathBuf::from(file)));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
     fn on_fields(&mut self, time: f64, files: &[PathBuf]) -> io::Result<()> {
         let vtk = |p: &&PathBuf| p.extension().is_some_and(|e| e == "vtu" || e == "vti" || e == "vtr");
         for (part, p) in files.iter().filter(vtk).enumerate() {
+            // A frame file written again (a resumed run reuses the stop frame's number)
+            // replaces its old entry.
+            self.entries.retain(|(_, _, q)| q != p);
             self.entries.push((time, part, p.clone()));
         }
         if !self.entries.is_empty() {

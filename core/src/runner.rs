@@ -33,6 +33,9 @@ pub struct RunInfo {
     pub stages: Vec<StageSpec>,
     /// Sum of stage durations, s.
     pub total_duration: f64,
+    /// Simulation time of the checkpoint this run continues from (None: a fresh run).
+    /// Writers keep what they wrote up to that time and append.
+    pub resumed_at: Option<f64>,
 }
 
 /// One sample of the observables.
@@ -59,7 +62,7 @@ pub struct Sample<'a> {
 }
 
 /// How a stage ended.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StageReport {
     /// Stage name.
     pub name: String,
@@ -186,6 +189,88 @@ impl Drop for ActiveRun {
     }
 }
 
+/// Where and how often a run saves the point it can be resumed from.
+#[derive(Debug, Clone)]
+pub struct CheckpointSpec {
+    /// Folder of `restart.esk` (the model) and `restart.json` (the run's progress).
+    pub dir: PathBuf,
+    /// Wall-clock seconds between checkpoints (None: only at a stop).
+    pub interval_s: Option<f64>,
+    /// Continue from the checkpoint in `dir` instead of starting afresh.
+    pub resume: bool,
+    /// Identity of the scenario (text, overrides, plugins, preparations): a checkpoint
+    /// of another scenario is refused.
+    pub key: u64,
+}
+
+/// The run's own state at a checkpoint (`restart.json`, next to the model's
+/// `restart.esk`): enough to continue the stage loop where it was.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct RunProgress {
+    format: String,
+    scenario: String,
+    key: String,
+    /// Model time of the checkpoint (checked against the restored model), s.
+    time: f64,
+    stage_index: usize,
+    stage_start: f64,
+    k: u64,
+    /// The sample time being advanced to when the checkpoint was taken (after a stop);
+    /// None: taken right after a sample.
+    target: Option<f64>,
+    next_field: f64,
+    frame: usize,
+    last_frame_time: Option<f64>,
+    steps: u64,
+    particle_steps: u64,
+    wall_s: f64,
+    reports: Vec<StageReport>,
+    hist: History,
+}
+
+const PROGRESS_FORMAT: &str = "esker-run-progress-1";
+
+/// Reads `dir/restart.json` and `dir/restart.esk` of a resumable run.
+fn read_checkpoint(dir: &Path, key: u64, scenario: &str) -> Result<(RunProgress, Vec<u8>), String> {
+    let jp = dir.join("restart.json");
+    let text = std::fs::read_to_string(&jp).map_err(|e| {
+        format!("nothing to resume in {}: no restart.json ({e}); the run finished or never reached a checkpoint", dir.display())
+    })?;
+    let p: RunProgress = serde_json::from_str(&text).map_err(|e| format!("{}: not a run checkpoint: {e}", jp.display()))?;
+    if p.format != PROGRESS_FORMAT {
+        return Err(format!("{}: written by another version of esker ({}); start the run again", jp.display(), p.format));
+    }
+    if p.key != format!("{key:016x}") || p.scenario != scenario {
+        return Err(format!(
+            "{}: the checkpoint belongs to another scenario or other overrides (`{}`, key {}; this run: `{scenario}`, key {key:016x}); start it again or use its own file and --set options",
+            jp.display(),
+            p.scenario,
+            p.key
+        ));
+    }
+    let ep = dir.join("restart.esk");
+    let bytes = std::fs::read(&ep).map_err(|e| format!("{}: {e}", ep.display()))?;
+    Ok((p, bytes))
+}
+
+/// Writes `bytes` to `path` through a temporary file, so a crash never leaves half a file.
+fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
+}
+
+/// Writes `dir/restart.esk` (the model) and then `dir/restart.json` (the run), each
+/// atomically; a reader that finds the JSON finds the model state it belongs to.
+fn save_checkpoint(dir: &Path, model: &dyn Model, p: &RunProgress) -> io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let bytes = model.checkpoint().map_err(|e| io::Error::other(e.to_string()))?;
+    let _ = std::fs::remove_file(dir.join("restart.json"));
+    write_atomic(&dir.join("restart.esk"), &bytes)?;
+    let text = serde_json::to_string(p).map_err(io::Error::other)?;
+    write_atomic(&dir.join("restart.json"), text.as_bytes())
+}
+
 /// Commands from another thread: pause, single step, stop.
 #[derive(Debug, Default)]
 pub struct Control {
@@ -224,10 +309,12 @@ pub struct Executor {
     out_dir: Option<PathBuf>,
     observers: Vec<Box<dyn Observer>>,
     control: Arc<Control>,
+    checkpoints: Option<CheckpointSpec>,
     /// Steps per `advance` call between control checks.
     pub chunk_steps: u64,
 }
 
+#[derive(serde::Serialize, serde::Deserialize)]
 struct History {
     times: Vec<f64>,
     stage: Vec<usize>,
@@ -244,7 +331,14 @@ impl Executor {
     /// An executor for `model` following `scenario`; `out_dir` (if any) receives
     /// `observables.csv`, `series.pvd`, `snapshots/`, `summary.json` and `restart.esk`.
     pub fn new(model: Box<dyn Model>, scenario: Scenario, out_dir: Option<PathBuf>) -> Self {
-        Self { model, scenario, out_dir, observers: Vec::new(), control: Arc::new(Control::default()), chunk_steps: 200 }
+        Self { model, scenario, out_dir, observers: Vec::new(), control: Arc::new(Control::default()), checkpoints: None, chunk_steps: 200 }
+    }
+
+    /// Saves resumable checkpoints (see [`CheckpointSpec`]); with `resume`, continues the
+    /// run from the one in `spec.dir`.
+    pub fn with_checkpoints(mut self, spec: CheckpointSpec) -> Self {
+        self.checkpoints = Some(spec);
+        self
     }
 
     /// Adds an observer.
@@ -276,6 +370,38 @@ impl Executor {
     pub fn run(&mut self) -> RunOutcome {
         let _active = ActiveRun::start();
         let started = Instant::now();
+        // A resumed run: restore the model and the loop's state first.
+        let mut resume: Option<RunProgress> = None;
+        if let Some(spec) = self.checkpoints.clone().filter(|c| c.resume) {
+            let restored = read_checkpoint(&spec.dir, spec.key, &self.scenario.name).and_then(|(p, bytes)| {
+                self.model.restore(&bytes).map_err(|e| format!("{}: {e}", spec.dir.join("restart.esk").display()))?;
+                let t = self.model.time();
+                if (t - p.time).abs() > 1e-9 * t.abs().max(1.0) {
+                    return Err(format!(
+                        "{}: restart.esk is at t = {t:e} s but restart.json at {:e} s (written by different runs)",
+                        spec.dir.display(),
+                        p.time
+                    ));
+                }
+                if p.stage_index >= self.scenario.stages.len() {
+                    return Err(format!("{}: stage {} is not in this scenario", spec.dir.display(), p.stage_index));
+                }
+                Ok(p)
+            });
+            match restored {
+                Ok(p) => {
+                    crate::log::message(&format!(
+                        "esker: resuming `{}` from t = {:.6} s (stage `{}`) in {}",
+                        self.scenario.name,
+                        p.time,
+                        self.scenario.stages[p.stage_index].name,
+                        spec.dir.display()
+                    ));
+                    resume = Some(p);
+                }
+                Err(e) => return self.fail_early(started, e),
+            }
+        }
         if let Some(d) = &self.out_dir {
             if let Err(e) = std::fs::create_dir_all(d) {
                 return self.fail_early(started, format!("cannot create output folder {}: {e}", d.display()));
@@ -292,6 +418,7 @@ impl Executor {
             grains: self.model.grain_count(),
             stages: self.scenario.stages.clone(),
             total_duration: self.scenario.stages.iter().map(|s| s.duration).sum(),
+            resumed_at: resume.as_ref().map(|p| p.time),
         };
         self.each(|o| o.on_start(&info));
 
@@ -302,88 +429,151 @@ impl Executor {
         let mut reports = Vec::new();
         let mut frame = 0usize;
         let mut last_frame_time = f64::NAN;
+        let mut wall_before = 0.0;
+        if let Some(p) = resume.as_mut() {
+            hist = std::mem::replace(&mut p.hist, History { times: Vec::new(), stage: Vec::new(), values: Vec::new() });
+            steps = p.steps;
+            particle_steps = p.particle_steps;
+            reports = std::mem::take(&mut p.reports);
+            frame = p.frame;
+            last_frame_time = p.last_frame_time.unwrap_or(f64::NAN);
+            wall_before = p.wall_s;
+        }
+        let wall = |started: &Instant| wall_before + started.elapsed().as_secs_f64();
+        let mut last_checkpoint = Instant::now();
         let mut status = RunStatus::Completed;
         let interval = self.scenario.output.interval;
         let fields_interval = self.scenario.output.fields_interval;
         let write_fields = self.scenario.output.fields && self.out_dir.is_some();
         let mut elapsed_planned = 0.0;
         let stages = self.scenario.stages.clone();
+        // The state of the stage being run, for checkpoints.
+        let mut stop_target: Option<(usize, f64, u64, f64, f64)> = None;
 
         'stages: for (si, stage) in stages.iter().enumerate() {
-            if let Err(e) = self.model.begin_stage(stage, si) {
+            let resuming = match &resume {
+                Some(p) if p.stage_index > si => {
+                    elapsed_planned += stage.duration;
+                    continue;
+                }
+                Some(p) => p.stage_index == si,
+                None => false,
+            };
+            let begun = if resuming { self.model.resume_stage(stage, si) } else { self.model.begin_stage(stage, si) };
+            if let Err(e) = begun {
                 status = RunStatus::Failed(e.to_string());
                 break;
             }
-            let t0 = self.model.time();
+            let (t0, mut k, mut next_field, mut pending_target) = match resume.take().filter(|_| resuming) {
+                Some(p) => (p.stage_start, p.k, p.next_field, p.target),
+                None => (self.model.time(), 1u64, self.model.time(), None),
+            };
             let end = t0 + stage.duration;
             self.each(|o| o.on_stage(si, stage, t0));
             let mut report = StageReport { name: stage.name.clone(), start_time: t0, end_time: t0, steady: None };
-            let mut k = 1u64;
-            let mut next_field = t0;
+            // A resumed stage has already sampled (and checked) the checkpoint's time.
+            let mut skip_sample = resuming;
             loop {
-                // Sample.
-                let t = self.model.time();
-                self.model.observables(&mut values);
-                let progress = if info.total_duration > 0.0 {
-                    ((elapsed_planned + (t - t0)) / info.total_duration).clamp(0.0, 1.0)
-                } else {
-                    1.0
-                };
-                let sample = Sample {
-                    time: t,
-                    stage: &stage.name,
-                    stage_index: si,
-                    values: &values,
-                    wall_s: started.elapsed().as_secs_f64(),
-                    steps,
-                    particle_steps,
-                    progress,
-                    time_step: self.model.time_step(),
-                };
-                for o in self.observers.iter_mut() {
-                    if let Err(e) = o.on_sample(&sample) {
-                        crate::log::message(&format!("warning: an output writer failed: {e}"));
-                    }
-                    o.on_model(&*self.model);
-                }
-                hist.times.push(t);
-                hist.stage.push(si);
-                hist.values.push(values.clone());
-                if write_fields && (frame == 0 || fields_interval.is_some_and(|_| t >= next_field - 1e-12)) {
-                    match self.write_frame(frame) {
-                        Ok(()) => {
-                            frame += 1;
-                            last_frame_time = t;
+                if !skip_sample {
+                    // Sample.
+                    let t = self.model.time();
+                    self.model.observables(&mut values);
+                    let progress = if info.total_duration > 0.0 {
+                        ((elapsed_planned + (t - t0)) / info.total_duration).clamp(0.0, 1.0)
+                    } else {
+                        1.0
+                    };
+                    let sample = Sample {
+                        time: t,
+                        stage: &stage.name,
+                        stage_index: si,
+                        values: &values,
+                        wall_s: wall(&started),
+                        steps,
+                        particle_steps,
+                        progress,
+                        time_step: self.model.time_step(),
+                    };
+                    for o in self.observers.iter_mut() {
+                        if let Err(e) = o.on_sample(&sample) {
+                            crate::log::message(&format!("warning: an output writer failed: {e}"));
                         }
-                        Err(e) => {
-                            status = RunStatus::Failed(e.to_string());
-                            break 'stages;
+                        o.on_model(&*self.model);
+                    }
+                    hist.times.push(t);
+                    hist.stage.push(si);
+                    hist.values.push(values.clone());
+                    if write_fields && (frame == 0 || fields_interval.is_some_and(|_| t >= next_field - 1e-12)) {
+                        match self.write_frame(frame) {
+                            Ok(()) => {
+                                frame += 1;
+                                last_frame_time = t;
+                            }
+                            Err(e) => {
+                                status = RunStatus::Failed(e.to_string());
+                                break 'stages;
+                            }
+                        }
+                        if let Some(fi) = fields_interval {
+                            while next_field <= t + 1e-12 {
+                                next_field += fi;
+                            }
                         }
                     }
-                    if let Some(fi) = fields_interval {
-                        while next_field <= t + 1e-12 {
-                            next_field += fi;
-                        }
-                    }
-                }
-                if t >= end - 1e-12 * end.abs().max(1.0) {
-                    break;
-                }
-                if let Some(ss) = &stage.steady {
-                    if let Some(reason) = steady_reason(ss, &names, &hist, si, t0, t) {
-                        report.steady = Some(reason);
+                    if t >= end - 1e-12 * end.abs().max(1.0) {
                         break;
                     }
+                    if let Some(ss) = &stage.steady {
+                        if let Some(reason) = steady_reason(ss, &names, &hist, si, t0, t) {
+                            report.steady = Some(reason);
+                            break;
+                        }
+                    }
+                    // A periodic checkpoint, right after a sample.
+                    if let Some(spec) = &self.checkpoints {
+                        if spec.interval_s.is_some_and(|i| last_checkpoint.elapsed().as_secs_f64() >= i) {
+                            let p = RunProgress {
+                                format: PROGRESS_FORMAT.into(),
+                                scenario: self.scenario.name.clone(),
+                                key: format!("{:016x}", spec.key),
+                                time: t,
+                                stage_index: si,
+                                stage_start: t0,
+                                k,
+                                target: None,
+                                next_field,
+                                frame,
+                                last_frame_time: last_frame_time.is_finite().then_some(last_frame_time),
+                                steps,
+                                particle_steps,
+                                wall_s: wall(&started),
+                                reports: reports.clone(),
+                                hist,
+                            };
+                            if let Err(e) = save_checkpoint(&spec.dir, &*self.model, &p) {
+                                crate::log::message(&format!("warning: cannot write a checkpoint in {}: {e}", spec.dir.display()));
+                            }
+                            hist = p.hist;
+                            last_checkpoint = Instant::now();
+                        }
+                    }
                 }
+                skip_sample = false;
                 // Advance to the next sample time, checking the control between chunks.
-                let target = (t0 + k as f64 * interval).min(end);
-                k += 1;
+                let target = match pending_target.take() {
+                    Some(t) => t,
+                    None => {
+                        let t = (t0 + k as f64 * interval).min(end);
+                        k += 1;
+                        t
+                    }
+                };
                 let mut single = false;
                 while self.model.time() < target {
                     if self.control.stop_requested() {
                         status = RunStatus::Stopped;
                         report.end_time = self.model.time();
-                        reports.push(report.clone());
+                        stop_target = Some((si, t0, k, target, next_field));
                         break 'stages;
                     }
                     if self.control.paused() && !single {
@@ -413,6 +603,45 @@ impl Executor {
             report.end_time = self.model.time();
             reports.push(report);
             elapsed_planned += stage.duration;
+        }
+
+        // A stopped run can be resumed from where it stopped; a finished one cannot.
+        if let Some(spec) = &self.checkpoints {
+            match (&status, stop_target) {
+                (RunStatus::Stopped, Some((si, t0, k, target, next_field))) => {
+                    let p = RunProgress {
+                        format: PROGRESS_FORMAT.into(),
+                        scenario: self.scenario.name.clone(),
+                        key: format!("{:016x}", spec.key),
+                        time: self.model.time(),
+                        stage_index: si,
+                        stage_start: t0,
+                        k,
+                        target: Some(target),
+                        next_field,
+                        frame,
+                        last_frame_time: last_frame_time.is_finite().then_some(last_frame_time),
+                        steps,
+                        particle_steps,
+                        wall_s: wall(&started),
+                        reports: reports.clone(),
+                        hist,
+                    };
+                    if let Err(e) = save_checkpoint(&spec.dir, &*self.model, &p) {
+                        crate::log::message(&format!("warning: cannot write a checkpoint in {}: {e}", spec.dir.display()));
+                    }
+                    hist = p.hist;
+                }
+                _ => {
+                    let _ = std::fs::remove_file(spec.dir.join("restart.json"));
+                }
+            }
+        }
+        if matches!(status, RunStatus::Stopped) {
+            // The stage that was interrupted, as far as it got.
+            if let Some((si, t0, ..)) = stop_target {
+                reports.push(StageReport { name: stages[si].name.clone(), start_time: t0, end_time: self.model.time(), steady: None });
+            }
         }
 
         // Final frame, end-of-run products and the restart point.
@@ -451,7 +680,7 @@ impl Executor {
             status,
             steps,
             particle_steps,
-            wall_time_s: started.elapsed().as_secs_f64(),
+            wall_time_s: wall(&started),
             time: self.model.time(),
             final_values,
             stages: reports,

@@ -325,11 +325,16 @@ pub struct OutputSpec {
     pub fields_interval: Option<f64>,
     /// Write field output at all.
     pub fields: bool,
+    /// Wall-clock seconds between periodic checkpoints (`restart.esk` + `restart.json`
+    /// in the output folder, or next to a preparation's cache entry), from which `esker
+    /// run --resume` (or the next use of the preparation) continues an interrupted run.
+    /// None: only the final restart file.
+    pub checkpoint_interval: Option<f64>,
 }
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        Self { interval: 0.01, fields_interval: None, fields: true }
+        Self { interval: 0.01, fields_interval: None, fields: true, checkpoint_interval: Some(600.0) }
     }
 }
 
@@ -822,6 +827,11 @@ impl LoadedScenario {
         }
         if !(s.output.interval > 0.0 && s.output.interval.is_finite()) {
             bad("output.interval", format!("output interval {} s must be positive", s.output.interval));
+        }
+        if let Some(ci) = s.output.checkpoint_interval {
+            if !(ci > 0.0 && ci.is_finite()) {
+                bad("output.checkpoint_interval", format!("checkpoint interval {ci} s (wall clock) must be positive"));
+            }
         }
         if let Some(fi) = s.output.fields_interval {
             if !(fi > 0.0) {

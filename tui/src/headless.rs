@@ -112,9 +112,29 @@ impl Observer for Progress {
 
 /// Runs a loaded scenario headless; returns the outcome.
 pub fn execute(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, progress: bool) -> Result<RunOutcome> {
+    execute_with(loaded, out, threads, progress, false)
+}
+
+/// [`execute`], continuing the interrupted run in `out` when `resume` is set. Runs save a
+/// resumable checkpoint in `out` every `output.checkpoint_interval` of wall time and when
+/// stopped (`restart.esk` + `restart.json`).
+pub fn execute_with(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, progress: bool, resume: bool) -> Result<RunOutcome> {
     let pool = pool(threads)?;
+    if !resume && out.join("restart.json").exists() {
+        eprintln!(
+            "esker: {} holds an interrupted run; starting it over (`esker run --resume` continues it)",
+            out.display()
+        );
+    }
+    let key = esker_core::build::cache_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
     let model = pool.install(|| build_model(loaded)).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
-    let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out.to_path_buf()));
+    let spec = esker_core::runner::CheckpointSpec {
+        dir: out.to_path_buf(),
+        interval_s: loaded.scenario.output.checkpoint_interval,
+        resume,
+        key,
+    };
+    let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out.to_path_buf())).with_checkpoints(spec);
     if progress {
         ex.observe(Box::new(Progress::new()));
     }
@@ -138,11 +158,17 @@ fn report_expectations(name: &str, o: &RunOutcome) -> (usize, usize) {
 }
 
 /// `esker run`.
-pub fn run(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overrides: &[String], quiet: bool) -> CmdResult {
+pub fn run(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overrides: &[String], quiet: bool, resume: bool) -> CmdResult {
     let loaded = load(path, overrides)?;
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&loaded.scenario.name));
-    eprintln!("esker: running `{}` → {}", loaded.scenario.name, out.display());
-    let o = execute(&loaded, &out, threads, !quiet)?;
+    if resume && !out.join("restart.json").exists() {
+        return Err(anyhow!(
+            "nothing to resume in {}: no restart.json (the run finished, or never reached a checkpoint; runs save one every output.checkpoint_interval and when stopped)",
+            out.display()
+        ));
+    }
+    eprintln!("esker: {} `{}` → {}", if resume { "resuming" } else { "running" }, loaded.scenario.name, out.display());
+    let o = execute_with(&loaded, &out, threads, !quiet, resume)?;
     let rate = if o.particle_steps > 0 {
         format!(", {:.3e} particle-steps/s", o.particle_steps as f64 / o.wall_time_s.max(1e-9))
     } else {

@@ -41,6 +41,11 @@ enum Command {
         /// Do not draw the progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Continue the interrupted run in the output folder from its checkpoint
+        /// (`restart.esk` + `restart.json`, saved every `output.checkpoint_interval` of wall
+        /// time and when a run is stopped); same scenario file and --set options.
+        #[arg(long)]
+        resume: bool,
     },
     /// Open the terminal UI on a scenario file (runs it at once) or a folder of them
     /// (default: scenarios/). Falls back to `esker run` when stdout is not a terminal.
@@ -203,8 +208,8 @@ fn main() {
     let cli = Cli::parse();
     install_signal_handlers();
     let result = match cli.command {
-        Some(Command::Run { scenario, out, threads, overrides, quiet }) => {
-            headless::run(&scenario, out, threads, &overrides, quiet)
+        Some(Command::Run { scenario, out, threads, overrides, quiet, resume }) => {
+            headless::run(&scenario, out, threads, &overrides, quiet, resume)
         }
         Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
         Some(Command::Plugins { load }) => headless::plugins(&load),

@@ -158,3 +158,101 @@ fn an_ignored_hangup_stays_ignored() {
     assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("restart.esk").exists());
 }
+
+/// A stopped run continues with `esker run --resume` and ends exactly as the same run
+/// without the interruption: the same CSV rows, bit for bit, and the same final state.
+#[test]
+fn a_stopped_run_resumes_to_the_same_bits_as_an_uninterrupted_one() {
+    let scene = fixtures().join("pass.ron");
+    let set = ["--set", "stages[0].duration=0.4", "--set", "output.interval=0.001"];
+    let whole = tmp("resume-whole");
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).args(set).arg("--out").arg(&whole).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!whole.join("restart.json").exists(), "a finished run leaves nothing to resume");
+
+    let cut = tmp("resume-cut");
+    let mut child = esker()
+        .args(["run", "--quiet", "--threads", "2"])
+        .args(set)
+        .arg("--out")
+        .arg(&cut)
+        .arg(&scene)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = cut.join("observables.csv");
+    let started = std::time::Instant::now();
+    while std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0) < 20 {
+        assert!(started.elapsed().as_secs() < 60, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
+    assert_eq!(child.wait().unwrap().code(), Some(1));
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(cut.join("summary.json")).unwrap()).unwrap();
+    let t_stop = summary["time"].as_f64().unwrap();
+    assert!(summary["status"] == "stopped" && t_stop < 0.4, "{summary}");
+    assert!(cut.join("restart.json").exists(), "a stop leaves a resumable checkpoint");
+
+    // Other overrides: refused, nothing lost.
+    let o = esker().args(["run", "--quiet", "--resume", "--set", "stages[0].duration=0.5"]).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("another scenario or other overrides"), "{err}");
+    assert!(cut.join("restart.json").exists());
+
+    let o = esker().args(["run", "--quiet", "--resume", "--threads", "1"]).args(set).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = std::fs::read_to_string(whole.join("observables.csv")).unwrap();
+    let b = std::fs::read_to_string(&csv).unwrap();
+    assert!(a.lines().count() > 300, "{} rows", a.lines().count());
+    assert_eq!(a, b, "the resumed CSV differs from the uninterrupted run's");
+    let fin = |d: &Path| -> serde_json::Value {
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()["final"].clone()
+    };
+    assert_eq!(fin(&whole), fin(&cut));
+    assert_eq!(std::fs::read(whole.join("restart.esk")).unwrap(), std::fs::read(cut.join("restart.esk")).unwrap(), "final states differ");
+    assert!(!cut.join("restart.json").exists());
+    // Finished: nothing to resume.
+    let o = esker().args(["run", "--quiet", "--resume"]).args(set).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("nothing to resume"));
+}
+
+/// A run killed outright (power cut, OOM killer) resumes from its last periodic
+/// checkpoint and still ends with the uninterrupted run's bits.
+#[test]
+fn a_killed_run_resumes_from_its_periodic_checkpoint() {
+    let scene = fixtures().join("pass.ron");
+    let set = ["--set", "stages[0].duration=0.3", "--set", "output.interval=0.001", "--set", "output.checkpoint_interval=0.02"];
+    let whole = tmp("kill-whole");
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).args(set).arg("--out").arg(&whole).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cut = tmp("kill-cut");
+    let mut child = esker()
+        .args(["run", "--quiet", "--threads", "1"])
+        .args(set)
+        .arg("--out")
+        .arg(&cut)
+        .arg(&scene)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !cut.join("restart.json").exists() {
+        assert!(started.elapsed().as_secs() < 60, "no periodic checkpoint");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!cut.join("summary.json").exists() || cut.join("restart.json").exists());
+    let o = esker().args(["run", "--quiet", "--resume", "--threads", "2"]).args(set).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("resuming"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(whole.join("observables.csv")).unwrap(),
+        std::fs::read_to_string(cut.join("observables.csv")).unwrap(),
+        "the resumed CSV differs from the uninterrupted run's"
+    );
+    assert_eq!(std::fs::read(whole.join("restart.esk")).unwrap(), std::fs::read(cut.join("restart.esk")).unwrap(), "final states differ");
+}

@@ -138,7 +138,7 @@ fn run_ui(opts: &TuiOptions, target: &Path, app: &mut App) -> CmdResult {
 fn fallback(opts: &TuiOptions, target: &Path) -> CmdResult {
     if target.is_file() {
         eprintln!("esker: stdout is not a terminal, so the UI cannot open; running {} headless (as `esker run`)", target.display());
-        crate::headless::run(target, opts.out.clone(), opts.threads, &opts.overrides, false)
+        crate::headless::run(target, opts.out.clone(), opts.threads, &opts.overrides, false, false)
     } else {
         eprintln!(
             "esker: stdout is not a terminal, so the UI cannot open. To run a scenario without it use\n    esker run {}/settled-box-quick.ron\n(or `esker tui FILE.ron`, which falls back to that). `esker --help` lists the commands.",

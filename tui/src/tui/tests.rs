@@ -64,6 +64,7 @@ fn dem_info() -> RunInfo {
             },
         ],
         total_duration: 2.0,
+        resumed_at: None,
     }
 }
 
@@ -306,6 +307,7 @@ fn continuum_scene_shows_width_and_profiles() {
         grains: 0,
         stages: vec![StageSpec { name: "main".into(), duration: 10.0, steady: None }],
         total_duration: 10.0,
+        resumed_at: None,
     };
     let s: Vec<f64> = (0..50).map(|k| k as f64 * 100.0).collect();
     let series = |f: &dyn Fn(f64) -> f64| s.iter().map(|x| f(*x)).collect::<Vec<f64>>();

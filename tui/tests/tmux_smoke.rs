@@ -122,6 +122,7 @@ fn tui_runs_pauses_resumes_and_quits_in_tmux() {
     assert!(modes.contains("icanon") && !modes.contains("-icanon"), "canonical mode restored: {modes:?}\n{pane}");
     assert!(modes.split_whitespace().any(|w| w == "echo"), "echo restored: {modes:?}\n{pane}");
     assert!(out.join("restart.esk").exists(), "stop writes restart.esk");
+    assert!(out.join("restart.json").exists(), "a run stopped in the TUI can be resumed with esker run --resume");
     assert!(out.join("summary.json").exists(), "stop writes summary.json");
     drop(tmux);
     let _ = std::fs::remove_dir_all(&dir);

@@ -268,7 +268,18 @@ fn body(
             return;
         }
     };
-    let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out));
+    // Periodic and stop checkpoints as `esker run` saves them, so `esker run --resume`
+    // can continue a run stopped in the TUI (or cut off with its SSH session).
+    let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out.clone()));
+    if let Ok(key) = esker_core::build::cache_key(&loaded) {
+        let spec = esker_core::runner::CheckpointSpec {
+            dir: out,
+            interval_s: loaded.scenario.output.checkpoint_interval,
+            resume: false,
+            key,
+        };
+        ex = ex.with_checkpoints(spec);
+    }
     let control = ex.control();
     {
         let mut g = shared.lock().unwrap_or_else(|e| e.into_inner());

@@ -256,3 +256,53 @@ fn a_killed_run_resumes_from_its_periodic_checkpoint() {
     );
     assert_eq!(std::fs::read(whole.join("restart.esk")).unwrap(), std::fs::read(cut.join("restart.esk")).unwrap(), "final states differ");
 }
+
+/// A corrupt checkpoint is refused with a message naming the file; the outputs of the
+/// interrupted run stay as they were.
+#[test]
+fn a_corrupt_checkpoint_is_refused_and_nothing_is_overwritten() {
+    let scene = fixtures().join("pass.ron");
+    let out = tmp("corrupt-resume");
+    let mut child = esker()
+        .args(["run", "--quiet", "--threads", "1", "--set", "stages[0].duration=1000", "--out"])
+        .arg(&out)
+        .arg(&scene)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = out.join("observables.csv");
+    let started = std::time::Instant::now();
+    while std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0) < 5 {
+        assert!(started.elapsed().as_secs() < 60, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
+    child.wait().unwrap();
+    let before = std::fs::read(&csv).unwrap();
+    let resume = || {
+        esker()
+            .args(["run", "--quiet", "--resume", "--set", "stages[0].duration=1000", "--out"])
+            .arg(&out)
+            .arg(&scene)
+            .output()
+            .unwrap()
+    };
+    let json = out.join("restart.json");
+    let good = std::fs::read_to_string(&json).unwrap();
+    std::fs::write(&json, &good[..good.len() / 2]).unwrap();
+    let o = resume();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("restart.json") && err.contains("not a run checkpoint"), "{err}");
+    // A damaged model file: the checksum catches it.
+    std::fs::write(&json, &good).unwrap();
+    let esk = out.join("restart.esk");
+    let mut bytes = std::fs::read(&esk).unwrap();
+    let k = bytes.len() - 3;
+    bytes[k] ^= 0xff;
+    std::fs::write(&esk, &bytes).unwrap();
+    let o = resume();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("restart.esk") && err.contains("corrupt"), "{err}");
+    assert_eq!(std::fs::read(&csv).unwrap(), before, "a refused resume must not touch the CSV");
+}

@@ -26,6 +26,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::grid::{Grid, CLOSED, NONE};
 
+/// Restarts of CG from the true residual when the recursive one met the tolerance but
+/// the true one did not.
+const MAX_RESTARTS: u32 = 4;
+
 /// Cells per parallel task (fixed, so sums do not depend on the thread count).
 pub const CELL_CHUNK: usize = 2048;
 
@@ -234,29 +238,43 @@ impl Solver {
             }
             let mut rz = chunked_sum(n, |i| self.r[i] * self.d[i]);
             let mut it = 0;
-            while r_norm > tol * b_norm && it < max_iterations {
-                self.apply();
-                let dq = chunked_sum(n, |i| self.d[i] * self.q[i]);
-                if dq <= 0.0 {
+            // CG's recursively updated residual drifts from the true one by rounding; near
+            // a tight tolerance the true residual can end just above it. Then CG restarts
+            // from the true residual (residual replacement), at most a few times.
+            let mut restarts = 0;
+            loop {
+                while r_norm > tol * b_norm && it < max_iterations {
+                    self.apply();
+                    let dq = chunked_sum(n, |i| self.d[i] * self.q[i]);
+                    if dq <= 0.0 {
+                        break;
+                    }
+                    let alpha = rz / dq;
+                    for i in 0..n {
+                        p[i] += alpha * self.d[i];
+                        self.r[i] -= alpha * self.q[i];
+                    }
+                    let rz_new = chunked_sum(n, |i| self.r[i] * self.r[i] * self.inv_diag[i]);
+                    r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
+                    let beta = rz_new / rz;
+                    rz = rz_new;
+                    for i in 0..n {
+                        self.d[i] = self.r[i] * self.inv_diag[i] + beta * self.d[i];
+                    }
+                    it += 1;
+                }
+                // The true residual (not the recursively updated one).
+                self.residual_into(p);
+                r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
+                if r_norm <= tol * b_norm || it >= max_iterations || restarts >= MAX_RESTARTS {
                     break;
                 }
-                let alpha = rz / dq;
+                restarts += 1;
                 for i in 0..n {
-                    p[i] += alpha * self.d[i];
-                    self.r[i] -= alpha * self.q[i];
+                    self.d[i] = self.r[i] * self.inv_diag[i];
                 }
-                let rz_new = chunked_sum(n, |i| self.r[i] * self.r[i] * self.inv_diag[i]);
-                r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
-                let beta = rz_new / rz;
-                rz = rz_new;
-                for i in 0..n {
-                    self.d[i] = self.r[i] * self.inv_diag[i] + beta * self.d[i];
-                }
-                it += 1;
+                rz = chunked_sum(n, |i| self.r[i] * self.d[i]);
             }
-            // The true residual (not the recursively updated one).
-            self.residual_into(p);
-            r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
             report.iterations = it;
             report.residual = r_norm / b_norm;
             report.converged = report.residual <= tol;

@@ -400,3 +400,16 @@ fn bad_parameters_are_refused_with_the_field_named() {
     assert!(DarcyParams::default().validate().is_empty());
     let _ = Faces::default();
 }
+
+/// Near the limit of f64, CG's recursive residual meets the tolerance before the true
+/// one does; the solver restarts from the true residual instead of failing the step.
+#[test]
+fn tight_tolerances_converge_on_the_true_residual() {
+    // Without the restart the step at 3e-15 fails (true residual above the tolerance).
+    for tol in [1e-13, 3e-15, 1e-15] {
+        for r in moving_block(tol, 30) {
+            assert!(r.converged && r.residual <= tol, "tol {tol:e}: true residual {:e} after {} iterations", r.residual, r.iterations);
+        }
+    }
+}
+

@@ -12,6 +12,15 @@ fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cli")
 }
 
+/// Waits (at most 60 s) until a run has written `rows` lines of its CSV.
+fn wait_for_rows(csv: &Path, rows: usize) {
+    let started = std::time::Instant::now();
+    while std::fs::read_to_string(csv).map(|s| s.lines().count()).unwrap_or(0) < rows {
+        assert!(started.elapsed().as_secs() < 60, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("esker-cli-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -97,7 +106,7 @@ fn bad_input_exits_non_zero_with_one_paragraph() {
 fn a_signal_stops_a_headless_run_and_keeps_its_outputs_and_restart_file() {
     for sig in ["INT", "TERM", "HUP"] {
         let out = tmp(&format!("signal-{sig}"));
-        let mut child = esker()
+        let child = esker()
             .args(["run", "--quiet", "--threads", "1", "--set", "stages[0].duration=1000", "--out"])
             .arg(&out)
             .arg(fixtures().join("pass.ron"))
@@ -107,11 +116,7 @@ fn a_signal_stops_a_headless_run_and_keeps_its_outputs_and_restart_file() {
             .unwrap();
         // Wait until the run is writing samples.
         let csv = out.join("observables.csv");
-        let started = std::time::Instant::now();
-        while std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0) < 5 {
-            assert!(started.elapsed().as_secs() < 60, "the run did not start");
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
+        wait_for_rows(&csv, 5);
         let ok = Command::new("kill").arg(format!("-{sig}")).arg(child.id().to_string()).status().unwrap();
         assert!(ok.success());
         let o = child.wait_with_output().unwrap();
@@ -141,11 +146,7 @@ fn an_ignored_hangup_stays_ignored() {
     let mut child = Command::new("sh").arg("-c").arg(&cmd).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap();
     let csv = out.join("observables.csv");
     let lines = || std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0);
-    let started = std::time::Instant::now();
-    while lines() < 5 {
-        assert!(started.elapsed().as_secs() < 60, "the run did not start");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    wait_for_rows(&csv, 5);
     let pid = child.id().to_string();
     assert!(Command::new("kill").args(["-HUP", &pid]).status().unwrap().success());
     std::thread::sleep(std::time::Duration::from_millis(500));
@@ -182,11 +183,7 @@ fn a_stopped_run_resumes_to_the_same_bits_as_an_uninterrupted_one() {
         .spawn()
         .unwrap();
     let csv = cut.join("observables.csv");
-    let started = std::time::Instant::now();
-    while std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0) < 20 {
-        assert!(started.elapsed().as_secs() < 60, "the run did not start");
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
+    wait_for_rows(&csv, 20);
     assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
     assert_eq!(child.wait().unwrap().code(), Some(1));
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(cut.join("summary.json")).unwrap()).unwrap();
@@ -272,11 +269,7 @@ fn a_corrupt_checkpoint_is_refused_and_nothing_is_overwritten() {
         .spawn()
         .unwrap();
     let csv = out.join("observables.csv");
-    let started = std::time::Instant::now();
-    while std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0) < 5 {
-        assert!(started.elapsed().as_secs() < 60, "the run did not start");
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
+    wait_for_rows(&csv, 5);
     assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
     child.wait().unwrap();
     let before = std::fs::read(&csv).unwrap();

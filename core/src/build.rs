@@ -164,8 +164,100 @@ pub fn cache_path(path: &Path, registry: &crate::plugin::Registry) -> Result<Pat
     Ok(cache_dir(path).join(format!("{}-{key:016x}.esk", loaded.scenario.name)))
 }
 
+/// The folder of shipped packings next to a preparation scenario: `packings/`. A shipped
+/// packing is a preparation's final grains committed with the sources, so a fresh clone
+/// skips a long preparation (the paper's relaxation takes about 1.5 h on 2 cores). It is
+/// named by the same key as the cache, so any change to the preparation ignores it.
+pub fn packing_dir(scenario: &Path) -> PathBuf {
+    scenario.parent().unwrap_or(Path::new(".")).join("packings")
+}
+
+/// The path of a preparation's shipped packing (whether or not it exists).
+pub fn packing_path(path: &Path, registry: &crate::plugin::Registry) -> Result<PathBuf, ModelError> {
+    let loaded = load_prep(path, registry)?;
+    let key = cache_key(&loaded)?;
+    Ok(packing_dir(path).join(format!("{}-{key:016x}.packing", loaded.scenario.name)))
+}
+
+/// What a shipped packing holds: the grain arrays a later scene starts from (the
+/// accelerations, forces, torques and displacements that every consumer resets are left
+/// out) and the box.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct PackingFile {
+    domain: Domain,
+    id: Vec<u32>,
+    radius: Vec<f64>,
+    mass: Vec<f64>,
+    inertia: Vec<f64>,
+    position: Vec<glam::DVec3>,
+    velocity: Vec<glam::DVec3>,
+    angular_velocity: Vec<glam::DVec3>,
+    normal_force_sum: Vec<f64>,
+    flags: Vec<crate::grains::GrainFlags>,
+}
+
+/// The bytes of a shipped packing of `world` (checksummed like a checkpoint). Loading it
+/// gives the grains as [`Prepared`](crate::scenario::GrainSource::Prepared) and
+/// [`Tiled`](crate::scenario::GrainSource::Tiled) scenes use them, bit for bit.
+pub fn encode_packing(world: &World) -> Result<Vec<u8>, ModelError> {
+    let g = reset_grains(world.grains.clone());
+    let p = PackingFile {
+        domain: world.domain,
+        id: g.id,
+        radius: g.radius,
+        mass: g.mass,
+        inertia: g.inertia,
+        position: g.position,
+        velocity: g.velocity,
+        angular_velocity: g.angular_velocity,
+        normal_force_sum: g.normal_force_sum,
+        flags: g.flags,
+    };
+    let payload = postcard::to_allocvec(&p).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+    Ok(crate::dem::encode_checkpoint("packing", &payload))
+}
+
+/// Reads a shipped packing into a world (grains and box; the rest default).
+pub fn decode_packing(bytes: &[u8]) -> Result<World, ModelError> {
+    let payload = decode_checkpoint("packing", bytes)?;
+    let p: PackingFile = postcard::from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+    let n = p.id.len();
+    let lens = [
+        p.radius.len(),
+        p.mass.len(),
+        p.inertia.len(),
+        p.position.len(),
+        p.velocity.len(),
+        p.angular_velocity.len(),
+        p.normal_force_sum.len(),
+        p.flags.len(),
+    ];
+    if lens.iter().any(|&l| l != n) {
+        return Err(ModelError::Checkpoint(format!("packing arrays of unequal lengths ({n} ids, {lens:?})")));
+    }
+    let zero = vec![glam::DVec3::ZERO; n];
+    let grains = crate::grains::GrainSet {
+        id: p.id,
+        radius: p.radius,
+        mass: p.mass,
+        inertia: p.inertia,
+        position: p.position,
+        velocity: p.velocity,
+        acceleration: zero.clone(),
+        angular_velocity: p.angular_velocity,
+        angular_acceleration: zero.clone(),
+        force: zero.clone(),
+        torque: zero.clone(),
+        displacement: zero,
+        normal_force_sum: p.normal_force_sum,
+        flags: p.flags,
+    };
+    Ok(World { grains, domain: p.domain, ..Default::default() })
+}
+
 /// The final world of a preparation scenario: read from the cache when its key matches,
-/// otherwise run (every stage) and cache it.
+/// else from a shipped packing with that key ([`packing_dir`]), otherwise run (every
+/// stage) and cache it.
 pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result<World, ModelError> {
     let loaded = load_prep(path, registry)?;
     let file = cache_path(path, registry)?;
@@ -173,6 +265,23 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
         match decode_checkpoint("dem", &bytes).and_then(crate::dem::world_from_checkpoint) {
             Ok(w) => return Ok(w),
             Err(e) => crate::log::message(&format!("esker: ignoring unreadable cache {} ({e}); preparing again", file.display())),
+        }
+    }
+    let shipped = packing_path(path, registry)?;
+    if let Ok(bytes) = std::fs::read(&shipped) {
+        match decode_packing(&bytes) {
+            Ok(w) => {
+                crate::log::message(&format!(
+                    "esker: `{}` read from the shipped packing {}",
+                    loaded.scenario.name,
+                    shipped.display()
+                ));
+                return Ok(w);
+            }
+            Err(e) => crate::log::message(&format!(
+                "esker: ignoring unreadable shipped packing {} ({e}); preparing again",
+                shipped.display()
+            )),
         }
     }
     // An interrupted preparation left a checkpoint next to the cache entry: go on from it.

@@ -164,3 +164,99 @@ fn the_preparation_cache_is_reused_and_invalidated() {
     assert!((third[0].x - second[0].x).abs() > 1e-6, "a changed preparation reused the stale cache");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The state of a scene after `steps` steps of its first stage, as checkpoint bytes.
+fn state_after(model: &mut dyn esker_core::model::Model, stage: &esker_core::scenario::StageSpec, steps: u64) -> Vec<u8> {
+    model.begin_stage(stage, 0).unwrap();
+    model.advance(f64::INFINITY, steps).unwrap();
+    model.checkpoint().unwrap()
+}
+
+#[test]
+fn a_shipped_packing_replaces_the_preparation_bit_for_bit() {
+    let dir = std::env::temp_dir().join(format!("esker-packing-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let prep = r#"(
+        name: "prep",
+        grains: Some(Lattice((lo: (0.0, 0.0, 0.0), counts: (3, 3, 3), spacing: 0.025, radius: (0.008, 0.012), jitter: 0.3))),
+        domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.075, 0.075, 0.2))),
+        modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+        stages: [(name: "settle", duration: 0.01)],
+        output: (interval: 0.005, fields: false),
+    )"#;
+    let main = r#"(
+        name: "main",
+        grains: Some(Prepared((scenario: "prep.ron"))),
+        modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls"),
+                  (plugin: "ice-wall", params: (normal_stress: 10e3))],
+        stages: [(name: "run", duration: 0.01)],
+        output: (interval: 0.005, fields: false),
+    )"#;
+    std::fs::write(dir.join("prep.ron"), prep).unwrap();
+    std::fs::write(dir.join("main.ron"), main).unwrap();
+    let reg = esker_tests::registry();
+    let run = || {
+        let l = esker_core::scenario::load(&dir.join("main.ron"), &reg, &[]).unwrap();
+        let mut m = build_model(&l).unwrap();
+        state_after(&mut *m, &l.scenario.stages[0], 500)
+    };
+    let cache = cache_path(&dir.join("prep.ron"), &reg).unwrap();
+    let reference = run();
+    assert!(cache.exists());
+
+    // Ship the prepared grains, drop the cache: the scene reads the packing (the
+    // preparation does not run again, so no cache appears) and steps to the same bits.
+    let world = esker_core::build::prepared_world(&dir.join("prep.ron"), &reg).unwrap();
+    let shipped = esker_core::build::packing_path(&dir.join("prep.ron"), &reg).unwrap();
+    assert_eq!(shipped.parent().unwrap(), dir.join("packings"));
+    std::fs::create_dir_all(shipped.parent().unwrap()).unwrap();
+    let bytes = esker_core::build::encode_packing(&world).unwrap();
+    std::fs::write(&shipped, &bytes).unwrap();
+    std::fs::remove_file(&cache).unwrap();
+    assert!(run() == reference, "the shipped packing gave other bits than the preparation");
+    assert!(!cache.exists(), "the preparation ran although a shipped packing matched its key");
+
+    // A corrupt packing is ignored (with a message) and the preparation runs again.
+    let mut bad = bytes.clone();
+    let k = bad.len() / 2;
+    bad[k] ^= 0x40;
+    std::fs::write(&shipped, &bad).unwrap();
+    assert!(esker_core::build::decode_packing(&bad).is_err());
+    assert!(run() == reference);
+    assert!(cache.exists(), "a corrupt shipped packing was used instead of preparing again");
+
+    // A changed preparation has another key: the old packing no longer applies.
+    std::fs::write(dir.join("prep.ron"), prep.replace("duration: 0.01", "duration: 0.011")).unwrap();
+    assert_ne!(esker_core::build::packing_path(&dir.join("prep.ron"), &reg).unwrap(), shipped);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Every packing shipped in scenarios/prep/packings/ belongs to the current text of its
+/// preparation (a stale one would be dead weight that no run reads) and decodes.
+#[test]
+fn shipped_packings_match_their_preparations() {
+    let reg = esker_tests::registry();
+    let prep = scenarios().join("prep");
+    let Ok(entries) = std::fs::read_dir(prep.join("packings")) else { return };
+    for e in entries {
+        let path = e.unwrap().path();
+        if path.extension().and_then(|x| x.to_str()) != Some("packing") {
+            continue;
+        }
+        let name = path.file_name().unwrap().to_str().unwrap().to_string();
+        let scenario_name = name.rsplit_once('-').unwrap().0;
+        let scenario = prep.join(format!("{scenario_name}.ron"));
+        assert!(scenario.exists(), "{name}: no preparation {} for this packing", scenario.display());
+        let expected = esker_core::build::packing_path(&scenario, &reg).unwrap();
+        assert_eq!(
+            expected.file_name().unwrap().to_str().unwrap(),
+            name,
+            "{name} is stale: {} changed (or esker's version); regenerate it with `esker prepare {} --ship` or delete it",
+            scenario.display(),
+            scenario.display()
+        );
+        let world = esker_core::build::decode_packing(&std::fs::read(&path).unwrap()).unwrap();
+        assert!(!world.grains.is_empty(), "{name} holds no grains");
+    }
+}

@@ -68,6 +68,19 @@ enum Command {
         #[arg(required = true)]
         scenarios: Vec<PathBuf>,
     },
+    /// Prepare a preparation scenario (or read it from the cache) and, with --ship,
+    /// write its final grains as a shipped packing (PREP_DIR/packings/NAME-KEY.packing)
+    /// that a fresh clone reads instead of preparing again.
+    Prepare {
+        /// The preparation scenario (.ron), e.g. scenarios/prep/dry-channel-paper-relax.ron.
+        scenario: PathBuf,
+        /// Write the shipped packing.
+        #[arg(long)]
+        ship: bool,
+        /// Worker threads (default: all cores). Results are identical for any count.
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// List the registered plugins and their parameters.
     Plugins {
         /// List what a plugin library (a cdylib built against esker-plugin-abi) provides
@@ -213,6 +226,7 @@ fn main() {
         }
         Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
         Some(Command::Plugins { load }) => headless::plugins(&load),
+        Some(Command::Prepare { scenario, ship, threads }) => headless::prepare(&scenario, ship, threads),
         Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
         Some(Command::Sweep { sweep, out, jobs, shard, merge }) => sweep::sweep(&sweep, out, jobs, shard, merge),
         Some(Command::Study { study: StudyCommand::Accuracy { study, out, jobs, merge } }) => {

@@ -83,6 +83,9 @@ fn channel_width_matches_a_hand_built_geometry() {
     let m = ChannelWidth::measure(&p, &world);
     assert!((m.width - 1.2).abs() <= 2.0 * bin + 1e-9, "W = {} m, expected 1.2 m", m.width);
     assert!((m.depth - 18.0 * r).abs() < 1e-9, "depth {} m (reference {})", m.depth, m.reference);
+    // The cross-section: the open bins (x from the first bin past the flank to 1 m) lie
+    // 18 r below the crest; the area is their extent × 18 r, doubled by the mirror.
+    assert!((m.area - m.width * 18.0 * r).abs() < 1e-9, "area {} m², W × depth {}", m.area, m.width * 18.0 * r);
     // Without mirroring the width is the extent.
     let half = ChannelWidth::measure(&ChannelWidthParams { mirror: false, ..p.clone() }, &world);
     assert!((half.width - 0.6).abs() <= bin + 1e-9);
@@ -94,8 +97,18 @@ fn channel_width_matches_a_hand_built_geometry() {
     let m = ChannelWidth::measure(&p, &world);
     assert!((m.width - 1.2).abs() <= 2.0 * bin + 1e-9 && (m.reference - 0.2).abs() < 1e-12);
     let k = world.walls.find("ice").unwrap();
+    // Under the ice at z = 0.2 m the open bins are 0.2 − 2 r deep.
+    assert!((m.area - m.width * (0.2 - 2.0 * r)).abs() < 1e-9, "area {} m² under the ice", m.area);
+    // Infill: raise the bed surface of the channel's last 0.1 m by 5 r; the area shrinks by
+    // exactly 2 × 0.1 m × 5 r, while W does not change.
+    let before = m;
+    grain_row(&mut world.grains, 0.9, 1.0, 6.0 * r, r);
+    let filled = ChannelWidth::measure(&p, &world);
+    assert_eq!(filled.width, before.width);
+    assert!((before.area - filled.area - 2.0 * 0.1 * 5.0 * r).abs() < 1e-9, "area {} → {} m²", before.area, filled.area);
     world.walls.walls[k].offset = -0.03; // wall at z = 0.03, within a diameter of the bed
     assert_eq!(ChannelWidth::measure(&p, &world).width, 0.0);
+    assert_eq!(ChannelWidth::measure(&p, &world).area, 0.0);
 }
 
 #[test]

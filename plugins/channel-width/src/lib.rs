@@ -15,7 +15,10 @@
 //!    (the simulated domain is one side of a symmetric channel), otherwise the extent.
 //!
 //! Observables: `channel_width` (W, m), `channel_depth` (z_ref minus the lowest surface
-//! in the channel, m; 0 without a channel), `channel_closed` (1 when no bin is open: the
+//! in the channel, m; 0 without a channel), `channel_area` (the channel's cross-section
+//! between z_ref and the sediment surface over the open bins, Σ (z_ref − surface) × bin
+//! width, doubled when mirrored, m²: the measure of infill, which can fill a channel
+//! from its floor long before W changes), `channel_closed` (1 when no bin is open: the
 //! channel is filled in, W = 0; its last value is summary.json's closure flag). The module only observes: it adds no forces
 //! and costs nothing between samples.
 
@@ -78,6 +81,8 @@ pub struct ChannelMeasure {
     pub width: f64,
     /// Depth below the reference height, m.
     pub depth: f64,
+    /// Cross-section area of the channel (both halves when mirrored), m².
+    pub area: f64,
     /// The reference height z_ref, m.
     pub reference: f64,
 }
@@ -88,7 +93,7 @@ impl ChannelWidth {
         let g = &world.grains;
         let d = &world.domain;
         if g.is_empty() {
-            return ChannelMeasure { width: 0.0, depth: 0.0, reference: d.lo.z };
+            return ChannelMeasure { width: 0.0, depth: 0.0, area: 0.0, reference: d.lo.z };
         }
         let mean_d = 2.0 * g.radius.iter().sum::<f64>() / g.len() as f64;
         let threshold = params.depth_threshold.unwrap_or(mean_d);
@@ -110,10 +115,12 @@ impl ChannelWidth {
         let reference = world.walls.find("ice").map(|k| -world.walls.walls[k].offset).unwrap_or(top);
         let mut open = 0usize;
         let mut lowest = f64::INFINITY;
+        let mut half_area = 0.0;
         for k in (0..nbins).rev() {
             if surface[k] < reference - threshold {
                 open += 1;
                 lowest = lowest.min(surface[k]);
+                half_area += (reference - surface[k]) * bin;
             } else {
                 break;
             }
@@ -121,7 +128,8 @@ impl ChannelWidth {
         let extent = if open == 0 { 0.0 } else { d.hi.x - (d.lo.x + (nbins - open) as f64 * bin).max(d.lo.x) };
         let width = if params.mirror { 2.0 * extent } else { extent };
         let depth = if open == 0 { 0.0 } else { reference - lowest };
-        ChannelMeasure { width, depth, reference }
+        let area = if params.mirror { 2.0 * half_area } else { half_area };
+        ChannelMeasure { width, depth, area, reference }
     }
 }
 
@@ -133,6 +141,7 @@ impl BoundaryCondition for ChannelWidth {
         vec![
             ObservableInfo::new("channel_width", "m", "channel width W at the ice-bed interface (see the channel-width docs)"),
             ObservableInfo::new("channel_depth", "m", "depth of the channel below the ice wall"),
+            ObservableInfo::new("channel_area", "m2", "cross-section area of the channel below the ice wall (infill shrinks it)"),
             ObservableInfo::new("channel_closed", "1", "1 when the channel is filled in (W = 0), else 0"),
         ]
     }
@@ -140,6 +149,7 @@ impl BoundaryCondition for ChannelWidth {
         let m = Self::measure(&self.params, world);
         out.push(m.width);
         out.push(m.depth);
+        out.push(m.area);
         out.push(if m.width > 0.0 { 0.0 } else { 1.0 });
     }
 }

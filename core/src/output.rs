@@ -86,17 +86,34 @@ impl Observer for CsvWriter {
             header.push(',');
             header.push_str(&o.name);
         }
-        // A resumed run keeps the rows up to its checkpoint and appends.
+        // A resumed run keeps the rows up to its checkpoint and appends. When the columns
+        // differ (a newer esker reports more observables), the kept rows are rewritten
+        // into the new columns by name (empty where a column is new), and the old file is
+        // kept beside as `observables.before-resume.csv`, so no value is lost.
         if let Some(t_resume) = info.resumed_at {
             if let Ok(old) = std::fs::read_to_string(&self.path) {
                 let mut lines = old.lines();
-                if lines.next() == Some(header.as_str()) {
+                if let Some(old_header) = lines.next() {
+                    let names: Vec<&str> = header.split(',').collect();
+                    let old_names: Vec<&str> = old_header.split(',').collect();
+                    let map: Vec<Option<usize>> =
+                        names.iter().map(|n| old_names.iter().position(|o| o == n)).collect();
+                    if old_header != header {
+                        std::fs::write(self.path.with_file_name("observables.before-resume.csv"), &old)?;
+                    }
                     let mut f = BufWriter::new(File::create(&self.path)?);
                     writeln!(f, "{header}")?;
                     for l in lines {
                         let t: f64 = l.split(',').next().and_then(|v| v.parse().ok()).unwrap_or(f64::INFINITY);
                         if t <= t_resume * (1.0 + 1e-12) {
-                            writeln!(f, "{l}")?;
+                            if old_header == header {
+                                writeln!(f, "{l}")?;
+                            } else {
+                                let cells: Vec<&str> = l.split(',').collect();
+                                let row: Vec<&str> =
+                                    map.iter().map(|k| k.and_then(|k| cells.get(k).copied()).unwrap_or("")).collect();
+                                writeln!(f, "{}", row.join(","))?;
+                            }
                         }
                     }
                     f.flush()?;
@@ -188,5 +205,50 @@ impl Observer for PvdWriter {
             self.rewrite()?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ObservableInfo;
+
+    fn info(names: &[&'static str], resumed_at: Option<f64>) -> RunInfo {
+        RunInfo {
+            scenario: "s".into(),
+            model: "dem".into(),
+            observables: names.iter().map(|n| ObservableInfo::new(*n, "1", "test")).collect(),
+            grains: 0,
+            stages: vec![],
+            total_duration: 2.0,
+            resumed_at,
+        }
+    }
+
+    #[test]
+    fn a_resumed_csv_keeps_its_rows_under_new_columns() {
+        let dir = std::env::temp_dir().join(format!("esker-csv-resume-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let old = "time,stage,a,b\n0e0,main,1,2\n1e0,main,3,4\n2e0,main,5,6\n";
+        std::fs::write(dir.join("observables.csv"), old).unwrap();
+        // Same columns: the rows up to the checkpoint stay as they were.
+        let mut w = CsvWriter::new(&dir);
+        w.on_start(&info(&["a", "b"], Some(1.0))).unwrap();
+        drop(w);
+        assert_eq!(std::fs::read_to_string(dir.join("observables.csv")).unwrap(), "time,stage,a,b\n0e0,main,1,2\n1e0,main,3,4\n");
+        assert!(!dir.join("observables.before-resume.csv").exists());
+        // A new column (between the old ones): the kept rows are mapped by name, the new
+        // cells are empty, and the file as it was is kept beside.
+        std::fs::write(dir.join("observables.csv"), old).unwrap();
+        let mut w = CsvWriter::new(&dir);
+        w.on_start(&info(&["a", "c", "b"], Some(1.0))).unwrap();
+        drop(w);
+        assert_eq!(
+            std::fs::read_to_string(dir.join("observables.csv")).unwrap(),
+            "time,stage,a,c,b\n0e0,main,1,,2\n1e0,main,3,,4\n"
+        );
+        assert_eq!(std::fs::read_to_string(dir.join("observables.before-resume.csv")).unwrap(), old);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -4,38 +4,59 @@
 //! `cargo test --release -p esker-tests --test darcy_channel -- --ignored --test-threads 1`.
 //!
 //! The wet scenario starts from the final state of the dry run at the same N, so the
-//! first sample's `channel_width` is the dry steady width W_dry.
+//! first sample's `channel_width` and `channel_area` are the dry steady state's.
 
 use esker_core::build::build_model;
 use esker_core::runner::{Executor, Observer, RunStatus, Sample};
 use std::sync::{Arc, Mutex};
 
-struct Widths(Arc<Mutex<Vec<f64>>>, usize);
+/// Records (channel_width, channel_area) at every sample.
+struct Channel(Arc<Mutex<Vec<(f64, f64)>>>, usize, usize);
 
-impl Observer for Widths {
+impl Observer for Channel {
     fn on_start(&mut self, info: &esker_core::runner::RunInfo) -> std::io::Result<()> {
-        self.1 = info.observables.iter().position(|o| o.name == "channel_width").expect("channel_width observable");
+        let find = |name: &str| info.observables.iter().position(|o| o.name == name).expect("observable");
+        self.1 = find("channel_width");
+        self.2 = find("channel_area");
         Ok(())
     }
     fn on_sample(&mut self, s: &Sample<'_>) -> std::io::Result<()> {
-        self.0.lock().unwrap().push(s.values[self.1]);
+        self.0.lock().unwrap().push((s.values[self.1], s.values[self.2]));
         Ok(())
     }
 }
 
-/// (W at the start = dry steady width, W at the end) of the quick wet channel at dp/dx.
-fn wet_quick(dp_dx: f64) -> (f64, f64) {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/wet-channel-quick.ron");
-    let set = vec![format!("modules.channel-bc.gradient[0]={dp_dx}")];
+/// The quick wet channel at dp/dx: its start (W, area) = the dry steady state, its end,
+/// whether the stage became steady, and the final mean displacement (m).
+struct WetRun {
+    start: (f64, f64),
+    end: (f64, f64),
+    steady: bool,
+    mean_displacement: f64,
+}
+
+fn wet_quick(dp_dx: f64) -> WetRun {
+    wet_run("wet-channel-quick.ron", dp_dx, &[])
+}
+
+fn wet_run(file: &str, dp_dx: f64, extra: &[&str]) -> WetRun {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(file);
+    let mut set = vec![format!("modules.channel-bc.gradient[0]={dp_dx}")];
+    set.extend(extra.iter().map(|s| s.to_string()));
     let loaded = esker_core::scenario::load(&path, &esker_tests::registry(), &set).expect("scenario loads");
     let model = build_model(&loaded).expect("builds");
     let w = Arc::new(Mutex::new(Vec::new()));
     let mut ex = Executor::new(model, loaded.scenario.clone(), None);
-    ex.observe(Box::new(Widths(w.clone(), 0)));
+    ex.observe(Box::new(Channel(w.clone(), 0, 0)));
     let out = ex.run();
     assert_eq!(out.status, RunStatus::Completed);
     let w = w.lock().unwrap();
-    (w[0], *w.last().unwrap())
+    WetRun {
+        start: w[0],
+        end: *w.last().unwrap(),
+        steady: out.stages.last().is_some_and(|s| s.steady.is_some()),
+        mean_displacement: out.final_value("mean_displacement").expect("mean_displacement"),
+    }
 }
 
 /// Mean grain diameter of the quick packing, m.
@@ -44,21 +65,51 @@ const D_MEAN: f64 = 0.02;
 #[test]
 #[ignore = "minutes of CPU; run with --ignored"]
 fn wet_with_zero_gradient_keeps_the_dry_steady_width() {
-    let (dry, wet) = wet_quick(0.0);
+    let r = wet_quick(0.0);
+    let (dry, wet) = (r.start.0, r.end.0);
     assert!(dry > 0.1, "the dry run left a channel: W = {dry}");
     assert!((wet - dry).abs() <= D_MEAN, "W_wet = {wet} m vs W_dry = {dry} m");
+    assert!(r.steady, "the zero-gradient run did not settle");
 }
 
+/// Fig 11: under -0.1 kPa/m the deformation decays and the channel stays (steady within
+/// the stage, its cross-section within 2 %); under -10 kPa/m sediment is carried into the
+/// channel (at least a tenth of the cross-section filled, grains moving ten times more).
+/// The quick channel fills by about a sixth over 3.7 s and does not close
+/// (docs/darcy.md), so closure is not asserted. Before the wet runs' steady tolerance
+/// matched the paper-scale one (0.5 mm instead of 2 mm of mean displacement per 0.3 s),
+/// the -10 kPa/m run stopped at 0.5 s with 6 % filled and failed this test.
 #[test]
 #[ignore = "minutes of CPU; run with --ignored"]
 fn small_gradient_leaves_the_channel_and_a_large_one_flushes_it() {
-    let (dry, small) = wet_quick(-0.1e3);
-    assert!((small - dry).abs() <= D_MEAN, "dp/dx = -0.1 kPa/m: W = {small} m vs W_dry = {dry} m");
-    let (_, large) = wet_quick(-10e3);
-    assert!(large < 0.5 * dry, "dp/dx = -10 kPa/m should flush the channel: W = {large} m vs W_dry = {dry} m");
+    let small = wet_quick(-0.1e3);
+    let (w0, a0) = small.start;
+    assert!((small.end.0 - w0).abs() <= D_MEAN, "dp/dx = -0.1 kPa/m: W = {} m vs W_dry = {w0} m", small.end.0);
+    assert!((small.end.1 / a0 - 1.0).abs() < 0.02, "dp/dx = -0.1 kPa/m: area {} m² vs dry {a0} m²", small.end.1);
+    assert!(small.steady, "dp/dx = -0.1 kPa/m: the deformation did not decay");
+    let large = wet_quick(-10e3);
+    assert!(large.end.1 < 0.9 * a0, "dp/dx = -10 kPa/m: area {} m² vs dry {a0} m² (want < 90 %)", large.end.1);
+    assert!(
+        large.mean_displacement > 10.0 * small.mean_displacement,
+        "mean displacement {} m at -10 kPa/m vs {} m at -0.1",
+        large.mean_displacement,
+        small.mean_displacement
+    );
 }
 
-/// The values of the `DataArray` named `name` in a VTK XML file.
+/// The wider quick channel (scenarios/studies/wet-channel-wide.ron, half-width 1.0 m
+/// instead of 0.43 m): -10 kPa/m piles the flushed floor up at the channel's axis until
+/// it closes (W = 0 from 0.69 s); -0.1 kPa/m leaves it.
+#[test]
+#[ignore = "minutes of CPU (and the wide dry channel's preparation on a fresh clone); run with --ignored"]
+fn a_large_gradient_closes_the_wide_channel() {
+    let small = wet_run("studies/wet-channel-wide.ron", -0.1e3, &[]);
+    assert!(small.start.0 > 1.5, "the wide dry channel: W = {} m", small.start.0);
+    assert!((small.end.0 - small.start.0).abs() <= D_MEAN, "dp/dx = -0.1 kPa/m: W {} -> {} m", small.start.0, small.end.0);
+    let large = wet_run("studies/wet-channel-wide.ron", -10e3, &["stages[0].duration=1.0", "stages[0].steady.min_time=1.0"]);
+    assert_eq!(large.end.0, 0.0, "dp/dx = -10 kPa/m did not close the wide channel: W = {} m", large.end.0);
+}
+
 fn vtk_array(xml: &str, name: &str) -> Vec<f64> {
     let start = xml.find(&format!("Name=\"{name}\"")).unwrap_or_else(|| panic!("no array {name}"));
     let body = &xml[start..];

@@ -318,7 +318,27 @@ pub struct Executor {
 struct History {
     times: Vec<f64>,
     stage: Vec<usize>,
+    /// Observables not available in a stage are NaN, which JSON cannot hold: they are
+    /// written as `null` and read back as NaN.
+    #[serde(with = "nan_as_null")]
     values: Vec<Vec<f64>>,
+}
+
+/// (De)serializes rows of f64 with NaN (and the infinities, which JSON cannot hold
+/// either) as `null`, read back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(rows: &[Vec<f64>], s: S) -> Result<S::Ok, S::Error> {
+        let rows: Vec<Vec<Option<f64>>> =
+            rows.iter().map(|r| r.iter().map(|v| v.is_finite().then_some(*v)).collect()).collect();
+        rows.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Vec<f64>>, D::Error> {
+        let rows: Vec<Vec<Option<f64>>> = Vec::deserialize(d)?;
+        Ok(rows.into_iter().map(|r| r.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect()).collect())
+    }
 }
 
 impl Executor {

@@ -214,6 +214,41 @@ fn a_stopped_run_resumes_to_the_same_bits_as_an_uninterrupted_one() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("nothing to resume"));
 }
 
+/// A run stopped in a stage where some observables are not available (NaN, which JSON
+/// cannot hold) resumes too: its checkpoint used to be unreadable.
+#[test]
+fn a_run_stopped_where_observables_are_nan_resumes() {
+    let scene = fixtures().join("two-stage.ron");
+    let whole = tmp("nan-whole");
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).arg("--out").arg(&whole).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cut = tmp("nan-cut");
+    let mut child = esker()
+        .args(["run", "--quiet", "--threads", "1"])
+        .arg("--out")
+        .arg(&cut)
+        .arg(&scene)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_rows(&cut.join("observables.csv"), 20);
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
+    assert_eq!(child.wait().unwrap().code(), Some(1));
+    let progress = std::fs::read_to_string(cut.join("restart.json")).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(cut.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["time"].as_f64().unwrap() < 0.2, "stopped after the first stage: {summary}");
+    assert!(progress.contains("null"), "the first stage has no wall observables: {progress}");
+    let o = esker().args(["run", "--quiet", "--resume", "--threads", "2"]).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(whole.join("observables.csv")).unwrap(),
+        std::fs::read_to_string(cut.join("observables.csv")).unwrap(),
+        "the resumed CSV differs from the uninterrupted run's"
+    );
+    assert_eq!(std::fs::read(whole.join("restart.esk")).unwrap(), std::fs::read(cut.join("restart.esk")).unwrap(), "final states differ");
+}
+
 /// A run killed outright (power cut, OOM killer) resumes from its last periodic
 /// checkpoint and still ends with the uninterrupted run's bits.
 #[test]

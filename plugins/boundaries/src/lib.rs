@@ -180,14 +180,13 @@ impl PluginConfig for FrozenLayersParams {
         e
     }
     fn build(&self, _ctx: &BuildContext) -> Result<ModuleInstance, ModelError> {
-        Ok(ModuleInstance::Boundary(Box::new(FrozenLayers { params: self.clone(), frozen: 0 })))
+        Ok(ModuleInstance::Boundary(Box::new(FrozenLayers { params: self.clone() })))
     }
 }
 
 /// Marks the frozen layers at the start of each stage it is active in.
 pub struct FrozenLayers {
     params: FrozenLayersParams,
-    frozen: usize,
 }
 
 impl BoundaryCondition for FrozenLayers {
@@ -216,7 +215,6 @@ impl BoundaryCondition for FrozenLayers {
         } else {
             None
         };
-        let mut count = 0;
         for i in 0..g.len() {
             g.flags[i].clear(GrainFlags::VERTICAL_ONLY);
             let x = g.position[i];
@@ -226,23 +224,22 @@ impl BoundaryCondition for FrozenLayers {
                 g.velocity[i].x = 0.0;
                 g.velocity[i].y = 0.0;
                 g.angular_velocity[i] = DVec3::ZERO;
-                count += 1;
             }
         }
-        self.frozen = count;
         Ok(())
     }
     fn end_stage(&mut self, world: &mut World) {
         for f in world.grains.flags.iter_mut() {
             f.clear(GrainFlags::VERTICAL_ONLY);
         }
-        self.frozen = 0;
     }
     fn observables(&self) -> Vec<ObservableInfo> {
         vec![ObservableInfo::new("frozen_grains", "1", "grains in the frozen layers")]
     }
-    fn sample(&self, _world: &World, out: &mut Vec<f64>) {
-        out.push(self.frozen as f64);
+    /// Counted from the grains' flags, so a resumed run (whose module state is not in
+    /// the checkpoint) reports the same count.
+    fn sample(&self, world: &World, out: &mut Vec<f64>) {
+        out.push(world.grains.flags.iter().filter(|f| f.has(GrainFlags::VERTICAL_ONLY)).count() as f64);
     }
 }
 

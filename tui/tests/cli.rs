@@ -214,32 +214,28 @@ fn a_stopped_run_resumes_to_the_same_bits_as_an_uninterrupted_one() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("nothing to resume"));
 }
 
-/// A run stopped in a stage where some observables are not available (NaN, which JSON
-/// cannot hold) resumes too: its checkpoint used to be unreadable.
-#[test]
-fn a_run_stopped_where_observables_are_nan_resumes() {
-    let scene = fixtures().join("two-stage.ron");
-    let whole = tmp("nan-whole");
-    let o = esker().args(["run", "--quiet", "--threads", "1"]).arg("--out").arg(&whole).arg(&scene).output().unwrap();
+/// Runs `scene` whole and again stopped (SIGINT) after `rows` CSV rows and resumed on
+/// another thread count; asserts both end with the same CSV and final state. Returns
+/// the stopped run's restart.json as it was at the stop.
+fn stop_resume_matches(scene: &Path, name: &str, rows: usize) -> String {
+    let whole = tmp(&format!("{name}-whole"));
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).arg("--out").arg(&whole).arg(scene).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let cut = tmp("nan-cut");
+    let cut = tmp(&format!("{name}-cut"));
     let mut child = esker()
         .args(["run", "--quiet", "--threads", "1"])
         .arg("--out")
         .arg(&cut)
-        .arg(&scene)
+        .arg(scene)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    wait_for_rows(&cut.join("observables.csv"), 20);
+    wait_for_rows(&cut.join("observables.csv"), rows);
     assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
     assert_eq!(child.wait().unwrap().code(), Some(1));
     let progress = std::fs::read_to_string(cut.join("restart.json")).unwrap();
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(cut.join("summary.json")).unwrap()).unwrap();
-    assert!(summary["time"].as_f64().unwrap() < 0.2, "stopped after the first stage: {summary}");
-    assert!(progress.contains("null"), "the first stage has no wall observables: {progress}");
-    let o = esker().args(["run", "--quiet", "--resume", "--threads", "2"]).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    let o = esker().args(["run", "--quiet", "--resume", "--threads", "2"]).arg("--out").arg(&cut).arg(scene).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(
         std::fs::read_to_string(whole.join("observables.csv")).unwrap(),
@@ -247,6 +243,24 @@ fn a_run_stopped_where_observables_are_nan_resumes() {
         "the resumed CSV differs from the uninterrupted run's"
     );
     assert_eq!(std::fs::read(whole.join("restart.esk")).unwrap(), std::fs::read(cut.join("restart.esk")).unwrap(), "final states differ");
+    progress
+}
+
+/// A run stopped in a stage where some observables are not available (NaN, which JSON
+/// cannot hold) resumes too: its checkpoint used to be unreadable.
+#[test]
+fn a_run_stopped_where_observables_are_nan_resumes() {
+    let progress = stop_resume_matches(&fixtures().join("two-stage.ron"), "nan", 20);
+    let p: serde_json::Value = serde_json::from_str(&progress).unwrap();
+    assert_eq!(p["stage_index"], 0, "stopped in the first stage: {progress}");
+    assert!(progress.contains("null"), "the first stage has no wall observables: {progress}");
+}
+
+/// Modules whose observables derive from grain flags (frozen-layers) report the same
+/// after a resume: `frozen_grains` used to read 0.
+#[test]
+fn a_resumed_run_reports_its_frozen_grains() {
+    stop_resume_matches(&fixtures().join("frozen.ron"), "frozen", 20);
 }
 
 /// A run killed outright (power cut, OOM killer) resumes from its last periodic

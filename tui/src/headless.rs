@@ -34,8 +34,13 @@ pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 }
 
 /// Progress bar on stderr: sim time, stage, steps/s, ETA.
+///
+/// Rates and the ETA count from the first sample this process sees, so a resumed run
+/// reports the speed of this process, not the steps of earlier ones over its wall time.
 pub struct Progress {
     started: Instant,
+    /// (steps, particle-steps, progress fraction) at the first sample.
+    baseline: Option<(u64, u64, f64)>,
     last_draw: Option<Instant>,
     tty: bool,
     total: f64,
@@ -46,8 +51,17 @@ pub struct Progress {
 impl Progress {
     /// A progress bar that redraws in place on a terminal and prints a line every 10 s otherwise.
     pub fn new() -> Self {
-        Self { started: Instant::now(), last_draw: None, tty: std::io::stderr().is_terminal(), total: 0.0, stages: 0, grains: 0 }
+        Self { started: Instant::now(), baseline: None, last_draw: None, tty: std::io::stderr().is_terminal(), total: 0.0, stages: 0, grains: 0 }
     }
+}
+
+/// Steps/s, particle-steps/s and the ETA in s of a run that went from `from` to `to`
+/// (steps, particle-steps, progress fraction) in `wall` seconds.
+fn rates(from: (u64, u64, f64), to: (u64, u64, f64), wall: f64) -> (f64, f64, f64) {
+    let w = wall.max(1e-9);
+    let done = to.2 - from.2;
+    let eta = if done > 0.0 && wall > 0.0 { wall * (1.0 - to.2) / done } else { f64::INFINITY };
+    (to.0.saturating_sub(from.0) as f64 / w, to.1.saturating_sub(from.1) as f64 / w, eta)
 }
 
 fn fmt_duration(s: f64) -> String {
@@ -64,23 +78,32 @@ impl Observer for Progress {
         self.stages = info.stages.len();
         self.grains = info.grains;
         self.started = Instant::now();
+        self.baseline = None;
         Ok(())
     }
     fn on_sample(&mut self, s: &Sample<'_>) -> std::io::Result<()> {
         let now = Instant::now();
+        let (steps0, psteps0, progress0) = match self.baseline {
+            Some(b) => b,
+            None => {
+                self.baseline = Some((s.steps, s.particle_steps, s.progress));
+                self.started = now;
+                (s.steps, s.particle_steps, s.progress)
+            }
+        };
         let every = if self.tty { 0.2 } else { 10.0 };
         if self.last_draw.is_some_and(|t| now.duration_since(t).as_secs_f64() < every) {
             return Ok(());
         }
         self.last_draw = Some(now);
         let wall = self.started.elapsed().as_secs_f64();
-        let eta = if s.progress > 0.0 { wall * (1.0 - s.progress) / s.progress } else { f64::INFINITY };
+        let (steps_rate, psteps_rate, eta) =
+            rates((steps0, psteps0, progress0), (s.steps, s.particle_steps, s.progress), wall);
         let width = 24;
         let filled = (s.progress * width as f64).round() as usize;
         let bar: String = "#".repeat(filled) + &"-".repeat(width - filled.min(width));
-        let steps_rate = s.steps as f64 / wall.max(1e-9);
         let rate = if self.grains > 0 {
-            format!("{steps_rate:.0} steps/s | {:.2e} particle-steps/s", s.particle_steps as f64 / wall.max(1e-9))
+            format!("{steps_rate:.0} steps/s | {psteps_rate:.2e} particle-steps/s")
         } else {
             format!("{} steps, {steps_rate:.1} steps/s | Δt {:.3e} s", s.steps, s.time_step)
         };
@@ -362,4 +385,24 @@ pub fn test(paths: &[PathBuf], threads: Option<usize>, out: Option<PathBuf>) -> 
     }
     println!("{passed} passed, {failed} failed");
     Ok(if failed > 0 { 1 } else { 0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A resumed run counts only this process's steps: resuming at step 455,000 and taking
+    /// 1,000 steps of 50 grains in 10 s is 100 steps/s, not 45,600.
+    #[test]
+    fn progress_rates_count_from_the_first_sample() {
+        let (steps, psteps, eta) = rates((455_000, 455_000 * 50, 0.25), (456_000, 456_000 * 50, 0.5), 10.0);
+        assert_eq!(steps, 100.0);
+        assert_eq!(psteps, 5_000.0);
+        // A quarter of the run took 10 s; half of it is left.
+        assert!((eta - 20.0).abs() < 1e-12, "{eta}");
+        // No progress yet: no ETA, and no division by zero.
+        let (s0, _, e0) = rates((7, 7, 0.3), (7, 7, 0.3), 0.0);
+        assert_eq!(s0, 0.0);
+        assert!(e0.is_infinite());
+    }
 }

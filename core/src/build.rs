@@ -335,6 +335,84 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
     crate::dem::world_from_checkpoint(payload)
 }
 
+/// Adopts the final state of a finished `esker run` of the preparation scenario `path`
+/// as that preparation's cache entry, so that scenes which read it (`Prepared`) start at
+/// once instead of running it again. The run folder must hold a `summary.json` of a
+/// completed run of the same scenario, with the same key (text, overrides, preparations
+/// and esker version; see [`cache_key`]), and its final `restart.esk`. Returns the cache
+/// file written. Nothing is written when any check fails.
+///
+/// A run's final checkpoint is the state a preparation caches (both are the model's
+/// checkpoint after the last stage), so the adopted entry holds the same bits as
+/// preparing.
+pub fn adopt_run(path: &Path, run_dir: &Path, registry: &crate::plugin::Registry) -> Result<PathBuf, ModelError> {
+    let loaded = load_prep(path, registry)?;
+    let key = cache_key(&loaded)?;
+    let summary_path = run_dir.join("summary.json");
+    let text = std::fs::read_to_string(&summary_path)
+        .map_err(|source| ModelError::Read { path: summary_path.clone(), source })?;
+    let bad = |field: &str, why: String| ModelError::Adopt(format!("{}: `{field}`: {why}", summary_path.display()));
+    let summary: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| ModelError::Adopt(format!("{}: not JSON ({e})", summary_path.display())))?;
+    let name = summary.get("scenario").and_then(|v| v.as_str()).unwrap_or("");
+    if name != loaded.scenario.name {
+        return Err(bad("scenario", format!("the run is of `{name}`, not of `{}` ({})", loaded.scenario.name, path.display())));
+    }
+    let status = summary.get("status").and_then(|v| v.as_str()).unwrap_or("");
+    if status != "completed" {
+        let t = summary.get("time").and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+        return Err(bad(
+            "status",
+            format!(
+                "the run is `{status}` at t = {t} s; only a completed run can be adopted (continue it with `esker run {} --out {} --resume`)",
+                path.display(),
+                run_dir.display()
+            ),
+        ));
+    }
+    match summary.get("key").and_then(|v| v.as_str()) {
+        Some(k) if k == format!("{key:016x}") => {}
+        Some(k) => {
+            return Err(bad(
+                "key",
+                format!(
+                    "the run's key {k} is not {}'s key {key:016x}: the scenario, its overrides, its preparation or esker changed since the run",
+                    path.display()
+                ),
+            ))
+        }
+        None => {
+            return Err(bad(
+                "key",
+                "missing (written by an esker older than `esker prepare --adopt`): which scenario text the run used cannot be checked".into(),
+            ))
+        }
+    }
+    let esk = run_dir.join("restart.esk");
+    let bytes = std::fs::read(&esk).map_err(|source| ModelError::Read { path: esk.clone(), source })?;
+    let world = decode_checkpoint("dem", &bytes)
+        .and_then(crate::dem::world_from_checkpoint)
+        .map_err(|e| ModelError::Adopt(format!("{}: {e}", esk.display())))?;
+    if let Some(t) = summary.get("time").and_then(|v| v.as_f64()) {
+        if world.time != t {
+            return Err(ModelError::Adopt(format!(
+                "{}: its state is at t = {} s, but {} ends at t = {t} s (the files are from different runs)",
+                esk.display(),
+                world.time,
+                summary_path.display()
+            )));
+        }
+    }
+    let file = cache_dir(path).join(format!("{}-{key:016x}.esk", loaded.scenario.name));
+    if let Some(d) = file.parent() {
+        std::fs::create_dir_all(d).map_err(|source| ModelError::Io { path: d.to_path_buf(), source })?;
+    }
+    let tmp = file.with_extension("esk.tmp");
+    std::fs::write(&tmp, &bytes).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, &file).map_err(|source| ModelError::Io { path: file.clone(), source })?;
+    Ok(file)
+}
+
 /// Tiles a prepared tile into the channel packing (DESIGN §3). Grains of the outer
 /// columns whose centre lies within a radius of the box's x faces are left out (in the
 /// periodic tile they touched their images across the face).

@@ -146,4 +146,17 @@ pub enum ModelError {
     /// A checkpoint could not be decoded or does not belong to this scene.
     #[error("corrupt or incompatible checkpoint: {0}")]
     Checkpoint(String),
+    /// Reading an input file (a run's summary or state) failed.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A finished run cannot be adopted as a preparation's state
+    /// ([`crate::build::adopt_run`]); the message names the file and field.
+    #[error("{0}")]
+    Adopt(String),
 }

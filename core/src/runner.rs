@@ -707,7 +707,8 @@ impl Executor {
             expectations,
         };
         if let Some(dir) = &self.out_dir {
-            if let Err(e) = write_summary(dir, &info, &outcome) {
+            let key = self.checkpoints.as_ref().map(|c| c.key);
+            if let Err(e) = write_summary(dir, &info, &outcome, key) {
                 crate::log::message(&format!("warning: cannot write summary.json: {e}"));
             }
         }
@@ -888,8 +889,10 @@ fn json_num(v: f64) -> serde_json::Value {
     }
 }
 
-/// Writes `dir/summary.json`.
-pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome) -> io::Result<()> {
+/// Writes `dir/summary.json`. `key` is the run's scenario key
+/// ([`crate::build::cache_key`]: its text, overrides and preparations), written as 16 hex
+/// digits so that `esker prepare --adopt` can tell which scenario a finished run belongs to.
+pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome, key: Option<u64>) -> io::Result<()> {
     let mut fin = serde_json::Map::new();
     for (n, v) in &o.final_values {
         fin.insert(n.clone(), json_num(*v));
@@ -916,6 +919,9 @@ pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome) -> io::Result<(
             "expectation": e.description, "passed": e.passed, "detail": e.detail,
         })).collect::<Vec<_>>(),
     });
+    if let Some(k) = key {
+        doc["key"] = json!(format!("{k:016x}"));
+    }
     if info.grains > 0 {
         doc["grains"] = json!(info.grains);
         doc["particle_steps"] = json!(o.particle_steps);

@@ -273,3 +273,82 @@ fn shipped_packings_match_their_preparations() {
         assert!(!world.grains.is_empty(), "{name} holds no grains");
     }
 }
+
+/// A completed `esker run` of a preparation scenario becomes its cache entry with the same
+/// bytes as preparing it; a stopped run, a run of another text, another scenario or a
+/// corrupt state is refused with the field named, and nothing is written.
+#[test]
+fn a_finished_run_is_adopted_as_the_preparation_bit_for_bit() {
+    let dir = std::env::temp_dir().join(format!("esker-adopt-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let prep = r#"(
+        name: "prep",
+        grains: Some(Lattice((lo: (0.0, 0.0, 0.0), counts: (3, 3, 3), spacing: 0.025, radius: (0.008, 0.012), jitter: 0.3))),
+        domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.075, 0.075, 0.2))),
+        modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+        stages: [(name: "settle", duration: 0.01)],
+        output: (interval: 0.005, fields: false),
+    )"#;
+    let path = dir.join("prep.ron");
+    std::fs::write(&path, prep).unwrap();
+    let reg = esker_tests::registry();
+    // Preparing it: the reference bytes.
+    let cache = cache_path(&path, &reg).unwrap();
+    esker_core::build::prepared_world(&path, &reg).unwrap();
+    let reference = std::fs::read(&cache).unwrap();
+    std::fs::remove_file(&cache).unwrap();
+
+    // Running it as `esker run` does, into its own folder.
+    let run = dir.join("run");
+    let loaded = esker_core::scenario::load(&path, &reg, &[]).unwrap();
+    let spec = esker_core::runner::CheckpointSpec {
+        dir: run.clone(),
+        interval_s: None,
+        resume: false,
+        key: esker_core::build::cache_key(&loaded).unwrap(),
+    };
+    let mut ex = Executor::new(build_model(&loaded).unwrap(), loaded.scenario.clone(), Some(run.clone())).with_checkpoints(spec);
+    assert_eq!(ex.run().status, RunStatus::Completed);
+    let summary = std::fs::read_to_string(run.join("summary.json")).unwrap();
+
+    let refused = |why: &str| {
+        let e = esker_core::build::adopt_run(&path, &run, &reg).expect_err(why).to_string();
+        assert!(!cache.exists(), "{why}: a cache entry was written although adopting failed");
+        e
+    };
+    // Stopped, not completed.
+    std::fs::write(run.join("summary.json"), summary.replace("\"completed\"", "\"stopped\"")).unwrap();
+    let e = refused("a stopped run");
+    assert!(e.contains("summary.json") && e.contains("`status`") && e.contains("--resume"), "{e}");
+    // Another scenario.
+    std::fs::write(run.join("summary.json"), summary.replace("\"prep\"", "\"other\"")).unwrap();
+    let e = refused("another scenario");
+    assert!(e.contains("`scenario`") && e.contains("`other`"), "{e}");
+    // No key (an older esker's summary).
+    let no_key: String = summary.lines().filter(|l| !l.contains("\"key\"")).collect::<Vec<_>>().join("\n");
+    std::fs::write(run.join("summary.json"), no_key).unwrap();
+    let e = refused("a summary without key");
+    assert!(e.contains("`key`") && e.contains("missing"), "{e}");
+    std::fs::write(run.join("summary.json"), &summary).unwrap();
+    // A corrupt state.
+    let good = std::fs::read(run.join("restart.esk")).unwrap();
+    let mut bad = good.clone();
+    let k = bad.len() / 2;
+    bad[k] ^= 0x10;
+    std::fs::write(run.join("restart.esk"), &bad).unwrap();
+    let e = refused("a corrupt restart.esk");
+    assert!(e.contains("restart.esk"), "{e}");
+    std::fs::write(run.join("restart.esk"), &good).unwrap();
+    // The preparation's text changed since the run.
+    std::fs::write(&path, prep.replace("duration: 0.01", "duration: 0.011")).unwrap();
+    let e = esker_core::build::adopt_run(&path, &run, &reg).expect_err("a changed preparation").to_string();
+    assert!(e.contains("`key`"), "{e}");
+    std::fs::write(&path, prep).unwrap();
+
+    // The real thing: the same bytes as preparing, and a scene reads it without preparing.
+    let file = esker_core::build::adopt_run(&path, &run, &reg).unwrap();
+    assert_eq!(file, cache);
+    assert!(std::fs::read(&cache).unwrap() == reference, "the adopted run differs from the prepared state");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -248,11 +248,16 @@ pub fn validate(paths: &[PathBuf]) -> CmdResult {
 /// `esker prepare PREP.ron [--ship]`: the preparation's final state, from the cache or
 /// run now (and cached); with `--ship`, also written as a shipped packing next to the
 /// scenario (`packings/NAME-KEY.packing`), which a fresh clone reads instead of
-/// preparing again. Commit that file to share a long preparation.
-pub fn prepare(path: &Path, ship: bool, threads: Option<usize>) -> CmdResult {
+/// preparing again. Commit that file to share a long preparation. With `--adopt RUN_DIR`,
+/// the final state of a completed `esker run` of the scenario becomes the cache entry.
+pub fn prepare(path: &Path, ship: bool, adopt: Option<&Path>, threads: Option<usize>) -> CmdResult {
     let reg = registry();
     // Validate first, with the file and field in the message.
     load(path, &[])?;
+    if let Some(run) = adopt {
+        let file = esker_core::build::adopt_run(path, run, &reg).map_err(|e| anyhow!("cannot adopt {}: {e}", run.display()))?;
+        println!("adopted: the final state of {} is {}'s cache entry {}", run.display(), path.display(), file.display());
+    }
     let started = Instant::now();
     let world = pool(threads)?
         .install(|| esker_core::build::prepared_world(path, &reg))

@@ -77,6 +77,11 @@ enum Command {
         /// Write the shipped packing.
         #[arg(long)]
         ship: bool,
+        /// Adopt the final state of a completed `esker run` of this scenario (its --out
+        /// folder) as the cache entry instead of running it again; refused unless the
+        /// run completed with this scenario's key.
+        #[arg(long, value_name = "RUN_DIR")]
+        adopt: Option<PathBuf>,
         /// Worker threads (default: all cores). Results are identical for any count.
         #[arg(long)]
         threads: Option<usize>,
@@ -226,7 +231,7 @@ fn main() {
         }
         Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
         Some(Command::Plugins { load }) => headless::plugins(&load),
-        Some(Command::Prepare { scenario, ship, threads }) => headless::prepare(&scenario, ship, threads),
+        Some(Command::Prepare { scenario, ship, adopt, threads }) => headless::prepare(&scenario, ship, adopt.as_deref(), threads),
         Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
         Some(Command::Sweep { sweep, out, jobs, shard, merge }) => sweep::sweep(&sweep, out, jobs, shard, merge),
         Some(Command::Study { study: StudyCommand::Accuracy { study, out, jobs, merge } }) => {

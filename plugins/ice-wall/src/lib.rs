@@ -6,6 +6,12 @@
 //! (the part over the channel included, so the flanks carry more than N), m_w the total
 //! grain mass unless given, and no gravity on the wall. N may oscillate:
 //! N(t) = N_0 + N_a sin(2π f t).
+//!
+//! Without viscous damping (the paper's setup) the heavy wall and the stiff packing ring
+//! at a high frequency after every collapse of the flank, so the instantaneous
+//! `wall_stress` jumps between far below and far above N from one output sample to the
+//! next (aliased). `wall_stress_mean`, the mean over every step since the previous
+//! sample, is the stress the wall carries on the output's time scale.
 
 use esker_core::error::{ModelError, ParamError};
 use esker_core::geometry::{Wall, WallMotion};
@@ -15,6 +21,7 @@ use esker_core::plugin::{
     TypedFactory, World,
 };
 use glam::DVec3;
+use std::sync::atomic::{AtomicBool, Ordering};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `ice-wall`.
@@ -63,13 +70,24 @@ impl PluginConfig for IceWallParams {
         e
     }
     fn build(&self, _ctx: &BuildContext) -> Result<ModuleInstance, ModelError> {
-        Ok(ModuleInstance::Boundary(Box::new(IceWall { params: self.clone() })))
+        Ok(ModuleInstance::Boundary(Box::new(IceWall {
+            params: self.clone(),
+            stress_sum: 0.0,
+            stress_steps: 0,
+            sampled: AtomicBool::new(false),
+        })))
     }
 }
 
 /// The ice wall.
 pub struct IceWall {
     params: IceWallParams,
+    /// Σ of the grains' stress on the wall over the steps since the last sample, Pa.
+    stress_sum: f64,
+    /// Number of steps in `stress_sum`.
+    stress_steps: u64,
+    /// Set by a sample: the next step starts a new averaging window.
+    sampled: AtomicBool,
 }
 
 /// Name of the wall in the [`esker_core::geometry::WallSet`].
@@ -103,6 +121,8 @@ impl BoundaryCondition for IceWall {
         Ok(())
     }
     fn end_stage(&mut self, world: &mut World) {
+        self.stress_sum = 0.0;
+        self.stress_steps = 0;
         if let Some(k) = world.walls.find(ICE_WALL) {
             world.walls.walls.remove(k);
         }
@@ -112,13 +132,49 @@ impl BoundaryCondition for IceWall {
         if let Some(k) = world.walls.find(ICE_WALL) {
             let w = &mut world.walls.walls[k];
             w.external_force = n * w.area;
+            // This step's grain forces on the wall are summed by now (contacts come first).
+            if self.sampled.swap(false, Ordering::Relaxed) {
+                self.stress_sum = 0.0;
+                self.stress_steps = 0;
+            }
+            self.stress_sum += w.grain_stress();
+            self.stress_steps += 1;
         }
+    }
+    fn save_state(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(17);
+        b.extend_from_slice(&self.stress_sum.to_le_bytes());
+        b.extend_from_slice(&self.stress_steps.to_le_bytes());
+        b.push(self.sampled.load(Ordering::Relaxed) as u8);
+        b
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
+        match bytes.len() {
+            // A checkpoint from before `wall_stress_mean`: its first window starts here.
+            0 => {
+                self.stress_sum = 0.0;
+                self.stress_steps = 0;
+                self.sampled.store(false, Ordering::Relaxed);
+            }
+            17 => {
+                self.stress_sum = f64::from_le_bytes(bytes[0..8].try_into().expect("8 bytes"));
+                self.stress_steps = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes"));
+                self.sampled.store(bytes[16] != 0, Ordering::Relaxed);
+            }
+            n => return Err(ModelError::Checkpoint(format!("ice-wall state of {n} bytes (expected 17)"))),
+        }
+        Ok(())
     }
     fn observables(&self) -> Vec<ObservableInfo> {
         vec![
             ObservableInfo::new("wall_position", "m", "height z of the ice wall"),
             ObservableInfo::new("wall_velocity", "m/s", "vertical velocity of the ice wall (positive up)"),
-            ObservableInfo::new("wall_stress", "Pa", "normal stress the grains put on the ice wall"),
+            ObservableInfo::new("wall_stress", "Pa", "normal stress the grains put on the ice wall (this step)"),
+            ObservableInfo::new(
+                "wall_stress_mean",
+                "Pa",
+                "normal stress the grains put on the ice wall, averaged over the steps since the previous sample",
+            ),
             ObservableInfo::new("wall_load", "Pa", "prescribed effective normal stress N(t)"),
         ]
     }
@@ -126,9 +182,15 @@ impl BoundaryCondition for IceWall {
         match world.walls.find(ICE_WALL) {
             Some(k) => {
                 let w = &world.walls.walls[k];
-                out.extend_from_slice(&[-w.offset, -w.velocity, w.grain_stress(), self.normal_stress_at(world.time)]);
+                let mean = if self.stress_steps > 0 && !self.sampled.load(Ordering::Relaxed) {
+                    self.stress_sum / self.stress_steps as f64
+                } else {
+                    w.grain_stress()
+                };
+                self.sampled.store(true, Ordering::Relaxed);
+                out.extend_from_slice(&[-w.offset, -w.velocity, w.grain_stress(), mean, self.normal_stress_at(world.time)]);
             }
-            None => out.extend_from_slice(&[f64::NAN; 4]),
+            None => out.extend_from_slice(&[f64::NAN; 5]),
         }
     }
 }

@@ -265,7 +265,8 @@ impl RunView {
 
     /// The observable shown in the second panel when `channel_width` is absent: the one
     /// chosen with `o`, else the first the current stage's steady test watches, else
-    /// `wall_stress`, else `kinetic_energy`, else the first.
+    /// `wall_stress_mean` (free of the aliased ringing of the instantaneous
+    /// `wall_stress`), else `wall_stress`, else `kinetic_energy`, else the first.
     pub fn extra_column(&self) -> Option<usize> {
         let info = self.info.as_ref()?;
         if info.observables.is_empty() {
@@ -277,6 +278,7 @@ impl RunView {
         let steady = self.current_stage_spec().and_then(|s| s.steady.as_ref());
         steady
             .and_then(|ss| ss.tolerances.iter().find_map(|(n, _)| self.column(n).filter(|&c| Some(c) != self.column(DISPLACEMENT))))
+            .or_else(|| self.column("wall_stress_mean"))
             .or_else(|| self.column("wall_stress"))
             .or_else(|| self.column("kinetic_energy"))
             .or(Some(0))

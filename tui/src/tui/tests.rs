@@ -462,3 +462,21 @@ fn worker_pauses_steps_and_stops_cleanly() {
     assert!(out.join("restart.esk").exists(), "a stop writes the restart point");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Without channel_width and a steady test, the second panel shows the averaged wall
+/// stress rather than the instantaneous one (which aliases the wall's ringing).
+#[test]
+fn second_panel_prefers_the_averaged_wall_stress() {
+    let mut info = dem_info();
+    info.observables = obs(&["kinetic_energy", "mean_displacement", "wall_stress", "wall_stress_mean"]);
+    for s in info.stages.iter_mut() {
+        s.steady = None;
+    }
+    let mut app = App::new(PathBuf::from("scenarios"), Vec::new());
+    app.single = true;
+    app.begin_run(PathBuf::from("scenarios/fake.ron"), "fake-box".into(), PathBuf::from("runs/fake-box"));
+    app.on_msg(WorkerMsg::Started(info));
+    let run = app.run.as_ref().expect("run");
+    assert_eq!(run.extra_column(), run.column("wall_stress_mean"));
+    assert!(run.extra_column().is_some());
+}

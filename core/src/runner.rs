@@ -316,12 +316,50 @@ pub struct Executor {
 
 #[derive(serde::Serialize, serde::Deserialize)]
 struct History {
+    /// The observable of each column of `values`, so that a run resumed by an esker that
+    /// reports other observables (a module gained one) maps the rows by name. None in
+    /// checkpoints of older eskers.
+    #[serde(default)]
+    names: Option<Vec<String>>,
     times: Vec<f64>,
     stage: Vec<usize>,
     /// Observables not available in a stage are NaN, which JSON cannot hold: they are
     /// written as `null` and read back as NaN.
     #[serde(with = "nan_as_null")]
     values: Vec<Vec<f64>>,
+}
+
+impl History {
+    /// Maps every row to the columns `current` by name (a column the row lacks is NaN)
+    /// and records `current` as the names. A checkpoint without names must have rows of
+    /// `current`'s width (the layout cannot be told otherwise).
+    fn map_to(&mut self, current: &[String]) -> Result<(), String> {
+        match self.names.take() {
+            Some(old) => {
+                if let Some(bad) = self.values.iter().find(|r| r.len() != old.len()) {
+                    return Err(format!("a history row has {} values for {} observables", bad.len(), old.len()));
+                }
+                if old != current {
+                    let index: Vec<Option<usize>> = current.iter().map(|n| old.iter().position(|o| o == n)).collect();
+                    for row in self.values.iter_mut() {
+                        *row = index.iter().map(|k| k.map_or(f64::NAN, |k| row[k])).collect();
+                    }
+                }
+            }
+            None => {
+                if let Some(bad) = self.values.iter().find(|r| r.len() != current.len()) {
+                    return Err(format!(
+                        "written by an older esker that reported {} observables, not the {} this one reports ({}); resume it with the esker that wrote it, or start the run again",
+                        bad.len(),
+                        current.len(),
+                        current.join(", ")
+                    ));
+                }
+            }
+        }
+        self.names = Some(current.to_vec());
+        Ok(())
+    }
 }
 
 /// (De)serializes rows of f64 with NaN (and the infinities, which JSON cannot hold
@@ -408,6 +446,12 @@ impl Executor {
                 }
                 Ok(p)
             });
+            // The history's columns by name, before any writer touches the outputs.
+            let restored = restored.and_then(|mut p| {
+                let current: Vec<String> = self.model.observable_names().into_iter().map(|n| n.name).collect();
+                p.hist.map_to(&current).map_err(|e| format!("{}: {e}", spec.dir.join("restart.json").display()))?;
+                Ok(p)
+            });
             match restored {
                 Ok(p) => {
                     crate::log::message(&format!(
@@ -442,7 +486,7 @@ impl Executor {
         };
         self.each(|o| o.on_start(&info));
 
-        let mut hist = History { times: Vec::new(), stage: Vec::new(), values: Vec::new() };
+        let mut hist = History { names: Some(names.iter().map(|n| n.name.clone()).collect()), times: Vec::new(), stage: Vec::new(), values: Vec::new() };
         let mut values = Vec::with_capacity(names.len());
         let mut steps = 0u64;
         let mut particle_steps = 0u64;
@@ -451,7 +495,7 @@ impl Executor {
         let mut last_frame_time = f64::NAN;
         let mut wall_before = 0.0;
         if let Some(p) = resume.as_mut() {
-            hist = std::mem::replace(&mut p.hist, History { times: Vec::new(), stage: Vec::new(), values: Vec::new() });
+            hist = std::mem::replace(&mut p.hist, History { names: None, times: Vec::new(), stage: Vec::new(), values: Vec::new() });
             steps = p.steps;
             particle_steps = p.particle_steps;
             reports = std::mem::take(&mut p.reports);
@@ -929,4 +973,54 @@ pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome, key: Option<u64
     }
     let text = serde_json::to_string_pretty(&doc).map_err(io::Error::other)?;
     std::fs::write(dir.join("summary.json"), text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(n: &[&str]) -> Vec<String> {
+        n.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// A resumed history follows the resuming esker's columns by name: an observable a
+    /// module gained in between (here `wall_stress_mean`, before `channel_width`) is NaN
+    /// in the old rows, and `channel_width` stays `channel_width` (the steady test reads
+    /// it by position).
+    #[test]
+    fn a_resumed_history_maps_its_columns_by_name() {
+        let old = names(&["mean_displacement", "wall_stress", "channel_width"]);
+        let mut h = History {
+            names: Some(old.clone()),
+            times: vec![0.0, 0.1],
+            stage: vec![0, 0],
+            values: vec![vec![0.0, 9e3, 4.6], vec![0.01, 1e4, 4.4]],
+        };
+        let json = serde_json::to_string(&h).unwrap();
+        let now = names(&["mean_displacement", "wall_stress", "wall_stress_mean", "channel_width"]);
+        h.map_to(&now).unwrap();
+        assert_eq!(h.names.as_deref(), Some(&now[..]));
+        assert_eq!(h.values[1][0], 0.01);
+        assert_eq!(h.values[1][3], 4.4, "channel_width moved with its name");
+        assert!(h.values[0][2].is_nan() && h.values[1][2].is_nan());
+        // Through JSON (restart.json) the names survive.
+        let mut back: History = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.names.as_deref(), Some(&old[..]));
+        back.map_to(&old).unwrap();
+        assert_eq!(back.values[0], vec![0.0, 9e3, 4.6]);
+
+        // An older esker's history has no names: the same width is taken as it is, another
+        // width is refused (its columns cannot be told), naming the counts.
+        let legacy = r#"{"times":[0.0],"stage":[0],"values":[[1.0,2.0,3.0]]}"#;
+        let mut l: History = serde_json::from_str(legacy).unwrap();
+        assert!(l.names.is_none());
+        l.map_to(&old).unwrap();
+        assert_eq!(l.values[0], vec![1.0, 2.0, 3.0]);
+        let mut l: History = serde_json::from_str(legacy).unwrap();
+        let e = l.map_to(&now).unwrap_err();
+        assert!(e.contains("3 observables") && e.contains("the 4"), "{e}");
+        // Rows that do not match their own names are refused.
+        let mut bad = History { names: Some(old.clone()), times: vec![0.0], stage: vec![0], values: vec![vec![1.0]] };
+        assert!(bad.map_to(&now).is_err());
+    }
 }

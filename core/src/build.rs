@@ -127,8 +127,21 @@ pub fn cache_dir(scenario: &Path) -> PathBuf {
 /// the esker version. Any change to the
 /// preparation (or to what it builds on) changes the key and so invalidates the cache.
 pub fn cache_key(loaded: &LoadedScenario) -> Result<u64, ModelError> {
+    key_of(loaded, &loaded.overrides)
+}
+
+/// The key a run's checkpoints carry (`restart.json`): [`cache_key`] without the `--set`
+/// assignments that change only where the run stops
+/// ([`crate::scenario::is_stop_rule`]), so a stopped run resumes with another duration
+/// or steady test. Anything else that differs is refused on resume.
+pub fn run_key(loaded: &LoadedScenario) -> Result<u64, ModelError> {
+    let kept: Vec<String> = loaded.overrides.iter().filter(|o| !crate::scenario::is_stop_rule(o)).cloned().collect();
+    key_of(loaded, &kept)
+}
+
+fn key_of(loaded: &LoadedScenario, overrides: &[String]) -> Result<u64, ModelError> {
     let mut text = format!("esker-prepared-v3|{}|{}|", env!("CARGO_PKG_VERSION"), loaded.text);
-    text.push_str(&loaded.overrides.join("\u{1f}"));
+    text.push_str(&overrides.join("\u{1f}"));
     let dir = loaded.dir();
     // A rebuilt plugin library changes the physics: its bytes are part of the key.
     for lib in &loaded.scenario.plugins {
@@ -301,6 +314,7 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
         interval_s: loaded.scenario.output.checkpoint_interval,
         resume,
         key,
+        scenario_key: key,
     };
     let mut ex = crate::runner::Executor::new(model, loaded.scenario.clone(), None).with_checkpoints(spec);
     ex.observe(Box::new(PrepProgress::new(&loaded.scenario.name)));

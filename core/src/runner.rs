@@ -198,9 +198,13 @@ pub struct CheckpointSpec {
     pub interval_s: Option<f64>,
     /// Continue from the checkpoint in `dir` instead of starting afresh.
     pub resume: bool,
-    /// Identity of the scenario (text, overrides, plugins, preparations): a checkpoint
-    /// of another scenario is refused.
+    /// Identity of the trajectory ([`crate::build::run_key`]: text, overrides other than
+    /// stop rules, plugins, preparations), stored in `restart.json`: a checkpoint of
+    /// another is refused.
     pub key: u64,
+    /// Identity of the whole scenario, stop rules included ([`crate::build::cache_key`]),
+    /// written into `summary.json` for `esker prepare --adopt`.
+    pub scenario_key: u64,
 }
 
 /// The run's own state at a checkpoint (`restart.json`, next to the model's
@@ -242,7 +246,7 @@ fn read_checkpoint(dir: &Path, key: u64, scenario: &str) -> Result<(RunProgress,
     }
     if p.key != format!("{key:016x}") || p.scenario != scenario {
         return Err(format!(
-            "{}: the checkpoint belongs to another scenario or other overrides (`{}`, key {}; this run: `{scenario}`, key {key:016x}); start it again or use its own file and --set options",
+            "{}: the checkpoint belongs to another scenario or other overrides (`{}`, key {}; this run: `{scenario}`, key {key:016x}); start it again or use its own file and --set options (only stop rules, --set stages[i].duration=... and stages[i].steady..., may change)",
             jp.display(),
             p.scenario,
             p.key
@@ -751,7 +755,7 @@ impl Executor {
             expectations,
         };
         if let Some(dir) = &self.out_dir {
-            let key = self.checkpoints.as_ref().map(|c| c.key);
+            let key = self.checkpoints.as_ref().map(|c| c.scenario_key);
             if let Err(e) = write_summary(dir, &info, &outcome, key) {
                 crate::log::message(&format!("warning: cannot write summary.json: {e}"));
             }

@@ -676,6 +676,20 @@ fn apply_overrides(scenario: &Scenario, overrides: &[String]) -> Result<Scenario
     })
 }
 
+/// Whether a `--set` assignment changes only where a run stops: a stage's `duration` or
+/// its `steady` test (`stages[i].duration=...`, `stages[i].steady...`). Such changes
+/// leave the trajectory up to any point the run has reached as it was, so a stopped run
+/// may resume with them ([`crate::build::run_key`]), e.g. to run longer or to stop on a
+/// test that tolerates one bin of an observable's resolution.
+pub fn is_stop_rule(assignment: &str) -> bool {
+    let path = assignment.split_once('=').map_or(assignment, |(p, _)| p).trim();
+    let seg = split_path(path);
+    seg.len() >= 3
+        && seg[0] == "stages"
+        && seg[1].starts_with('[')
+        && (seg[2] == "steady" || (seg[2] == "duration" && seg.len() == 3))
+}
+
 /// Splits `a.b[2].c` into segments `a`, `b`, `[2]`, `c`.
 fn split_path(path: &str) -> Vec<String> {
     let mut out = Vec::new();
@@ -955,4 +969,19 @@ fn line_col(text: &str, pos: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let col = before.rfind('\n').map(|k| pos - k).unwrap_or(pos + 1);
     (line, col)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_stop_rule;
+
+    #[test]
+    fn stop_rules_are_a_stage_duration_or_its_steady_test() {
+        for a in ["stages[0].duration=20", "stages[1].steady.min_time=3", "stages[0].steady.tolerances[0]=[\"channel_width\", 0.04]", " stages[2].steady = None"] {
+            assert!(is_stop_rule(a), "{a}");
+        }
+        for a in ["seed=3", "stages[0].name=x", "modules[0].params.friction=0.3", "output.interval=0.1", "stages.duration=3", "stages[0].duration.x=1"] {
+            assert!(!is_stop_rule(a), "{a}");
+        }
+    }
 }

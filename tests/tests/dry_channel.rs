@@ -306,7 +306,8 @@ fn a_finished_run_is_adopted_as_the_preparation_bit_for_bit() {
         dir: run.clone(),
         interval_s: None,
         resume: false,
-        key: esker_core::build::cache_key(&loaded).unwrap(),
+        key: esker_core::build::run_key(&loaded).unwrap(),
+        scenario_key: esker_core::build::cache_key(&loaded).unwrap(),
     };
     let mut ex = Executor::new(build_model(&loaded).unwrap(), loaded.scenario.clone(), Some(run.clone())).with_checkpoints(spec);
     assert_eq!(ex.run().status, RunStatus::Completed);

@@ -149,13 +149,15 @@ pub fn execute_with(loaded: &LoadedScenario, out: &Path, threads: Option<usize>,
             out.display()
         );
     }
-    let key = esker_core::build::cache_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
+    let key = esker_core::build::run_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
+    let scenario_key = esker_core::build::cache_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
     let model = pool.install(|| build_model(loaded)).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
     let spec = esker_core::runner::CheckpointSpec {
         dir: out.to_path_buf(),
         interval_s: loaded.scenario.output.checkpoint_interval,
         resume,
         key,
+        scenario_key,
     };
     let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out.to_path_buf())).with_checkpoints(spec);
     if progress {

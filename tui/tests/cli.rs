@@ -191,10 +191,11 @@ fn a_stopped_run_resumes_to_the_same_bits_as_an_uninterrupted_one() {
     assert!(summary["status"] == "stopped" && t_stop < 0.4, "{summary}");
     assert!(cut.join("restart.json").exists(), "a stop leaves a resumable checkpoint");
 
-    // Other overrides: refused, nothing lost.
-    let o = esker().args(["run", "--quiet", "--resume", "--set", "stages[0].duration=0.5"]).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    // Other overrides (here the lattice's seed; only stop rules may change): refused,
+    // nothing lost.
+    let o = esker().args(["run", "--quiet", "--resume", "--set", "seed=99"]).args(set).arg("--out").arg(&cut).arg(&scene).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("another scenario or other overrides"), "{err}");
+    assert!(!o.status.success() && err.contains("another scenario or other overrides") && err.contains("stop rules"), "{err}");
     assert!(cut.join("restart.json").exists());
 
     let o = esker().args(["run", "--quiet", "--resume", "--threads", "1"]).args(set).arg("--out").arg(&cut).arg(&scene).output().unwrap();
@@ -212,6 +213,48 @@ fn a_stopped_run_resumes_to_the_same_bits_as_an_uninterrupted_one() {
     // Finished: nothing to resume.
     let o = esker().args(["run", "--quiet", "--resume"]).args(set).arg("--out").arg(&cut).arg(&scene).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("nothing to resume"));
+}
+
+/// A stopped run resumes with other stop rules (a longer stage, a steady test): it ends
+/// as the run that had them from the start, bit for bit, and its summary carries that
+/// run's scenario key (so `esker prepare --adopt` sees the rules it stopped by).
+#[test]
+fn a_stopped_run_resumes_with_other_stop_rules() {
+    let scene = fixtures().join("pass.ron");
+    let long = ["--set", "stages[0].duration=0.3", "--set", "output.interval=0.001"];
+    let whole = tmp("stop-rules-whole");
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).args(long).arg("--out").arg(&whole).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // Started for 100 s with a steady test that never holds, stopped early...
+    let cut = tmp("stop-rules-cut");
+    let mut child = esker()
+        .args(["run", "--quiet", "--threads", "1", "--set", "stages[0].duration=100", "--set", "output.interval=0.001"])
+        .args(["--set", r#"stages[0].steady={"window": 0.1, "min_time": 0.0, "tolerances": [["kinetic_energy", 0.0]]}"#])
+        .arg("--out")
+        .arg(&cut)
+        .arg(&scene)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_rows(&cut.join("observables.csv"), 20);
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
+    assert_eq!(child.wait().unwrap().code(), Some(1));
+    // ... and resumed with the whole run's rules: 0.3 s, no steady test.
+    let o = esker().args(["run", "--quiet", "--resume", "--threads", "2"]).args(long).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "a resume with other stop rules was refused: {}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(whole.join("observables.csv")).unwrap(),
+        std::fs::read_to_string(cut.join("observables.csv")).unwrap(),
+        "the resumed CSV differs from the run that had the rules from the start"
+    );
+    assert_eq!(std::fs::read(whole.join("restart.esk")).unwrap(), std::fs::read(cut.join("restart.esk")).unwrap(), "final states differ");
+    let key = |d: &Path| -> serde_json::Value {
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()["key"].clone()
+    };
+    assert!(key(&whole).is_string());
+    assert_eq!(key(&whole), key(&cut), "the summary does not carry the rules the run stopped by");
 }
 
 /// Runs `scene` whole and again stopped (SIGINT) after `rows` CSV rows and resumed on

@@ -271,12 +271,13 @@ fn body(
     // Periodic and stop checkpoints as `esker run` saves them, so `esker run --resume`
     // can continue a run stopped in the TUI (or cut off with its SSH session).
     let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out.clone()));
-    if let Ok(key) = esker_core::build::cache_key(&loaded) {
+    if let (Ok(key), Ok(scenario_key)) = (esker_core::build::run_key(&loaded), esker_core::build::cache_key(&loaded)) {
         let spec = esker_core::runner::CheckpointSpec {
             dir: out,
             interval_s: loaded.scenario.output.checkpoint_interval,
             resume: false,
             key,
+            scenario_key,
         };
         ex = ex.with_checkpoints(spec);
     }

@@ -245,33 +245,44 @@ fn a_shipped_packing_replaces_the_preparation_bit_for_bit() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Every packing shipped in scenarios/prep/packings/ belongs to the current text of its
-/// preparation (a stale one would be dead weight that no run reads) and decodes.
+/// Every packing shipped with the repository's scenarios (`scenarios/prep/packings/`,
+/// `scenarios/packings/`) belongs to the current text of its preparation (a stale one
+/// would be dead weight that no run reads) and decodes; and the paper's relaxed packing
+/// is among them.
 #[test]
 fn shipped_packings_match_their_preparations() {
     let reg = esker_tests::registry();
-    let prep = scenarios().join("prep");
-    let Ok(entries) = std::fs::read_dir(prep.join("packings")) else { return };
-    for e in entries {
-        let path = e.unwrap().path();
-        if path.extension().and_then(|x| x.to_str()) != Some("packing") {
-            continue;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("scenarios");
+    let mut checked = Vec::new();
+    for dir in [root.join("prep"), root.clone()] {
+        let Ok(entries) = std::fs::read_dir(dir.join("packings")) else { continue };
+        for e in entries {
+            let path = e.unwrap().path();
+            if path.extension().and_then(|x| x.to_str()) != Some("packing") {
+                continue;
+            }
+            let name = path.file_name().unwrap().to_str().unwrap().to_string();
+            let scenario_name = name.rsplit_once('-').unwrap().0;
+            let scenario = dir.join(format!("{scenario_name}.ron"));
+            assert!(scenario.exists(), "{name}: no preparation {} for this packing", scenario.display());
+            let expected = esker_core::build::packing_path(&scenario, &reg).unwrap();
+            assert_eq!(
+                expected.file_name().unwrap().to_str().unwrap(),
+                name,
+                "{name} is stale: {} changed (or esker's version); regenerate it with `esker prepare {} --ship` or delete it",
+                scenario.display(),
+                scenario.display()
+            );
+            let world = esker_core::build::decode_packing(&std::fs::read(&path).unwrap()).unwrap();
+            assert!(!world.grains.is_empty(), "{name} holds no grains");
+            checked.push(name);
         }
-        let name = path.file_name().unwrap().to_str().unwrap().to_string();
-        let scenario_name = name.rsplit_once('-').unwrap().0;
-        let scenario = prep.join(format!("{scenario_name}.ron"));
-        assert!(scenario.exists(), "{name}: no preparation {} for this packing", scenario.display());
-        let expected = esker_core::build::packing_path(&scenario, &reg).unwrap();
-        assert_eq!(
-            expected.file_name().unwrap().to_str().unwrap(),
-            name,
-            "{name} is stale: {} changed (or esker's version); regenerate it with `esker prepare {} --ship` or delete it",
-            scenario.display(),
-            scenario.display()
-        );
-        let world = esker_core::build::decode_packing(&std::fs::read(&path).unwrap()).unwrap();
-        assert!(!world.grains.is_empty(), "{name} holds no grains");
     }
+    assert!(
+        checked.iter().any(|n| n.starts_with("dry-channel-paper-relax-")),
+        "the paper's relaxed packing is not shipped in {} (checked: {checked:?})",
+        root.join("prep/packings").display()
+    );
 }
 
 /// A completed `esker run` of a preparation scenario becomes its cache entry with the same

@@ -284,6 +284,63 @@ pub fn prepare(path: &Path, ship: bool, adopt: Option<&Path>, threads: Option<us
     Ok(0)
 }
 
+/// The columns of a run's `observables.csv`: the header's names and, per column, the
+/// (time, value) points with a value (empty cells, not available in a stage, are left out).
+fn read_observables(csv: &Path) -> Result<(Vec<String>, Vec<Vec<(f64, f64)>>)> {
+    let text = std::fs::read_to_string(csv).with_context(|| format!("cannot read {}", csv.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
+    if header.len() < 3 || header[0] != "time" || header[1] != "stage" {
+        return Err(anyhow!("{}: line 1: not an esker observables.csv (expected `time,stage,...`)", csv.display()));
+    }
+    let mut cols = vec![Vec::new(); header.len()];
+    for (k, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        let bad = || anyhow!("{}: line {}: {} cells for {} columns", csv.display(), k + 2, cells.len(), header.len());
+        if cells.len() != header.len() {
+            return Err(bad());
+        }
+        let t: f64 = cells[0].parse().map_err(|_| anyhow!("{}: line {}: time `{}` is not a number", csv.display(), k + 2, cells[0]))?;
+        for (c, cell) in cells.iter().enumerate().skip(2) {
+            if cell.is_empty() {
+                continue;
+            }
+            let v: f64 = cell.parse().map_err(|_| anyhow!("{}: line {}, column `{}`: `{cell}` is not a number", csv.display(), k + 2, header[c]))?;
+            if v.is_finite() {
+                cols[c].push((t, v));
+            }
+        }
+    }
+    Ok((header, cols))
+}
+
+/// `esker plot RUN_DIR OBSERVABLE... [--out DIR]`: each observable of the run against
+/// time, as `DIR/OBSERVABLE.png`.
+pub fn plot(run: &Path, observables: &[String], out: Option<&Path>) -> CmdResult {
+    let csv = run.join("observables.csv");
+    let (header, cols) = read_observables(&csv)?;
+    let name = std::fs::read_to_string(run.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["scenario"].as_str().map(str::to_string))
+        .unwrap_or_else(|| run.display().to_string());
+    let dir = out.unwrap_or(run);
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    for o in observables {
+        let Some(c) = header.iter().skip(2).position(|h| h == o).map(|c| c + 2) else {
+            return Err(anyhow!("{}: no observable `{o}`; available: {}", csv.display(), header[2..].join(", ")));
+        };
+        if cols[c].is_empty() {
+            return Err(anyhow!("{}: `{o}` has no values", csv.display()));
+        }
+        let file = dir.join(format!("{o}.png"));
+        let series = [crate::figures::Series { label: o.clone(), points: cols[c].clone(), style: crate::figures::Style::Line }];
+        crate::figures::chart(&file, &format!("{name}: {o}"), "time [s]", o, &series, false)?;
+        println!("{} ({} points)", file.display(), cols[c].len());
+    }
+    Ok(0)
+}
+
 fn print_factory(f: &dyn esker_core::plugin::PluginFactory) {
     println!("{} ({})\n    {}", f.name(), f.kind(), f.summary());
     println!("    parameters:");

@@ -68,6 +68,18 @@ enum Command {
         #[arg(required = true)]
         scenarios: Vec<PathBuf>,
     },
+    /// Draw observables of a run against time (RUN_DIR/observables.csv) as PNG figures,
+    /// one per observable: OUT/NAME.png (OUT: the run folder).
+    Plot {
+        /// The run's output folder (`esker run --out`).
+        run: PathBuf,
+        /// Observables to draw, e.g. channel_width mean_displacement.
+        #[arg(required = true)]
+        observables: Vec<String>,
+        /// Folder for the figures (default: the run folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Prepare a preparation scenario (or read it from the cache) and, with --ship,
     /// write its final grains as a shipped packing (PREP_DIR/packings/NAME-KEY.packing)
     /// that a fresh clone reads instead of preparing again.
@@ -231,6 +243,7 @@ fn main() {
         }
         Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
         Some(Command::Plugins { load }) => headless::plugins(&load),
+        Some(Command::Plot { run, observables, out }) => headless::plot(&run, &observables, out.as_deref()),
         Some(Command::Prepare { scenario, ship, adopt, threads }) => headless::prepare(&scenario, ship, adopt.as_deref(), threads),
         Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
         Some(Command::Sweep { sweep, out, jobs, shard, merge }) => sweep::sweep(&sweep, out, jobs, shard, merge),

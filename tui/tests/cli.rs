@@ -391,3 +391,25 @@ fn a_corrupt_checkpoint_is_refused_and_nothing_is_overwritten() {
     assert!(!o.status.success() && err.contains("restart.esk") && err.contains("corrupt"), "{err}");
     assert_eq!(std::fs::read(&csv).unwrap(), before, "a refused resume must not touch the CSV");
 }
+
+/// `esker plot` draws a run's observables against time; an unknown observable or a folder
+/// without a CSV is an error that names the file (and lists what there is).
+#[test]
+fn plot_draws_observables_of_a_finished_run() {
+    let out = tmp("plot-run");
+    let o = esker().args(["run", "--quiet"]).arg("--out").arg(&out).arg(fixtures().join("pass.ron")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let figs = tmp("plot-figs");
+    let o = esker().arg("plot").arg(&out).args(["kinetic_energy", "max_overlap", "--out"]).arg(&figs).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for n in ["kinetic_energy", "max_overlap"] {
+        let png = std::fs::read(figs.join(format!("{n}.png"))).unwrap();
+        assert!(png.len() > 1000 && png.starts_with(b"\x89PNG"), "{n}.png is not a PNG");
+    }
+    let o = esker().arg("plot").arg(&out).arg("channel_widht").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("observables.csv") && err.contains("`channel_widht`") && err.contains("kinetic_energy"), "{err}");
+    let o = esker().arg("plot").arg(tmp("plot-nothing")).arg("kinetic_energy").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("observables.csv"), "{err}");
+}

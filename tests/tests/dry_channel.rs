@@ -185,19 +185,28 @@ fn state_after(model: &mut dyn esker_core::model::Model, stage: &esker_core::sce
     model.checkpoint().unwrap()
 }
 
-#[test]
-fn a_shipped_packing_replaces_the_preparation_bit_for_bit() {
-    let dir = std::env::temp_dir().join(format!("esker-packing-test-{}", std::process::id()));
+/// A small preparation: 27 grains settle for 10 ms.
+const PREP: &str = r#"(
+    name: "prep",
+    grains: Some(Lattice((lo: (0.0, 0.0, 0.0), counts: (3, 3, 3), spacing: 0.025, radius: (0.008, 0.012), jitter: 0.3))),
+    domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.075, 0.075, 0.2))),
+    modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+    stages: [(name: "settle", duration: 0.01)],
+    output: (interval: 0.005, fields: false),
+)"#;
+
+/// An empty temporary folder for the test `name`.
+fn fresh_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("esker-{name}-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let prep = r#"(
-        name: "prep",
-        grains: Some(Lattice((lo: (0.0, 0.0, 0.0), counts: (3, 3, 3), spacing: 0.025, radius: (0.008, 0.012), jitter: 0.3))),
-        domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.075, 0.075, 0.2))),
-        modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
-        stages: [(name: "settle", duration: 0.01)],
-        output: (interval: 0.005, fields: false),
-    )"#;
+    dir
+}
+
+#[test]
+fn a_shipped_packing_replaces_the_preparation_bit_for_bit() {
+    let dir = fresh_dir("packing");
+    let prep = PREP;
     let main = r#"(
         name: "main",
         grains: Some(Prepared((scenario: "prep.ron"))),
@@ -290,17 +299,8 @@ fn shipped_packings_match_their_preparations() {
 /// corrupt state is refused with the field named, and nothing is written.
 #[test]
 fn a_finished_run_is_adopted_as_the_preparation_bit_for_bit() {
-    let dir = std::env::temp_dir().join(format!("esker-adopt-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let prep = r#"(
-        name: "prep",
-        grains: Some(Lattice((lo: (0.0, 0.0, 0.0), counts: (3, 3, 3), spacing: 0.025, radius: (0.008, 0.012), jitter: 0.3))),
-        domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.075, 0.075, 0.2))),
-        modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
-        stages: [(name: "settle", duration: 0.01)],
-        output: (interval: 0.005, fields: false),
-    )"#;
+    let dir = fresh_dir("adopt");
+    let prep = PREP;
     let path = dir.join("prep.ron");
     std::fs::write(&path, prep).unwrap();
     let reg = esker_tests::registry();

@@ -172,20 +172,8 @@ fn a_stopped_run_resumes_to_the_same_bits_as_an_uninterrupted_one() {
     assert!(!whole.join("restart.json").exists(), "a finished run leaves nothing to resume");
 
     let cut = tmp("resume-cut");
-    let mut child = esker()
-        .args(["run", "--quiet", "--threads", "2"])
-        .args(set)
-        .arg("--out")
-        .arg(&cut)
-        .arg(&scene)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
     let csv = cut.join("observables.csv");
-    wait_for_rows(&csv, 20);
-    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
-    assert_eq!(child.wait().unwrap().code(), Some(1));
+    run_and_interrupt(&["--threads", "2", set[0], set[1], set[2], set[3]], &cut, &scene, 20);
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(cut.join("summary.json")).unwrap()).unwrap();
     let t_stop = summary["time"].as_f64().unwrap();
     assert!(summary["status"] == "stopped" && t_stop < 0.4, "{summary}");
@@ -228,19 +216,9 @@ fn a_stopped_run_resumes_with_other_stop_rules() {
 
     // Started for 100 s with a steady test that never holds, stopped early...
     let cut = tmp("stop-rules-cut");
-    let mut child = esker()
-        .args(["run", "--quiet", "--threads", "1", "--set", "stages[0].duration=100", "--set", "output.interval=0.001"])
-        .args(["--set", r#"stages[0].steady={"window": 0.1, "min_time": 0.0, "tolerances": [["kinetic_energy", 0.0]]}"#])
-        .arg("--out")
-        .arg(&cut)
-        .arg(&scene)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_for_rows(&cut.join("observables.csv"), 20);
-    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
-    assert_eq!(child.wait().unwrap().code(), Some(1));
+    let steady = r#"stages[0].steady={"window": 0.1, "min_time": 0.0, "tolerances": [["kinetic_energy", 0.0]]}"#;
+    let args = ["--threads", "1", "--set", "stages[0].duration=100", "--set", "output.interval=0.001", "--set", steady];
+    run_and_interrupt(&args, &cut, &scene, 20);
     // ... and resumed with the whole run's rules: 0.3 s, no steady test.
     let o = esker().args(["run", "--quiet", "--resume", "--threads", "2"]).args(long).arg("--out").arg(&cut).arg(&scene).output().unwrap();
     assert!(o.status.success(), "a resume with other stop rules was refused: {}", String::from_utf8_lossy(&o.stderr));
@@ -257,6 +235,24 @@ fn a_stopped_run_resumes_with_other_stop_rules() {
     assert_eq!(key(&whole), key(&cut), "the summary does not carry the rules the run stopped by");
 }
 
+/// Runs `esker run --quiet ARGS --out OUT SCENE`, interrupts it (SIGINT) once its CSV
+/// has `rows` rows and asserts that it stopped with exit status 1.
+fn run_and_interrupt(args: &[&str], out: &Path, scene: &Path, rows: usize) {
+    let mut child = esker()
+        .args(["run", "--quiet"])
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .arg(scene)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_rows(&out.join("observables.csv"), rows);
+    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
+    assert_eq!(child.wait().unwrap().code(), Some(1));
+}
+
 /// Runs `scene` whole and again stopped (SIGINT) after `rows` CSV rows and resumed on
 /// another thread count; asserts both end with the same CSV and final state. Returns
 /// the stopped run's restart.json as it was at the stop.
@@ -265,18 +261,7 @@ fn stop_resume_matches(scene: &Path, name: &str, rows: usize) -> String {
     let o = esker().args(["run", "--quiet", "--threads", "1"]).arg("--out").arg(&whole).arg(scene).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let cut = tmp(&format!("{name}-cut"));
-    let mut child = esker()
-        .args(["run", "--quiet", "--threads", "1"])
-        .arg("--out")
-        .arg(&cut)
-        .arg(scene)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_for_rows(&cut.join("observables.csv"), rows);
-    assert!(Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap().success());
-    assert_eq!(child.wait().unwrap().code(), Some(1));
+    run_and_interrupt(&["--threads", "1"], &cut, scene, rows);
     let progress = std::fs::read_to_string(cut.join("restart.json")).unwrap();
     let o = esker().args(["run", "--quiet", "--resume", "--threads", "2"]).arg("--out").arg(&cut).arg(scene).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -835,6 +835,8 @@ impl Model for DemScene {
         self.has_prev_acceleration = ck.has_prev_acceleration;
         self.stage_index = ck.stage_index;
         self.drift = None;
+        // Made from the old positions under the same build count: make it again.
+        self.wall_candidates = WallCandidates::default();
         Ok(())
     }
 }

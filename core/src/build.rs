@@ -174,7 +174,21 @@ fn load_prep(path: &Path, registry: &crate::plugin::Registry) -> Result<LoadedSc
 pub fn cache_path(path: &Path, registry: &crate::plugin::Registry) -> Result<PathBuf, ModelError> {
     let loaded = load_prep(path, registry)?;
     let key = cache_key(&loaded)?;
-    Ok(cache_dir(path).join(format!("{}-{key:016x}.esk", loaded.scenario.name)))
+    Ok(cache_file(path, &loaded.scenario.name, key))
+}
+
+fn cache_file(path: &Path, name: &str, key: u64) -> PathBuf {
+    cache_dir(path).join(format!("{name}-{key:016x}.esk"))
+}
+
+/// Writes a cache entry through a temporary file, so a crash never leaves half of one.
+fn write_cache_entry(file: &Path, bytes: &[u8]) -> Result<(), ModelError> {
+    if let Some(d) = file.parent() {
+        std::fs::create_dir_all(d).map_err(|source| ModelError::Io { path: d.to_path_buf(), source })?;
+    }
+    let tmp = file.with_extension("esk.tmp");
+    std::fs::write(&tmp, bytes).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, file).map_err(|source| ModelError::Io { path: file.to_path_buf(), source })
 }
 
 /// The folder of shipped packings next to a preparation scenario: `packings/`. A shipped
@@ -331,12 +345,7 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
         }));
     }
     let bytes = ex.model().checkpoint()?;
-    if let Some(d) = file.parent() {
-        std::fs::create_dir_all(d).map_err(|source| ModelError::Io { path: d.to_path_buf(), source })?;
-    }
-    let tmp = file.with_extension("esk.tmp");
-    std::fs::write(&tmp, &bytes).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, &file).map_err(|source| ModelError::Io { path: file.clone(), source })?;
+    write_cache_entry(&file, &bytes)?;
     let _ = std::fs::remove_dir_all(&partial);
     crate::log::message(&format!(
         "esker: prepared `{}` in {:.1} s ({} steps), cached at {}",
@@ -417,13 +426,8 @@ pub fn adopt_run(path: &Path, run_dir: &Path, registry: &crate::plugin::Registry
             )));
         }
     }
-    let file = cache_dir(path).join(format!("{}-{key:016x}.esk", loaded.scenario.name));
-    if let Some(d) = file.parent() {
-        std::fs::create_dir_all(d).map_err(|source| ModelError::Io { path: d.to_path_buf(), source })?;
-    }
-    let tmp = file.with_extension("esk.tmp");
-    std::fs::write(&tmp, &bytes).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, &file).map_err(|source| ModelError::Io { path: file.clone(), source })?;
+    let file = cache_file(path, &loaded.scenario.name, key);
+    write_cache_entry(&file, &bytes)?;
     Ok(file)
 }
 

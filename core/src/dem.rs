@@ -1,26 +1,28 @@
 //! The grain scene: [`DemScene`], a [`Model`] that steps grains, walls and an optional
 //! fluid with the modules a scenario declares.
 //!
+//! The hot state lives in the DEM kernel ([`crate::kernel`]): per-component arrays of
+//! the grains and the pairs. `world.grains` is the view that modules, observers, writers
+//! and checkpoints see; the scene brings it up to date after every [`Model::advance`] and
+//! [`DemScene::step`], around the per-step hooks of modules that ask for it
+//! ([`BoundaryCondition::touches_grains_each_step`], fluid couplings), and loads it back
+//! into the kernel when a stage starts or a checkpoint is restored.
+//!
 //! One step (all sweeps are parallel and deterministic):
 //! 1. rebuild the neighbour list if some grain moved half the skin since the last build
-//!    ([`NeighborList`]; the drift comes out of the previous step's sweep);
-//! 2. pair forces of every candidate pair, chunk by chunk, through the [`ContactLaw`]
-//!    into a pair array;
-//! 3. the non-contact forces start each grain's accumulators: grain-wall contacts
-//!    (frictionless walls, the wall reactions summed in grain order), then the
-//!    boundary-condition and fluid modules' forces (ice-wall load, Eq 12);
+//!    (the drift comes out of the previous step's sweep);
+//! 2. pair forces of every candidate pair, block by block, through the [`ContactLaw`]
+//!    into the per-pair result (force, torque on i, torque on j);
+//! 3. grain-wall contacts (frictionless walls, the wall reactions summed in grain
+//!    order), then the boundary-condition and fluid modules' hooks (ice-wall load,
+//!    Eq 12); modules that add grain forces get accumulators to add them to;
 //! 4. dynamic walls' accelerations;
-//! 5. one fused sweep per grain: gather its pair forces in a fixed order (no atomics),
-//!    add gravity m g (`world.gravity`, set by the `gravity` module), the acceleration
-//!    under the grain's constraints (flags: fixed, vertical only, no rotation), and the
-//!    explicit third-order Taylor update (Kruggel-Emden et al. 2008) with the jerk from
-//!    the backward difference of accelerations; the sweep also returns the largest
-//!    overlap, move and drift;
+//! 5. one sweep per grain ([`crate::kernel::sweep`]): gather its pair results in a fixed
+//!    order (no atomics), add gravity m g, the acceleration under the grain's constraints
+//!    and the explicit third-order Taylor update (Kruggel-Emden et al. 2008) with the jerk
+//!    from the backward difference of accelerations; it also returns the largest move
+//!    and drift;
 //! 6. the fluid advances over the step.
-//!
-//! Fusing the gather, the accelerations and the update into one sweep reads each
-//! grain's state once per step instead of five times: the scene is memory-bound at
-//! paper scale (58,000 grains × 0.8 kB do not fit in cache).
 //!
 //! Δt follows Eq 13, Δt = ε / sqrt(max k / min m). The run is stopped with a message that
 //! names the cause and the fix when overlaps grow beyond `max_overlap` of a radius, a
@@ -29,6 +31,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -36,17 +39,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ModelError;
 use crate::geometry::{Domain, WallMotion};
-use crate::grains::{GrainFlags, GrainSet};
+use crate::grains::GrainFlags;
+use crate::kernel::sweep::{ForceStart, Sampled, SweepParams};
+use crate::kernel::{HotGrains, HotPairs, SharedMut, Vec3s};
 use crate::model::{AdvanceReport, GrainView, Model, ObservableInfo};
-use crate::neighbors::{NeighborList, AS_J};
-use crate::plugin::{BoundaryCondition, ContactContext, ContactLaw, FluidCoupling, PairForce, WallContact, World};
+use crate::neighbors::NeighborList;
+use crate::plugin::{BoundaryCondition, ContactLaw, FluidCoupling, PairBlock, PairContext, WallContact, WallContext, World};
 use crate::scenario::{IntegrationParameters, StageSpec};
 
-/// Pairs per contact-law call.
-pub const PAIR_CHUNK: usize = 1024;
-/// Grains per parallel task in per-grain sweeps (fixed, so reductions do not depend on
-/// the thread count).
-pub const GRAIN_CHUNK: usize = 512;
+pub use crate::kernel::{GRAIN_CHUNK, PAIR_CHUNK};
 
 /// A boundary condition with the stages it is active in.
 pub struct ScheduledBoundary {
@@ -74,9 +75,29 @@ pub fn det_sum<T: Sync>(items: &[T], f: impl Fn(&T) -> f64 + Sync) -> f64 {
     partial.iter().sum()
 }
 
+/// Wall-clock seconds spent in each phase of the step since the scene was built (for
+/// `esker bench`; measured only when [`DemScene::time_phases`] is on).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// Neighbour-list rebuilds (cell sort, pair search, spring carry-over), s.
+    pub rebuild: f64,
+    /// The pair pass (contact law over all pairs), s.
+    pub pairs: f64,
+    /// Grain-wall contacts and the modules' per-step hooks, s.
+    pub walls_and_modules: f64,
+    /// The grain pass (gather, accelerations, Taylor update), s.
+    pub gather_update: f64,
+    /// Bringing `world.grains` up to date for modules and observers, s.
+    pub sync: f64,
+    /// Fluid steps, s.
+    pub fluid: f64,
+    /// Steps timed.
+    pub steps: u64,
+}
+
 /// The grain scene.
 pub struct DemScene {
-    /// The state modules see.
+    /// The state modules see (the view of the kernel's state; see the module docs).
     pub world: World,
     /// The contact law.
     pub contact: Box<dyn ContactLaw>,
@@ -84,11 +105,14 @@ pub struct DemScene {
     pub boundaries: Vec<ScheduledBoundary>,
     /// Fluid couplings.
     pub fluids: Vec<ScheduledFluid>,
-    /// The pair list.
-    pub neighbors: NeighborList,
     /// Integration settings.
     pub params: IntegrationParameters,
-    pair_out: Vec<PairForce>,
+    /// Time each phase of the step (a few clock reads per step; off by default).
+    pub time_phases: bool,
+    /// Phase times so far (when [`DemScene::time_phases`] is on).
+    pub phase_times: PhaseTimes,
+    grains: HotGrains,
+    pairs: HotPairs,
     wall_contacts: Vec<WallContact>,
     wall_candidates: WallCandidates,
     has_prev_acceleration: bool,
@@ -98,16 +122,26 @@ pub struct DemScene {
     /// Largest squared drift since the neighbour build numbered `.0`, from the last
     /// step's sweep (None: unknown, measure it).
     drift: Option<(u64, f64)>,
+    /// Per-grain results of the last sampled step (force, torque, contact-force sum).
+    sampled_force: Vec<DVec3>,
+    sampled_torque: Vec<DVec3>,
+    sampled_normal_force_sum: Vec<f64>,
+    /// The view's grain order differs from the kernel's (a rebuild reordered the grains
+    /// since the view was last brought up to date in full).
+    view_order_stale: bool,
+    /// The step count at which the view's positions and velocities were last brought up
+    /// to date (None: not since the last change).
+    view_motion_at: Option<u64>,
 }
 
 /// The grains that may touch a wall before the next neighbour build, in index order, so
 /// that the grain-wall contact search each step visits them instead of every grain
 /// (it took 6.5 % of the paper-scale step). A grain is a candidate when its position at
-/// the last neighbour build (`NeighborList::reference`) lies within r + skin of some
-/// wall. Until the next build a grain moves at most half the skin from that position, and
-/// the list is made again when a wall has moved a quarter of the skin, so every grain
-/// left out stays a quarter skin clear of every wall. The contacts found, and their
-/// order, are those of the search over all grains: the bits do not change.
+/// the last neighbour build lies within r + skin of some wall. Until the next build a
+/// grain moves at most half the skin from that position, and the list is made again when
+/// a wall has moved a quarter of the skin, so every grain left out stays a quarter skin
+/// clear of every wall. The contacts found, and their order, are those of the search
+/// over all grains: the bits do not change.
 #[derive(Default)]
 struct WallCandidates {
     /// Candidate grain indices, ascending.
@@ -121,32 +155,32 @@ struct WallCandidates {
 }
 
 impl WallCandidates {
-    fn refresh(&mut self, walls: &[crate::geometry::Wall], g: &GrainSet, nl: &NeighborList, domain: &Domain) {
+    fn refresh(&mut self, walls: &[crate::geometry::Wall], g: &HotGrains, builds: u64, skin: f64, domain: &Domain) {
         let n = g.len();
-        let skin = nl.skin;
-        let fresh = self.build == Some(nl.builds)
+        let fresh = self.build == Some(builds)
             && self.count == n
             && self.walls.len() == walls.len()
             && walls.iter().zip(&self.walls).all(|(w, (nrm, off))| w.normal == *nrm && (w.offset - off).abs() <= 0.25 * skin);
         if fresh {
             return;
         }
-        self.build = Some(nl.builds);
+        self.build = Some(builds);
         self.count = n;
         self.walls = walls.iter().map(|w| (w.normal, w.offset)).collect();
         // A wall across a periodic axis, or no usable reference positions: every grain.
         let crosses_periodic = walls.iter().any(|w| (0..3).any(|a| domain.periodic[a] && w.normal[a] != 0.0));
-        if crosses_periodic || nl.reference.len() != n || !(skin >= 0.0 && skin.is_finite()) {
+        if crosses_periodic || g.reference.len() != n || !(skin >= 0.0 && skin.is_finite()) {
             self.grains = (0..n as u32).collect();
             return;
         }
-        let reference = &nl.reference;
+        let reference = &g.reference;
         self.grains = (0..n)
             .into_par_iter()
             .with_min_len(GRAIN_CHUNK)
             .filter(|&i| {
                 let reach = g.radius[i] + skin;
-                walls.iter().any(|w| w.distance(reference[i]) < reach)
+                let x0 = reference.get(i);
+                walls.iter().any(|w| w.distance(x0) < reach)
             })
             .map(|i| i as u32)
             .collect();
@@ -229,14 +263,18 @@ impl DemScene {
             world.grains.radius.iter().sum::<f64>() / world.grains.len() as f64
         };
         let skin = params.skin * mean_r;
+        let mut grains = HotGrains::default();
+        grains.load(&world.grains);
         Self {
             world,
             contact,
             boundaries,
             fluids,
-            neighbors: NeighborList::new(skin),
             params,
-            pair_out: Vec::new(),
+            time_phases: false,
+            phase_times: PhaseTimes::default(),
+            grains,
+            pairs: HotPairs { skin, ..Default::default() },
             wall_contacts: Vec::new(),
             wall_candidates: WallCandidates::default(),
             has_prev_acceleration: false,
@@ -244,14 +282,40 @@ impl DemScene {
             last_max_step_move: 0.0,
             stage_index: 0,
             drift: None,
+            sampled_force: Vec::new(),
+            sampled_torque: Vec::new(),
+            sampled_normal_force_sum: Vec::new(),
+            view_order_stale: false,
+            view_motion_at: None,
         }
     }
 
-    /// Forgets the drift measured by the last step. Call it after moving grains outside
-    /// [`DemScene::step`] (through `world`), so the next step measures the drift itself
-    /// and rebuilds the neighbour list if needed.
-    pub fn invalidate_drift(&mut self) {
-        self.drift = None;
+    /// Neighbour-list builds so far.
+    pub fn neighbor_builds(&self) -> u64 {
+        self.pairs.builds
+    }
+
+    /// Candidate pairs in the half list.
+    pub fn pair_count(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// The Verlet skin, m.
+    pub fn skin(&self) -> f64 {
+        self.pairs.skin
+    }
+
+    /// The neighbour list in its file form (as checkpoints store it).
+    pub fn neighbor_list(&self) -> NeighborList {
+        self.pairs.to_neighbor_list(&self.grains.reference)
+    }
+
+    /// Rebuilds the neighbour list now (reordering the grains when the scene does),
+    /// as the skin criterion would; tests use it to show that rebuilds keep the springs.
+    pub fn rebuild_neighbors(&mut self) {
+        self.load_view();
+        self.rebuild();
+        self.sync_view();
     }
 
     /// The Eq 13 time step for the current grains, s.
@@ -309,16 +373,15 @@ impl DemScene {
 
     fn check_state(&self) -> Result<(), ModelError> {
         let w = &self.world;
-        let g = &w.grains;
+        let g = &self.grains;
         let margin = 2.0 * g.radius.iter().cloned().fold(0.0, f64::max);
-        let bad = g
-            .position
-            .par_iter()
-            .zip(g.velocity.par_iter())
-            .position_first(|(x, v)| !x.is_finite() || !v.is_finite() || !w.domain.contains(*x, margin));
+        let bad = (0..g.len()).into_par_iter().with_min_len(GRAIN_CHUNK).position_first(|k| {
+            let (x, v) = (g.position.get(k), g.velocity.get(k));
+            !x.is_finite() || !v.is_finite() || !w.domain.contains(x, margin)
+        });
         if let Some(k) = bad {
-            let x = g.position[k];
-            let cause = if !x.is_finite() || !g.velocity[k].is_finite() {
+            let x = g.position.get(k);
+            let cause = if !x.is_finite() || !g.velocity.get(k).is_finite() {
                 format!("grain {} has a non-finite position or velocity", g.id[k])
             } else {
                 format!("grain {} left the domain at ({:.4}, {:.4}, {:.4}) m", g.id[k], x.x, x.y, x.z)
@@ -331,80 +394,191 @@ impl DemScene {
         Ok(())
     }
 
-    /// One time step.
+    /// Rebuilds the neighbour list in the kernel.
+    fn rebuild(&mut self) {
+        let perm = crate::kernel::build::rebuild(&mut self.grains, &mut self.pairs, &self.world.domain, self.params.reorder);
+        if let Some(perm) = perm {
+            self.view_order_stale = true;
+            self.view_motion_at = None;
+            // The last sampled step's per-grain results follow their grains.
+            for v in [&mut self.sampled_force, &mut self.sampled_torque] {
+                if v.len() == perm.len() {
+                    let old = std::mem::take(v);
+                    *v = perm.iter().map(|&p| old[p as usize]).collect();
+                }
+            }
+            if self.sampled_normal_force_sum.len() == perm.len() {
+                let old = std::mem::take(&mut self.sampled_normal_force_sum);
+                self.sampled_normal_force_sum = perm.iter().map(|&p| old[p as usize]).collect();
+            }
+        }
+    }
+
+    /// Loads `world.grains` into the kernel (after modules changed it at a stage start,
+    /// or after a restore).
+    fn load_view(&mut self) {
+        let n_before = self.grains.len();
+        self.grains.load(&self.world.grains);
+        let g = &self.world.grains;
+        self.sampled_force.clone_from(&g.force);
+        self.sampled_torque.clone_from(&g.torque);
+        self.sampled_normal_force_sum.clone_from(&g.normal_force_sum);
+        if g.len() != n_before {
+            self.drift = None;
+        }
+        self.view_order_stale = false;
+        self.view_motion_at = Some(self.world.step);
+    }
+
+    /// Brings the whole of `world.grains` up to date with the kernel.
+    fn sync_view(&mut self) {
+        let h = &self.grains;
+        let g = &mut self.world.grains;
+        let n = h.len();
+        if self.view_order_stale || g.len() != n {
+            g.id.clone_from(&h.id);
+            g.radius.clone_from(&h.radius);
+            g.mass.clone_from(&h.mass);
+            g.inertia.clone_from(&h.inertia);
+            g.flags = h.flags.iter().map(|&f| GrainFlags(f)).collect();
+        }
+        h.position.write_into(&mut g.position);
+        h.velocity.write_into(&mut g.velocity);
+        h.angular_velocity.write_into(&mut g.angular_velocity);
+        h.acceleration.write_into(&mut g.acceleration);
+        h.angular_acceleration.write_into(&mut g.angular_acceleration);
+        h.displacement.write_into(&mut g.displacement);
+        let fill = |dst: &mut Vec<DVec3>, src: &[DVec3]| {
+            if src.len() == n {
+                dst.clear();
+                dst.extend_from_slice(src);
+            } else {
+                dst.clear();
+                dst.resize(n, DVec3::ZERO);
+            }
+        };
+        fill(&mut g.force, &self.sampled_force);
+        fill(&mut g.torque, &self.sampled_torque);
+        if self.sampled_normal_force_sum.len() == n {
+            g.normal_force_sum.clone_from(&self.sampled_normal_force_sum);
+        } else {
+            g.normal_force_sum.clear();
+            g.normal_force_sum.resize(n, 0.0);
+        }
+        self.view_order_stale = false;
+        self.view_motion_at = Some(self.world.step);
+    }
+
+    /// Brings the view's positions, velocities and angular velocities up to date (the
+    /// whole view when the grain order changed), for modules that read them each step.
+    fn sync_view_motion(&mut self) {
+        if self.view_motion_at == Some(self.world.step) && !self.view_order_stale {
+            return;
+        }
+        if self.view_order_stale || self.world.grains.len() != self.grains.len() {
+            self.sync_view();
+            return;
+        }
+        let h = &self.grains;
+        let g = &mut self.world.grains;
+        h.position.write_into(&mut g.position);
+        h.velocity.write_into(&mut g.velocity);
+        h.angular_velocity.write_into(&mut g.angular_velocity);
+        self.view_motion_at = Some(self.world.step);
+    }
+
+    #[inline]
+    fn clock(&self) -> Option<Instant> {
+        self.time_phases.then(Instant::now)
+    }
+
+    /// One time step; `world.grains` is up to date afterwards (tests and tools that
+    /// step by hand read it). [`Model::advance`] steps without that copy.
     pub fn step(&mut self) -> Result<(), ModelError> {
+        let r = self.step_inner(true);
+        self.sync_view();
+        r
+    }
+
+    /// One time step; `sampled`: write the per-pair and per-grain diagnostics (normal
+    /// forces, overlaps, force and torque sums) that observers and frames read.
+    fn step_inner(&mut self, sampled: bool) -> Result<(), ModelError> {
         let dt = self.world.dt;
+        let t0 = self.clock();
         // 1. The drift since the last build comes from the previous step's sweep (a
         //    pass of its own only after a stage change, a restore or a forced rebuild).
         let drift_sq = match self.drift {
-            Some((builds, d)) if builds == self.neighbors.builds => d,
-            _ => self.neighbors.max_drift_sq(&self.world.grains, &self.world.domain),
+            Some((builds, d)) if builds == self.pairs.builds => d,
+            _ => self.grains.max_drift_sq(&self.world.domain),
         };
-        let half_skin = 0.5 * self.neighbors.skin;
+        let half_skin = 0.5 * self.pairs.skin;
         if !(drift_sq <= half_skin * half_skin) {
             self.check_state()?;
-            self.neighbors.rebuild(&mut self.world.grains, &self.world.domain, self.params.reorder);
+            self.rebuild();
         }
+        let t1 = self.clock();
 
-        // 2. Pair forces into the pair array (the gather onto grains is fused into the
-        //    integration sweep, step 5).
-        let npairs = self.neighbors.pairs.len();
-        self.pair_out.resize(npairs, PairForce::default());
-        {
-            let ctx = ContactContext { grains: &self.world.grains, domain: &self.world.domain, dt };
+        // 2. Pair forces into the per-pair result.
+        let npairs = self.pairs.len();
+        if sampled {
+            self.pairs.normal_force.resize(npairs, 0.0);
+            self.pairs.overlap.resize(npairs, 0.0);
+        } else {
+            self.pairs.normal_force.clear();
+            self.pairs.overlap.clear();
+        }
+        let pair_overlap = {
+            let arrays = self.grains.arrays();
             let law = &*self.contact;
-            self.neighbors
-                .pairs
-                .par_chunks(PAIR_CHUNK)
-                .zip(self.neighbors.history.par_chunks_mut(PAIR_CHUNK))
-                .zip(self.pair_out.par_chunks_mut(PAIR_CHUNK))
-                .for_each(|((p, h), o)| law.pair_forces(&ctx, p, h, o));
-        }
-        self.contact_failure()?;
-
-        // 3. Non-contact forces start the accumulators: grain-wall contacts, then the
-        //    boundary-condition and fluid modules add theirs (ice-wall load, Eq 12, ...).
-        {
-            let g = &mut self.world.grains;
-            g.force.fill(DVec3::ZERO);
-            g.torque.fill(DVec3::ZERO);
-            g.normal_force_sum.fill(0.0);
-        }
-        let mut wall_overlap = 0.0f64;
-        if !self.world.walls.walls.is_empty() {
-            let walls = &self.world.walls.walls;
-            let g = &self.world.grains;
-            self.wall_candidates.refresh(walls, g, &self.neighbors, &self.world.domain);
-            let lists: Vec<Vec<WallContact>> = self
-                .wall_candidates
-                .grains
-                .par_chunks(GRAIN_CHUNK)
-                .map(|chunk| {
-                    let mut acc = Vec::new();
-                    for &i in chunk {
-                    let i = i as usize;
-                    let (x, r) = (g.position[i], g.radius[i]);
-                    for (w, wall) in walls.iter().enumerate() {
-                        let overlap = r - wall.distance(x);
-                        if overlap > 0.0 {
-                            acc.push(WallContact {
-                                grain: i as u32,
-                                wall: w as u32,
-                                overlap,
-                                approach_speed: wall.velocity - wall.normal.dot(g.velocity[i]),
-                                force: 0.0,
-                            });
-                        }
-                    }
-                    }
-                    acc
+            law.begin_step(&arrays);
+            let ctx = PairContext { grains: arrays, domain: &self.world.domain, dt };
+            let p = &mut self.pairs;
+            let (i, j) = (&p.i, &p.j);
+            let ptr = |v: &mut Vec<f64>| SharedMut(v.as_mut_ptr());
+            let hist = [ptr(&mut p.history.x), ptr(&mut p.history.y), ptr(&mut p.history.z)];
+            let force = [ptr(&mut p.force.x), ptr(&mut p.force.y), ptr(&mut p.force.z)];
+            let ti = [ptr(&mut p.torque_i.x), ptr(&mut p.torque_i.y), ptr(&mut p.torque_i.z)];
+            let tj = [ptr(&mut p.torque_j.x), ptr(&mut p.torque_j.y), ptr(&mut p.torque_j.z)];
+            let (nf, ov) = (ptr(&mut p.normal_force), ptr(&mut p.overlap));
+            let blocks = npairs.div_ceil(PAIR_CHUNK);
+            (0..blocks)
+                .into_par_iter()
+                .map(|b| {
+                    let lo = b * PAIR_CHUNK;
+                    let hi = (lo + PAIR_CHUNK).min(npairs);
+                    let three = |a: &[SharedMut<f64>; 3]| {
+                        // SAFETY: blocks cover disjoint ranges of each per-pair array.
+                        unsafe { [a[0].slice(lo, hi), a[1].slice(lo, hi), a[2].slice(lo, hi)] }
+                    };
+                    let (dlo, dhi) = if sampled { (lo, hi) } else { (0, 0) };
+                    // SAFETY: as above (empty ranges when not sampled).
+                    let (normal_force, overlap) = unsafe { (nf.slice(dlo, dhi), ov.slice(dlo, dhi)) };
+                    let mut block = PairBlock {
+                        i: &i[lo..hi],
+                        j: &j[lo..hi],
+                        history: three(&hist),
+                        force: three(&force),
+                        torque_i: three(&ti),
+                        torque_j: three(&tj),
+                        normal_force,
+                        overlap,
+                    };
+                    law.pair_block(&ctx, &mut block)
                 })
-                .collect();
+                .reduce(|| 0.0, f64::max)
+        };
+        self.contact_failure()?;
+        let t2 = self.clock();
+
+        // 3. Grain-wall contacts, then the modules' hooks (ice-wall load, Eq 12, ...).
+        let mut wall_overlap = 0.0f64;
+        if self.world.walls.walls.is_empty() {
             self.wall_contacts.clear();
-            for l in lists {
-                self.wall_contacts.extend(l);
-            }
-            let ctx = ContactContext { grains: g, domain: &self.world.domain, dt };
+        } else {
+            let walls = &self.world.walls.walls;
+            self.wall_candidates.refresh(walls, &self.grains, self.pairs.builds, self.pairs.skin, &self.world.domain);
+            crate::kernel::sweep::wall_contacts(&self.grains, walls, &self.wall_candidates.grains, &mut self.wall_contacts);
+            let ctx = WallContext { grains: self.grains.arrays(), domain: &self.world.domain, dt };
             self.contact.wall_forces(&ctx, &mut self.wall_contacts);
             self.contact_failure()?;
             for wall in self.world.walls.walls.iter_mut() {
@@ -412,10 +586,22 @@ impl DemScene {
             }
             for c in &self.wall_contacts {
                 let wall = &mut self.world.walls.walls[c.wall as usize];
-                self.world.grains.force[c.grain as usize] += wall.normal * c.force;
-                self.world.grains.normal_force_sum[c.grain as usize] += c.force;
                 wall.grain_force += c.force;
-                wall_overlap = wall_overlap.max(c.overlap / self.world.grains.radius[c.grain as usize]);
+                wall_overlap = wall_overlap.max(c.overlap / self.grains.radius[c.grain as usize]);
+            }
+        }
+        let touching = self.boundaries.iter().any(|b| b.active && b.module.touches_grains_each_step())
+            || self.fluids.iter().any(|f| f.active);
+        if touching {
+            // The accumulators start with the wall contacts, as the sweep would.
+            self.sync_view_motion();
+            let g = &mut self.world.grains;
+            g.force.clear();
+            g.force.resize(g.len(), DVec3::ZERO);
+            g.torque.clear();
+            g.torque.resize(g.len(), DVec3::ZERO);
+            for c in &self.wall_contacts {
+                g.force[c.grain as usize] += self.world.walls.walls[c.wall as usize].normal * c.force;
             }
         }
         for b in self.boundaries.iter_mut().filter(|b| b.active) {
@@ -423,6 +609,10 @@ impl DemScene {
         }
         for f in self.fluids.iter_mut().filter(|f| f.active) {
             f.module.apply_forces(&mut self.world);
+        }
+        if touching && (self.world.grains.force.len() != self.grains.len() || self.world.grains.torque.len() != self.grains.len())
+        {
+            return Err(ModelError::Setup("a module changed the number of grains during a step".into()));
         }
 
         // 4. Dynamic walls: accelerations from the external load and the grains' push.
@@ -435,126 +625,33 @@ impl DemScene {
                 }
             }
         }
+        let t3 = self.clock();
 
-        // 5. One sweep per grain: gather its pair forces in the fixed incidence order,
-        //    add gravity (world.gravity, set by the `gravity` module), take the
-        //    acceleration under the grain's constraints (flags), and make the third-order
-        //    Taylor update with the jerk from the previous step's acceleration. The sweep
-        //    also finds the largest overlap, the largest move and the largest drift since
-        //    the last neighbour build (maxima are exact in any order, so the result does
-        //    not depend on the thread count).
-        let domain = self.world.domain;
-        let (max_overlap, max_move_sq, max_drift_sq) = {
-            let g = &mut self.world.grains;
-            let rotation = self.params.rotation;
-            let gravity = self.world.gravity;
-            let inv_dt = 1.0 / dt;
-            let (dt2, dt3) = (dt * dt / 2.0, dt * dt * dt / 6.0);
-            let offsets = &self.neighbors.offsets;
-            let inc = &self.neighbors.incidence;
-            let reference = &self.neighbors.reference;
-            let out = &self.pair_out;
-            let (mass, inertia, radius, flags) = (&g.mass, &g.inertia, &g.radius, &g.flags);
-            const C: usize = GRAIN_CHUNK;
-            g.position
-                .par_chunks_mut(C)
-                .zip(g.velocity.par_chunks_mut(C))
-                .zip(g.displacement.par_chunks_mut(C))
-                .zip(g.acceleration.par_chunks_mut(C))
-                .zip(g.angular_velocity.par_chunks_mut(C))
-                .zip(g.angular_acceleration.par_chunks_mut(C))
-                .zip(g.force.par_chunks_mut(C))
-                .zip(g.torque.par_chunks_mut(C))
-                .zip(g.normal_force_sum.par_chunks_mut(C))
-                .enumerate()
-                .map(|(c, ((((((((xs, vs), ds), acs), ws), als), fs), ts), nss))| {
-                    let (mut max_ov, mut max_mv, mut max_dr) = (0.0f64, 0.0f64, 0.0f64);
-                    for k in 0..xs.len() {
-                        let i = c * C + k;
-                        let r = radius[i];
-                        let mut f = fs[k];
-                        let mut t = ts[k];
-                        let mut nsum = nss[k];
-                        let mut ov = 0.0f64;
-                        for &e in &inc[offsets[i] as usize..offsets[i + 1] as usize] {
-                            let pf = &out[(e & !AS_J) as usize];
-                            if e & AS_J == 0 {
-                                f += pf.force;
-                                t += pf.torque_i;
-                            } else {
-                                f -= pf.force;
-                                t += pf.torque_j;
-                            }
-                            nsum += pf.normal_force;
-                            ov = ov.max(pf.overlap);
-                        }
-                        // max over pairs of δ/min(r_i, r_j) = max over grains of δ/r.
-                        let inv_r = 1.0 / r;
-                        max_ov = max_ov.max(ov * inv_r);
-                        let m = mass[i];
-                        f += gravity * m;
-                        fs[k] = f;
-                        ts[k] = t;
-                        nss[k] = nsum;
-
-                        let fl = flags[i];
-                        let mut acc = f * (1.0 / m);
-                        let mut ang = if rotation { t * (1.0 / inertia[i]) } else { DVec3::ZERO };
-                        if fl.has(GrainFlags::FIXED) {
-                            acc = DVec3::ZERO;
-                            ang = DVec3::ZERO;
-                        } else {
-                            if fl.has(GrainFlags::VERTICAL_ONLY) {
-                                acc.x = 0.0;
-                                acc.y = 0.0;
-                                ang = DVec3::ZERO;
-                            }
-                            if fl.has(GrainFlags::NO_ROTATION) {
-                                ang = DVec3::ZERO;
-                            }
-                        }
-                        let prev = if first { acc } else { acs[k] };
-                        let jerk = (acc - prev) * inv_dt;
-                        let v = vs[k];
-                        let mut dx = v * dt + acc * dt2 + jerk * dt3;
-                        let mut nv = v + acc * dt + jerk * dt2;
-                        if fl.has(GrainFlags::FIXED) {
-                            dx = DVec3::ZERO;
-                            nv = DVec3::ZERO;
-                        } else if fl.has(GrainFlags::VERTICAL_ONLY) {
-                            dx.x = 0.0;
-                            dx.y = 0.0;
-                            nv.x = 0.0;
-                            nv.y = 0.0;
-                        }
-                        let x = domain.wrap(xs[k] + dx);
-                        xs[k] = x;
-                        vs[k] = nv;
-                        ds[k] += dx;
-                        acs[k] = acc;
-                        if rotation {
-                            let aprev = if first { ang } else { als[k] };
-                            let ajerk = (ang - aprev) * inv_dt;
-                            ws[k] += ang * dt + ajerk * dt2;
-                            if fl.has(GrainFlags::FIXED | GrainFlags::VERTICAL_ONLY | GrainFlags::NO_ROTATION) {
-                                ws[k] = DVec3::ZERO;
-                            }
-                        }
-                        als[k] = ang;
-                        let moved = dx.length_squared() * (inv_r * inv_r);
-                        max_mv = max_mv.max(if moved.is_nan() { f64::INFINITY } else { moved });
-                        if let Some(x0) = reference.get(i) {
-                            let d = domain.min_image(x - *x0).length_squared();
-                            max_dr = max_dr.max(if d.is_nan() { f64::INFINITY } else { d });
-                        } else {
-                            max_dr = f64::INFINITY;
-                        }
-                    }
-                    (max_ov, max_mv, max_dr)
-                })
-                .reduce(|| (0.0, 0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1), a.2.max(b.2)))
+        // 5. The grain pass.
+        let maxima = {
+            let sp = SweepParams {
+                dt,
+                gravity: self.world.gravity,
+                rotation: self.params.rotation,
+                first,
+                domain: &self.world.domain,
+                walls: &self.world.walls.walls,
+                wall_contacts: &self.wall_contacts,
+            };
+            let start = if touching {
+                ForceStart::Accumulators(&self.world.grains.force, &self.world.grains.torque)
+            } else {
+                ForceStart::Walls
+            };
+            let out = sampled.then_some(Sampled {
+                force: &mut self.sampled_force,
+                torque: &mut self.sampled_torque,
+                normal_force_sum: &mut self.sampled_normal_force_sum,
+            });
+            crate::kernel::sweep::integrate(&mut self.grains, &self.pairs, &sp, start, out)
         };
-        self.drift = Some((self.neighbors.builds, max_drift_sq));
+        self.view_motion_at = None;
+        self.drift = Some((self.pairs.builds, maxima.drift_sq));
         for wall in self.world.walls.walls.iter_mut() {
             if let WallMotion::Dynamic { .. } = wall.motion {
                 let jerk = (wall.acceleration - wall.prev_acceleration) / dt;
@@ -565,9 +662,10 @@ impl DemScene {
             }
         }
         self.has_prev_acceleration = true;
-        self.last_max_overlap = max_overlap.max(wall_overlap);
-        let max_move = max_move_sq.sqrt();
+        self.last_max_overlap = pair_overlap.max(wall_overlap);
+        let max_move = maxima.move_sq.sqrt();
         self.last_max_step_move = max_move;
+        let t4 = self.clock();
         if self.last_max_overlap > self.params.max_overlap {
             return Err(self.unstable(
                 format!(
@@ -586,28 +684,59 @@ impl DemScene {
         }
 
         // 6. Fluid.
+        if self.fluids.iter().any(|f| f.active) {
+            self.sync_view_motion();
+        }
+        let t5 = self.clock();
         for f in self.fluids.iter_mut().filter(|f| f.active) {
             f.module.step(&self.world)?;
         }
         self.world.time += dt;
         self.world.step += 1;
+        if self.view_motion_at.is_some() {
+            self.view_motion_at = Some(self.world.step);
+        }
+        if let (Some(t0), Some(t1), Some(t2), Some(t3), Some(t4), Some(t5)) = (t0, t1, t2, t3, t4, t5) {
+            let p = &mut self.phase_times;
+            p.rebuild += (t1 - t0).as_secs_f64();
+            p.pairs += (t2 - t1).as_secs_f64();
+            p.walls_and_modules += (t3 - t2).as_secs_f64();
+            p.gather_update += (t4 - t3).as_secs_f64();
+            p.sync += (t5 - t4).as_secs_f64();
+            p.fluid += t5.elapsed().as_secs_f64();
+            p.steps += 1;
+        }
         Ok(())
     }
 
-    /// Heap bytes held by the grain arrays, the pair list and the per-step buffers.
+    /// Heap bytes held by the kernel's grain and pair arrays, the view and the per-step
+    /// buffers.
     pub fn memory_bytes(&self) -> usize {
         use std::mem::size_of;
-        let g = &self.world.grains;
-        let grains = g.len() * esker_grain_bytes();
-        let nl = &self.neighbors;
-        let pairs = nl.pairs.capacity() * size_of::<crate::neighbors::Pair>()
-            + nl.history.capacity() * size_of::<DVec3>()
-            + nl.incidence.capacity() * 4
-            + nl.offsets.capacity() * 4
-            + nl.reference.capacity() * size_of::<DVec3>()
-            + self.pair_out.capacity() * size_of::<PairForce>()
-            + self.wall_contacts.capacity() * size_of::<WallContact>();
-        grains + pairs
+        let n = self.world.grains.len();
+        let view = n * esker_grain_bytes();
+        let kernel = n * HotGrains::bytes_per_grain();
+        let p = &self.pairs;
+        let pairs = p.i.capacity() * 4
+            + p.j.capacity() * 4
+            + p.history.x.capacity() * 24
+            + p.row.capacity() * 4
+            + p.as_j_start.capacity() * 4
+            + p.as_j.capacity() * 4
+            + (p.force.x.capacity() + p.torque_i.x.capacity() + p.torque_j.x.capacity()) * 24
+            + (p.normal_force.capacity() + p.overlap.capacity()) * 8
+            + self.wall_contacts.capacity() * size_of::<WallContact>()
+            + (self.sampled_force.capacity() + self.sampled_torque.capacity()) * 24
+            + self.sampled_normal_force_sum.capacity() * 8;
+        view + kernel + pairs
+    }
+
+    /// Heap bytes of the kernel alone (hot grain state, pairs and results), without the
+    /// view and the sampled-step buffers.
+    pub fn kernel_bytes(&self) -> usize {
+        let n = self.grains.len();
+        let p = &self.pairs;
+        n * HotGrains::bytes_per_grain() + p.len() * HotPairs::bytes_per_pair() + (2 * n + 2) * 4
     }
 
     fn core_observables() -> Vec<ObservableInfo> {
@@ -621,6 +750,17 @@ impl DemScene {
             ObservableInfo::new("contacts", "1", "grain-grain contacts with positive overlap"),
             ObservableInfo::new("neighbor_rebuilds", "1", "neighbour-list rebuilds so far"),
         ]
+    }
+
+    /// Brings the kernel in line with the view at a stage start or a resume.
+    fn enter_stage(&mut self) -> Result<(), ModelError> {
+        self.load_view();
+        if self.grains.reference.len() != self.grains.len() || self.pairs.row.len() != self.grains.len() + 1 {
+            self.check_state()?;
+            self.rebuild();
+            self.sync_view();
+        }
+        Ok(())
     }
 }
 
@@ -664,11 +804,7 @@ impl Model for DemScene {
             f.module.begin_stage(&mut self.world)?;
         }
         self.world.dt = self.choose_time_step()?;
-        if self.neighbors.reference.len() != self.world.grains.len() {
-            self.check_state()?;
-            self.neighbors.rebuild(&mut self.world.grains, &self.world.domain, self.params.reorder);
-        }
-        Ok(())
+        self.enter_stage()
     }
 
     fn resume_stage(&mut self, stage: &StageSpec, index: usize) -> Result<(), ModelError> {
@@ -686,18 +822,27 @@ impl Model for DemScene {
             f.active = active_in(&f.stages);
         }
         self.drift = None;
-        if self.neighbors.reference.len() != self.world.grains.len() {
-            self.check_state()?;
-            self.neighbors.rebuild(&mut self.world.grains, &self.world.domain, self.params.reorder);
-        }
-        Ok(())
+        self.enter_stage()
     }
 
     fn advance(&mut self, until: f64, max_steps: u64) -> Result<AdvanceReport, ModelError> {
         let mut steps = 0;
         while self.world.time < until && steps < max_steps {
-            self.step()?;
+            // The last step before the caller looks writes the diagnostics (the same
+            // test as the loop's, on the time the step will reach).
+            let last = steps + 1 == max_steps || !(self.world.time + self.world.dt < until);
+            if let Err(e) = self.step_inner(last) {
+                self.sync_view();
+                return Err(e);
+            }
             steps += 1;
+        }
+        if steps > 0 {
+            let t = self.clock();
+            self.sync_view();
+            if let Some(t) = t {
+                self.phase_times.sync += t.elapsed().as_secs_f64();
+            }
         }
         Ok(AdvanceReport { steps, particle_steps: steps * self.world.grains.len() as u64 })
     }
@@ -723,7 +868,7 @@ impl Model for DemScene {
         let n = g.len().max(1) as f64;
         let mean_disp = det_sum(&g.displacement, |d| d.length()) / n;
         let max_disp = g.displacement.par_iter().map(|d| d.length()).reduce(|| 0.0, f64::max);
-        let contacts = self.pair_out.iter().filter(|p| p.overlap > 0.0).count();
+        let contacts = self.pairs.overlap.iter().filter(|&&o| o > 0.0).count();
         out.extend_from_slice(&[
             self.world.step as f64,
             self.world.dt,
@@ -732,7 +877,7 @@ impl Model for DemScene {
             max_disp,
             self.last_max_overlap,
             contacts as f64,
-            self.neighbors.builds as f64,
+            self.pairs.builds as f64,
         ]);
         for b in &self.boundaries {
             let before = out.len();
@@ -747,7 +892,6 @@ impl Model for DemScene {
             out.resize(before + want, f64::NAN);
         }
     }
-
     fn write_fields(&self, dir: &Path, frame: usize) -> Result<Vec<PathBuf>, ModelError> {
         let rel = PathBuf::from("snapshots").join(format!("grains_{frame:05}.vtu"));
         let path = dir.join(&rel);
@@ -808,7 +952,7 @@ impl Model for DemScene {
     fn checkpoint(&self) -> Result<Vec<u8>, ModelError> {
         let ck = Checkpoint {
             world: self.world.clone(),
-            neighbors: self.neighbors.clone(),
+            neighbors: self.neighbor_list(),
             has_prev_acceleration: self.has_prev_acceleration,
             stage_index: self.stage_index,
             boundary_states: self.boundaries.iter().map(|b| b.module.save_state()).collect(),
@@ -831,7 +975,20 @@ impl Model for DemScene {
             f.module.load_state(s)?;
         }
         self.world = ck.world;
-        self.neighbors = ck.neighbors;
+        let n = self.world.grains.len();
+        match HotPairs::from_neighbor_list(&ck.neighbors, n) {
+            Some((pairs, reference)) => {
+                self.pairs = pairs;
+                self.load_view();
+                self.grains.reference = reference;
+            }
+            None => {
+                // A list that does not fit the grains: build it anew on the next step.
+                self.pairs = HotPairs { skin: ck.neighbors.skin, builds: ck.neighbors.builds, ..Default::default() };
+                self.load_view();
+                self.grains.reference = Vec3s::default();
+            }
+        }
         self.has_prev_acceleration = ck.has_prev_acceleration;
         self.stage_index = ck.stage_index;
         self.drift = None;
@@ -855,6 +1012,14 @@ pub fn world_from_checkpoint(payload: &[u8]) -> Result<World, ModelError> {
 mod tests {
     use super::*;
     use crate::geometry::Wall;
+    use crate::grains::GrainSet;
+
+    fn hot(g: &GrainSet, reference: &[DVec3]) -> HotGrains {
+        let mut h = HotGrains::default();
+        h.load(g);
+        h.reference = Vec3s::from_dvec3(reference);
+        h
+    }
 
     /// Every grain that touches a wall is a candidate, for grains that moved up to half
     /// the skin since the neighbour build and walls that moved up to a quarter skin since
@@ -870,14 +1035,15 @@ mod tests {
         }
         let domain = Domain { lo: DVec3::ZERO, hi: DVec3::new(1.0, 0.2, 0.5), periodic: [false, true, false] };
         let skin = 0.004;
-        let nl = NeighborList { reference: g.position.clone(), skin, builds: 3, ..Default::default() };
+        let reference = g.position.clone();
+        let h = hot(&g, &reference);
         let mut walls = vec![
             Wall::fixed("x-", DVec3::X, DVec3::ZERO, 0.1),
             Wall::fixed("x+", -DVec3::X, DVec3::new(1.0, 0.0, 0.0), 0.1),
             Wall::fixed("ice", -DVec3::Z, DVec3::new(0.0, 0.0, 0.45), 0.2),
         ];
         let mut c = WallCandidates::default();
-        c.refresh(&walls, &g, &nl, &domain);
+        c.refresh(&walls, &h, 3, skin, &domain);
         assert!(c.grains.len() < g.len() / 4, "{} of {} grains are candidates", c.grains.len(), g.len());
         assert!(c.grains.windows(2).all(|w| w[0] < w[1]), "candidates are in index order");
         for trial in 0..20 {
@@ -892,7 +1058,7 @@ mod tests {
                 let d = DVec3::new(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5);
                 *x += d.normalize_or_zero() * 0.5 * skin * rng.uniform();
             }
-            c.refresh(&w2, &moved, &nl, &domain);
+            c.refresh(&w2, &hot(&moved, &reference), 3, skin, &domain);
             let touching: Vec<u32> = (0..moved.len())
                 .filter(|&i| w2.iter().any(|w| moved.radius[i] - w.distance(moved.position[i]) > 0.0))
                 .map(|i| i as u32)
@@ -905,11 +1071,11 @@ mod tests {
         // A wall moved by more than a quarter skin makes the list again.
         let before = c.grains.len();
         walls[2].offset += 0.02;
-        c.refresh(&walls, &g, &nl, &domain);
+        c.refresh(&walls, &h, 3, skin, &domain);
         assert_ne!(c.grains.len(), before, "the list was not made again after the ice wall moved 2 cm");
         // A wall across a periodic axis cannot use the list.
         let across = vec![Wall::fixed("y-", DVec3::Y, DVec3::ZERO, 0.1)];
-        c.refresh(&across, &g, &nl, &domain);
+        c.refresh(&across, &h, 3, skin, &domain);
         assert_eq!(c.grains.len(), g.len());
     }
 }

@@ -19,14 +19,15 @@
 //!   `esker_plugin_abi::declare_plugin!` generates) and returns an error status with the
 //!   message; the host turns it into [`ModelError::Module`], which stops the run and keeps
 //!   the outputs written so far.
-//! - The interface is batch-level: one call per chunk of [`crate::dem::PAIR_CHUNK`] pairs.
+//! - The interface is batch-level: one call per block of [`crate::kernel::PAIR_CHUNK`] pairs.
 //!   esker's own threads make the calls; plugins start no thread pools.
 //!
-//! Layout: when `Pair`, `PairForce` and `WallContact` have the same layout as their
-//! `#[repr(C)]` twins in the ABI crate (checked at compile time below; `DVec3` is glam's
-//! `#[repr(C)]` struct), the host's arrays are passed as they are, without copies;
-//! otherwise the law converts each batch (slower, same results). Today the pair arrays
-//! match and the wall contacts (a few per step, one call) are converted.
+//! Layout: ABI version 1 passes one record per grain and per pair (`DVec3` positions,
+//! `PairC`, `PairForceC`). The core's kernel keeps one array per component
+//! ([`crate::kernel`]), so the adapter copies the grain state into records once per step
+//! ([`ContactLaw::begin_step`]) and each block's pairs, springs and results in and out
+//! (slower than a built-in law; same results). The wall contacts are passed as they are
+//! when `WallContact` has the ABI's layout (checked below) and converted otherwise.
 
 use std::collections::HashMap;
 use std::ffi::c_void;
@@ -34,7 +35,7 @@ use std::fmt;
 use std::mem::{align_of, offset_of, size_of};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock, RwLock};
 
 use esker_plugin_abi as abi;
 pub use esker_plugin_abi::ABI_VERSION;
@@ -46,8 +47,8 @@ use crate::geometry::Domain;
 use crate::grains::GrainSet;
 use crate::neighbors::Pair;
 use crate::plugin::{
-    BuildContext, ContactContext, ContactLaw, ModuleConfig, ModuleInstance, ModuleKind, PairForce, PluginFactory, Registry,
-    WallContact,
+    BuildContext, ContactLaw, GrainArrays, ModuleConfig, ModuleInstance, ModuleKind, PairBlock, PairContext, PairForce,
+    PluginFactory, Registry, WallContact, WallContext,
 };
 
 /// Why a plugin library could not be loaded or registered.
@@ -432,6 +433,7 @@ impl ModuleConfig for DynamicConfig {
             return Err(ModelError::Module { module: self.factory.name.clone(), message: join_messages(status, &msgs) });
         }
         Ok(ModuleInstance::Contact(Box::new(DynamicContactLaw {
+            mirror: RwLock::new(AbiMirror::default()),
             factory: self.factory.clone(),
             instance,
             failed: AtomicBool::new(false),
@@ -545,12 +547,52 @@ fn domain_c(d: &Domain) -> abi::DomainC {
     abi::DomainC { lo: d.lo, hi: d.hi, periodic: p[0] as u32 | (p[1] as u32) << 1 | (p[2] as u32) << 2 }
 }
 
+/// The grain state in the records of ABI version 1, copied from the kernel's
+/// per-component arrays once per step.
+#[derive(Default)]
+struct AbiMirror {
+    position: Vec<DVec3>,
+    velocity: Vec<DVec3>,
+    angular_velocity: Vec<DVec3>,
+    radius: Vec<f64>,
+    mass: Vec<f64>,
+}
+
+impl AbiMirror {
+    fn fill(&mut self, g: &GrainArrays<'_>) {
+        let n = g.len();
+        let vecs = |dst: &mut Vec<DVec3>, src: [&[f64]; 3]| {
+            dst.clear();
+            dst.extend((0..n).map(|k| DVec3::new(src[0][k], src[1][k], src[2][k])));
+        };
+        vecs(&mut self.position, g.position);
+        vecs(&mut self.velocity, g.velocity);
+        vecs(&mut self.angular_velocity, g.angular_velocity);
+        self.radius.clear();
+        self.radius.extend_from_slice(g.radius);
+        self.mass.clear();
+        self.mass.extend_from_slice(g.mass);
+    }
+
+    fn arrays(&self) -> abi::GrainArrays {
+        abi::GrainArrays {
+            count: self.radius.len(),
+            position: self.position.as_ptr(),
+            velocity: self.velocity.as_ptr(),
+            angular_velocity: self.angular_velocity.as_ptr(),
+            radius: self.radius.as_ptr(),
+            mass: self.mass.as_ptr(),
+        }
+    }
+}
+
 /// A contact law in a plugin library.
 pub struct DynamicContactLaw {
     factory: Arc<FactoryCore>,
     instance: *mut c_void,
     failed: AtomicBool,
     error: Mutex<Option<String>>,
+    mirror: RwLock<AbiMirror>,
 }
 
 // SAFETY: the plugin's law is `Send + Sync` (a bound of the ABI crate's `ContactLaw`);
@@ -602,55 +644,86 @@ impl ContactLaw for DynamicContactLaw {
         k
     }
 
-    fn pair_forces(&self, ctx: &ContactContext<'_>, pairs: &[Pair], history: &mut [DVec3], out: &mut [PairForce]) {
-        if self.failed.load(Ordering::Acquire) {
-            out.fill(PairForce::default());
-            return;
-        }
-        let n = pairs.len().min(history.len()).min(out.len());
-        let grains = grain_arrays(ctx.grains);
-        let domain = domain_c(ctx.domain);
-        if PAIR_LAYOUT_MATCHES && PAIR_FORCE_LAYOUT_MATCHES {
-            let call = abi::ContactCall {
-                grains,
-                domain,
-                dt: ctx.dt,
-                count: n,
-                pairs: pairs.as_ptr() as *const abi::PairC,
-                history: history.as_mut_ptr(),
-                out: out.as_mut_ptr() as *mut abi::PairForceC,
-            };
-            self.call_pairs(&call);
-        } else {
-            let p: Vec<abi::PairC> = pairs[..n].iter().map(|p| abi::PairC { i: p.i, j: p.j }).collect();
-            let mut o = vec![abi::PairForceC::default(); n];
-            let call = abi::ContactCall {
-                grains,
-                domain,
-                dt: ctx.dt,
-                count: n,
-                pairs: p.as_ptr(),
-                history: history.as_mut_ptr(),
-                out: o.as_mut_ptr(),
-            };
-            self.call_pairs(&call);
-            for (dst, src) in out.iter_mut().zip(&o) {
-                *dst = PairForce {
-                    force: src.force,
-                    torque_i: src.torque_i,
-                    torque_j: src.torque_j,
-                    normal_force: src.normal_force,
-                    overlap: src.overlap,
-                };
-            }
-        }
+    fn begin_step(&self, grains: &GrainArrays<'_>) {
+        self.mirror.write().unwrap_or_else(|e| e.into_inner()).fill(grains);
     }
 
-    fn wall_forces(&self, ctx: &ContactContext<'_>, contacts: &mut [WallContact]) {
+    fn pair_block(&self, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
+        let n = b.len();
+        let zero = |b: &mut PairBlock<'_>| {
+            for s in b.force.iter_mut().chain(b.torque_i.iter_mut()).chain(b.torque_j.iter_mut()) {
+                s.fill(0.0);
+            }
+            b.normal_force.fill(0.0);
+            b.overlap.fill(0.0);
+        };
+        if self.failed.load(Ordering::Acquire) || n == 0 {
+            zero(b);
+            return 0.0;
+        }
+        let guard = self.mirror.read().unwrap_or_else(|e| e.into_inner());
+        let local;
+        let mirror = if guard.radius.len() == ctx.grains.len() {
+            &*guard
+        } else {
+            // `begin_step` was not called for these grains: copy them for this block.
+            let mut m = AbiMirror::default();
+            m.fill(&ctx.grains);
+            local = m;
+            &local
+        };
+        let pairs: Vec<abi::PairC> = b.i.iter().zip(b.j).map(|(&i, &j)| abi::PairC { i, j }).collect();
+        let mut history: Vec<DVec3> = (0..n).map(|k| DVec3::new(b.history[0][k], b.history[1][k], b.history[2][k])).collect();
+        let mut out = vec![abi::PairForceC::default(); n];
+        let call = abi::ContactCall {
+            grains: mirror.arrays(),
+            domain: domain_c(ctx.domain),
+            dt: ctx.dt,
+            count: n,
+            pairs: pairs.as_ptr(),
+            history: history.as_mut_ptr(),
+            out: out.as_mut_ptr(),
+        };
+        self.call_pairs(&call);
+        if self.failed.load(Ordering::Acquire) {
+            zero(b);
+            return 0.0;
+        }
+        let diag = b.diagnostics();
+        let mut top = 0.0f64;
+        for (k, (o, h)) in out.iter().zip(&history).enumerate() {
+            for a in 0..3 {
+                b.history[a][k] = h[a];
+                b.force[a][k] = o.force[a];
+                b.torque_i[a][k] = o.torque_i[a];
+                b.torque_j[a][k] = o.torque_j[a];
+            }
+            if diag {
+                b.normal_force[k] = o.normal_force;
+                b.overlap[k] = o.overlap;
+            }
+            let (ri, rj) = (mirror.radius[b.i[k] as usize], mirror.radius[b.j[k] as usize]);
+            let rel = o.overlap * (1.0 / ri.min(rj));
+            top = top.max(if rel > 0.0 { rel } else { 0.0 });
+        }
+        top
+    }
+
+    fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]) {
         if self.failed.load(Ordering::Acquire) || contacts.is_empty() {
             return;
         }
-        let grains = grain_arrays(ctx.grains);
+        let guard = self.mirror.read().unwrap_or_else(|e| e.into_inner());
+        let local;
+        let mirror = if guard.radius.len() == ctx.grains.len() {
+            &*guard
+        } else {
+            let mut m = AbiMirror::default();
+            m.fill(&ctx.grains);
+            local = m;
+            &local
+        };
+        let grains = mirror.arrays();
         let domain = domain_c(ctx.domain);
         let mut converted: Vec<abi::WallContactC> = Vec::new();
         let ptr = if WALL_LAYOUT_MATCHES {

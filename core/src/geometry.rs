@@ -102,6 +102,16 @@ impl Domain {
         x
     }
 
+    /// [`Domain::wrap`] of one coordinate along axis `a` (0, 1, 2), with the same bits.
+    #[inline(always)]
+    pub fn wrap_axis(&self, a: usize, x: f64) -> f64 {
+        if self.periodic[a] {
+            wrap_1d(x, self.lo[a], self.hi[a], self.hi[a] - self.lo[a])
+        } else {
+            x
+        }
+    }
+
     /// Whether a position is inside the box, allowing `margin` outside along
     /// non-periodic axes.
     #[inline]

@@ -12,6 +12,8 @@
 //! - [`plugin`]: the batch-level traits ([`plugin::ContactLaw`],
 //!   [`plugin::BoundaryCondition`], [`plugin::FluidCoupling`]), the [`plugin::Registry`]
 //!   of named factories and the bevy-style [`plugin::Plugin`].
+//! - [`kernel`]: the DEM kernel's hot state (per-component arrays of grains and pairs)
+//!   and the step's passes: the vectorised pair loop and the grain sweep.
 //! - [`dem`]: the grain scene, a [`model::Model`] with the third-order Taylor integrator.
 //! - [`model`]: the trait every model implements (DEM, continuum channel).
 //! - [`scenario`]: RON scenario schema, errors with file:line:column and field path,
@@ -34,6 +36,7 @@ pub mod fluid;
 pub mod geometry;
 pub mod log;
 pub mod grains;
+pub mod kernel;
 pub mod model;
 pub mod neighbors;
 pub mod output;

@@ -53,7 +53,7 @@ pub struct NeighborList {
 pub const AS_J: u32 = 1 << 31;
 
 /// Cell grid over the domain.
-struct CellGrid {
+pub(crate) struct CellGrid {
     lo: DVec3,
     cell: DVec3,
     dims: [usize; 3],
@@ -61,7 +61,7 @@ struct CellGrid {
 }
 
 impl CellGrid {
-    fn new(domain: &Domain, min_cell: f64) -> Self {
+    pub(crate) fn new(domain: &Domain, min_cell: f64) -> Self {
         let size = domain.size();
         let mut dims = [1usize; 3];
         let mut cell = DVec3::ZERO;
@@ -77,7 +77,7 @@ impl CellGrid {
     }
 
     #[inline]
-    fn coord(&self, x: DVec3) -> [usize; 3] {
+    pub(crate) fn coord(&self, x: DVec3) -> [usize; 3] {
         let mut c = [0usize; 3];
         for a in 0..3 {
             let k = ((x[a] - self.lo[a]) / self.cell[a]).floor();
@@ -87,16 +87,16 @@ impl CellGrid {
     }
 
     #[inline]
-    fn index(&self, c: [usize; 3]) -> usize {
+    pub(crate) fn index(&self, c: [usize; 3]) -> usize {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    fn count(&self) -> usize {
+    pub(crate) fn count(&self) -> usize {
         self.dims[0] * self.dims[1] * self.dims[2]
     }
 
     /// Neighbour cell indices of `c` (itself included), without duplicates.
-    fn stencil(&self, c: [usize; 3], out: &mut Vec<usize>) {
+    pub(crate) fn stencil(&self, c: [usize; 3], out: &mut Vec<usize>) {
         out.clear();
         let mut range = [[0i64; 3]; 3];
         let mut lens = [0usize; 3];
@@ -142,7 +142,7 @@ impl NeighborList {
             .position
             .par_iter()
             .zip(self.reference.par_iter())
-            .with_min_len(crate::dem::GRAIN_CHUNK)
+            .with_min_len(crate::kernel::GRAIN_CHUNK)
             .map(|(x, r)| domain.min_image(*x - *r).length_squared())
             .reduce(|| 0.0, f64::max)
     }

@@ -32,7 +32,6 @@ use crate::error::{ModelError, ParamError};
 use crate::geometry::{Domain, WallSet};
 use crate::grains::GrainSet;
 use crate::model::{Model, ObservableInfo};
-use crate::neighbors::Pair;
 
 /// The mutable state of a grain scene that modules see.
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
@@ -66,15 +65,122 @@ impl Default for Domain {
     }
 }
 
-/// Read-only inputs of a contact-law call.
+/// The grain state a contact law reads, one slice per vector component (the DEM
+/// kernel's hot arrays, [`crate::kernel`]); every slice has one entry per grain, in the
+/// kernel's current (cell) order.
 #[derive(Clone, Copy)]
-pub struct ContactContext<'a> {
-    /// Grain state (positions, velocities, radii, masses).
-    pub grains: &'a GrainSet,
+pub struct GrainArrays<'a> {
+    /// Centre position x, y, z, m.
+    pub position: [&'a [f64]; 3],
+    /// Velocity, m/s.
+    pub velocity: [&'a [f64]; 3],
+    /// Angular velocity ω, rad/s.
+    pub angular_velocity: [&'a [f64]; 3],
+    /// Radius, m.
+    pub radius: &'a [f64],
+    /// Mass, kg.
+    pub mass: &'a [f64],
+}
+
+impl GrainArrays<'_> {
+    /// Number of grains.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.radius.len()
+    }
+    /// Whether there are no grains.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.radius.is_empty()
+    }
+    /// Position of grain `k`, m.
+    #[inline]
+    pub fn position_of(&self, k: usize) -> DVec3 {
+        DVec3::new(self.position[0][k], self.position[1][k], self.position[2][k])
+    }
+    /// Velocity of grain `k`, m/s.
+    #[inline]
+    pub fn velocity_of(&self, k: usize) -> DVec3 {
+        DVec3::new(self.velocity[0][k], self.velocity[1][k], self.velocity[2][k])
+    }
+    /// Angular velocity of grain `k`, rad/s.
+    #[inline]
+    pub fn angular_velocity_of(&self, k: usize) -> DVec3 {
+        DVec3::new(self.angular_velocity[0][k], self.angular_velocity[1][k], self.angular_velocity[2][k])
+    }
+}
+
+/// Read-only inputs of a contact-law block call.
+#[derive(Clone, Copy)]
+pub struct PairContext<'a> {
+    /// Grain state (positions, velocities, radii, masses), per component.
+    pub grains: GrainArrays<'a>,
     /// The box (for minimum-image separations along periodic axes).
     pub domain: &'a Domain,
     /// Time step, s.
     pub dt: f64,
+}
+
+/// One block of candidate pairs `(i[k], j[k])` with their tangential springs and the
+/// slots for their results, all per component. The core hands a law a few hundred to a
+/// few thousand pairs per call.
+pub struct PairBlock<'a> {
+    /// First grain of each pair (lower index), indices into [`GrainArrays`].
+    pub i: &'a [u32],
+    /// Second grain of each pair.
+    pub j: &'a [u32],
+    /// Tangential spring δ_t of each pair as seen from grain `i`, m (x, y, z); updated in
+    /// place.
+    pub history: [&'a mut [f64]; 3],
+    /// Output: force on grain `i` (grain `j` gets the opposite), N.
+    pub force: [&'a mut [f64]; 3],
+    /// Output: torque on grain `i`, N m.
+    pub torque_i: [&'a mut [f64]; 3],
+    /// Output: torque on grain `j`, N m.
+    pub torque_j: [&'a mut [f64]; 3],
+    /// Output, only on sampled steps (empty slices otherwise): magnitude of the normal
+    /// force, N (0 when not touching), for the contact pressure of Fig 9.
+    pub normal_force: &'a mut [f64],
+    /// Output, only on sampled steps (empty otherwise): overlap δ_n = r_i + r_j − |x_j −
+    /// x_i|, m (≤ 0 when not touching), for the contact count.
+    pub overlap: &'a mut [f64],
+}
+
+impl PairBlock<'_> {
+    /// Number of pairs in the block.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.i.len()
+    }
+    /// Whether the block is empty.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.i.is_empty()
+    }
+    /// Whether this step is sampled (the diagnostic outputs are to be written).
+    #[inline]
+    pub fn diagnostics(&self) -> bool {
+        !self.normal_force.is_empty()
+    }
+}
+
+/// Inputs of one grain pair, for [`PairLaw::pair`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PairInput {
+    /// Separation x_j − x_i (minimum image), m.
+    pub d: DVec3,
+    /// Radius of grain i, m.
+    pub ri: f64,
+    /// Radius of grain j, m.
+    pub rj: f64,
+    /// Velocity of grain i, m/s.
+    pub vi: DVec3,
+    /// Velocity of grain j, m/s.
+    pub vj: DVec3,
+    /// Angular velocity of grain i, rad/s.
+    pub wi: DVec3,
+    /// Angular velocity of grain j, rad/s.
+    pub wj: DVec3,
 }
 
 /// Result of one pair: forces and torques (N, N m) and diagnostics.
@@ -107,23 +213,77 @@ pub struct WallContact {
     pub force: f64,
 }
 
-/// A grain-grain and grain-wall contact law, called on batches.
+/// Inputs of a grain-wall contact call.
+#[derive(Clone, Copy)]
+pub struct WallContext<'a> {
+    /// Grain state, per component.
+    pub grains: GrainArrays<'a>,
+    /// The box.
+    pub domain: &'a Domain,
+    /// Time step, s.
+    pub dt: f64,
+}
+
+/// A grain-grain and grain-wall contact law, called on blocks of pairs.
+///
+/// Most laws implement the simpler [`PairLaw`] (one function per pair) and get this
+/// trait from a blanket implementation whose block loop the compiler vectorises for the
+/// CPU at hand ([`crate::kernel::pairs`]). Implement `ContactLaw` directly only to own
+/// the block loop (a law in a plugin library does, through the C ABI adapter).
 pub trait ContactLaw: Send + Sync {
     /// The module name.
     fn name(&self) -> &str;
     /// Largest contact stiffness among the grains, N/m (for Δt, Eq 13).
     fn max_stiffness(&self, grains: &GrainSet) -> f64;
-    /// Forces of a chunk of pairs. `history` holds each pair's tangential spring (m) and
-    /// is updated in place; `out[k]` receives the result of `pairs[k]`.
-    fn pair_forces(&self, ctx: &ContactContext<'_>, pairs: &[Pair], history: &mut [DVec3], out: &mut [PairForce]);
+    /// Called once per step before the first [`ContactLaw::pair_block`] with the step's
+    /// grain state (a law that needs another layout copies it here). Default: nothing.
+    fn begin_step(&self, _grains: &GrainArrays<'_>) {}
+    /// Forces of a block of pairs; returns the largest overlap of the block as a fraction
+    /// of the smaller radius, max(0, δ_n / min(r_i, r_j)), so the core can stop a run
+    /// whose contacts are too soft.
+    fn pair_block(&self, ctx: &PairContext<'_>, block: &mut PairBlock<'_>) -> f64;
     /// Normal forces of a chunk of grain-wall contacts (walls are frictionless).
-    fn wall_forces(&self, ctx: &ContactContext<'_>, contacts: &mut [WallContact]);
+    fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]);
     /// The error that stopped the law, if any (a dynamic plugin that failed or panicked
-    /// inside [`ContactLaw::pair_forces`] or another call). The scene checks it after each
+    /// inside [`ContactLaw::pair_block`] or another call). The scene checks it after each
     /// batch of calls and stops the run with [`ModelError::Module`]. Laws that cannot fail
     /// keep the default.
     fn failure(&self) -> Option<String> {
         None
+    }
+}
+
+/// A contact law written one pair at a time. The blanket implementation of
+/// [`ContactLaw`] runs [`PairLaw::pair`] over each block in a loop that gathers the
+/// per-component grain arrays and that the compiler vectorises (AVX-512, AVX2 or
+/// scalar, picked at run time), so `pair` should be branch-free: compute both sides of a
+/// condition and select (`if c { a } else { b }` on plain values compiles to a select),
+/// and mark it `#[inline(always)]`. No fused multiply-add: the bits then do not depend on
+/// the vector width.
+pub trait PairLaw: Send + Sync + 'static {
+    /// The module name.
+    fn name(&self) -> &str;
+    /// Largest contact stiffness among the grains, N/m (for Δt, Eq 13).
+    fn max_stiffness(&self, grains: &GrainSet) -> f64;
+    /// Force and torques of one pair at time step `dt` (s); `history` is the pair's
+    /// tangential spring (m), updated in place.
+    fn pair(&self, dt: f64, input: &PairInput, history: &mut DVec3) -> PairForce;
+    /// Normal forces of a chunk of grain-wall contacts (walls are frictionless).
+    fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]);
+}
+
+impl<L: PairLaw> ContactLaw for L {
+    fn name(&self) -> &str {
+        PairLaw::name(self)
+    }
+    fn max_stiffness(&self, grains: &GrainSet) -> f64 {
+        PairLaw::max_stiffness(self, grains)
+    }
+    fn pair_block(&self, ctx: &PairContext<'_>, block: &mut PairBlock<'_>) -> f64 {
+        crate::kernel::pairs::run_block(self, ctx, block)
+    }
+    fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]) {
+        PairLaw::wall_forces(self, ctx, contacts)
     }
 }
 
@@ -145,6 +305,18 @@ pub trait BoundaryCondition: Send + Sync {
     /// [`BoundaryCondition::begin_stage`] and the core applies m g in that sweep.
     /// Constrain motion through the grains' `flags` ([`crate::grains::GrainFlags`]).
     fn apply_forces(&mut self, _world: &mut World) {}
+    /// Whether [`BoundaryCondition::apply_forces`] reads or writes `world.grains`.
+    ///
+    /// The DEM kernel keeps the hot grain state in arrays of its own and brings
+    /// `world.grains` up to date only when someone looks (samples, frames, checkpoints,
+    /// stage starts). For a module that answers `true` (the default, always correct) the
+    /// kernel also brings positions, velocities and the force accumulators into
+    /// `world.grains` around each call, which costs a copy of the hot state per step;
+    /// modules whose per-step hook touches only walls, `world.gravity` or their own state
+    /// answer `false` and cost nothing.
+    fn touches_grains_each_step(&self) -> bool {
+        true
+    }
     /// Observables this module adds.
     fn observables(&self) -> Vec<ObservableInfo> {
         Vec::new()

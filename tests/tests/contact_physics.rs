@@ -190,14 +190,13 @@ fn tangential_history_survives_neighbor_list_rebuilds() {
         for step in 0..4000u64 {
             if let Some(n) = rebuild_every {
                 if step > 0 && step % n == 0 {
-                    let domain = s.world.domain;
-                    s.neighbors.rebuild(&mut s.world.grains, &domain, true);
+                    s.rebuild_neighbors();
                 }
             }
             s.step().expect("stable");
             xs.push(s.world.grains.position[index_of(&s.world.grains, 1)]);
         }
-        (xs, s.neighbors.builds)
+        (xs, s.neighbor_builds())
     };
     let (a, builds_a) = run(None);
     let (b, builds_b) = run(Some(97));

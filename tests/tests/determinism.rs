@@ -29,7 +29,7 @@ fn run(threads: usize) -> Vec<u8> {
         for _ in 0..1000 {
             s.step().expect("stable");
         }
-        assert!(s.neighbors.builds > 1, "the test should cross neighbour-list rebuilds");
+        assert!(s.neighbor_builds() > 1, "the test should cross neighbour-list rebuilds");
         s.checkpoint().unwrap()
     })
 }

@@ -65,7 +65,7 @@ fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &
             })?;
             if let Some(s) = model.as_any().and_then(|a| a.downcast_ref::<DemScene>()) {
                 mem = s.memory_bytes();
-                pairs = s.neighbors.pairs.len();
+                pairs = s.pair_count();
                 n = s.world.grains.len();
             }
             rates.push(rate);
@@ -117,7 +117,7 @@ pub fn bench(grains: usize, steps: u64, repeats: usize, threads: &[usize], scena
                 Ok(r.particle_steps as f64 / t0.elapsed().as_secs_f64())
             })?;
             mem = s.memory_bytes();
-            pairs = s.neighbors.pairs.len();
+            pairs = s.pair_count();
             rates.push(rate);
         }
         report(t, &mut rates, &mut base, pairs, mem, grains);

@@ -52,6 +52,9 @@ pub struct Gravity {
 }
 
 impl BoundaryCondition for Gravity {
+    fn touches_grains_each_step(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "gravity"
     }
@@ -107,6 +110,9 @@ pub struct LateralWalls {
 }
 
 impl BoundaryCondition for LateralWalls {
+    fn touches_grains_each_step(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "lateral-walls"
     }
@@ -190,6 +196,9 @@ pub struct FrozenLayers {
 }
 
 impl BoundaryCondition for FrozenLayers {
+    fn touches_grains_each_step(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "frozen-layers"
     }
@@ -287,6 +296,9 @@ pub struct PlaneWall {
 }
 
 impl BoundaryCondition for PlaneWall {
+    fn touches_grains_each_step(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "plane-wall"
     }

@@ -165,6 +165,9 @@ impl ChannelBc {
 }
 
 impl BoundaryCondition for ChannelBc {
+    fn touches_grains_each_step(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "channel-bc"
     }

@@ -134,6 +134,9 @@ impl ChannelWidth {
 }
 
 impl BoundaryCondition for ChannelWidth {
+    fn touches_grains_each_step(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "channel-width"
     }

@@ -10,15 +10,16 @@
 //! reproduces the paper's Δt = 1.44e-6 s with Table 1; the printed Eq 11 is off by a
 //! factor 2). Grain-wall contacts are frictionless with k = π E r_i / 2.
 //!
-//! The law is called on chunks of pairs by the core; the inner loop is plain monomorphic
-//! Rust over the chunk.
+//! The law implements [`PairLaw`]: one branch-free function per pair
+//! ([`HookeanCoulomb::pair`]), which the core's block loop inlines and vectorises on its
+//! per-component arrays. It gives the same bits as the branching reference
+//! [`hookean_coulomb_pair`] (tested), which the dynamic-plugin example shares.
 
 use esker_core::error::{ModelError, ParamError};
 use esker_core::grains::GrainSet;
-use esker_core::neighbors::Pair;
 use esker_core::plugin::{
-    BuildContext, ContactContext, ContactLaw, ModuleInstance, ModuleKind, PairForce, Plugin, PluginConfig, Registry,
-    RegistryError, TypedFactory, WallContact,
+    BuildContext, ModuleInstance, ModuleKind, PairForce, PairInput, PairLaw, Plugin, PluginConfig, Registry, RegistryError,
+    TypedFactory, WallContact, WallContext,
 };
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -156,7 +157,70 @@ pub fn hookean_coulomb_pair(
     PairForce { force, torque_i: torque, torque_j, normal_force: fn_mag, overlap }
 }
 
-impl ContactLaw for HookeanCoulomb {
+/// [`hookean_coulomb_pair`] without branches: both sides of each condition are computed
+/// and one is selected, so a loop over pairs vectorises. Operation for operation the same
+/// arithmetic, so the same bits (non-touching pairs give zero force and spring, and their
+/// (negative) overlap, as there).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn hookean_coulomb_pair_select(
+    k: f64,
+    mu: f64,
+    gamma_n: f64,
+    gamma_t: f64,
+    dt: f64,
+    p: &PairInput,
+    history: &mut DVec3,
+) -> PairForce {
+    let (d, ri, rj) = (p.d, p.ri, p.rj);
+    let dist2 = d.length_squared();
+    let reach = ri + rj;
+    let touching = dist2 < reach * reach;
+    let dist = dist2.sqrt();
+    let n = d * (1.0 / dist);
+    let overlap = reach - dist;
+    let v_rel = p.vi - p.vj + (p.wi * ri + p.wj * rj).cross(n);
+    let vn = v_rel.dot(n);
+    let vt = v_rel - n * vn;
+    let fn_mag = (k * overlap + gamma_n * vn).max(0.0);
+
+    // Rotate the spring onto the tangent plane, keeping its length (as the reference:
+    // a zero spring stays as it is; a spring along n is only projected).
+    let s0 = *history;
+    let len2 = s0.length_squared();
+    let projected = s0 - n * s0.dot(n);
+    let l2 = projected.length_squared();
+    let scaled = projected * (len2 / l2).sqrt();
+    let rotated = select3(l2 > 0.0, scaled, projected);
+    let s1 = select3(len2 > 0.0, rotated, s0) + vt * dt;
+    let ft_elastic = -(s1 * k) - vt * gamma_t;
+    let ft2 = ft_elastic.length_squared();
+    let cap = mu * fn_mag;
+    let sliding = ft2 > cap * cap;
+    let ft_len = ft2.sqrt();
+    let ft_capped = select3(ft_len > 0.0, ft_elastic * (cap / ft_len), ft_elastic);
+    let ft = select3(sliding, ft_capped, ft_elastic);
+    let s_coulomb = -(ft + vt * gamma_t) * (1.0 / k);
+    let s2 = select3(sliding, s_coulomb, s1);
+    *history = select3(touching, s2, DVec3::ZERO);
+    let force = -n * fn_mag + ft;
+    let torque_i = (n * ri).cross(ft);
+    let torque_j = (n * rj).cross(ft);
+    PairForce {
+        force: select3(touching, force, DVec3::ZERO),
+        torque_i: select3(touching, torque_i, DVec3::ZERO),
+        torque_j: select3(touching, torque_j, DVec3::ZERO),
+        normal_force: if touching { fn_mag } else { 0.0 },
+        overlap,
+    }
+}
+
+#[inline(always)]
+fn select3(c: bool, a: DVec3, b: DVec3) -> DVec3 {
+    DVec3::new(if c { a.x } else { b.x }, if c { a.y } else { b.y }, if c { a.z } else { b.z })
+}
+
+impl PairLaw for HookeanCoulomb {
     fn name(&self) -> &str {
         "hookean-coulomb"
     }
@@ -167,34 +231,24 @@ impl ContactLaw for HookeanCoulomb {
         self.pair_stiffness(r_max, r_max).max(self.wall_stiffness(r_max))
     }
 
-    fn pair_forces(&self, ctx: &ContactContext<'_>, pairs: &[Pair], history: &mut [DVec3], out: &mut [PairForce]) {
-        let g = ctx.grains;
+    #[inline(always)]
+    fn pair(&self, dt: f64, input: &PairInput, history: &mut DVec3) -> PairForce {
         let p = &self.params;
-        for ((pair, h), o) in pairs.iter().zip(history.iter_mut()).zip(out.iter_mut()) {
-            let (i, j) = (pair.i as usize, pair.j as usize);
-            let d = ctx.domain.min_image(g.position[j] - g.position[i]);
-            *o = hookean_coulomb_pair(
-                self.pair_stiffness(g.radius[i], g.radius[j]),
-                p.friction,
-                p.normal_damping,
-                p.tangential_damping,
-                ctx.dt,
-                d,
-                g.radius[i],
-                g.radius[j],
-                g.velocity[i],
-                g.velocity[j],
-                g.angular_velocity[i],
-                g.angular_velocity[j],
-                h,
-            );
-        }
+        hookean_coulomb_pair_select(
+            self.pair_stiffness(input.ri, input.rj),
+            p.friction,
+            p.normal_damping,
+            p.tangential_damping,
+            dt,
+            input,
+            history,
+        )
     }
 
-    fn wall_forces(&self, ctx: &ContactContext<'_>, contacts: &mut [WallContact]) {
-        let g = ctx.grains;
+    fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]) {
+        let r = ctx.grains.radius;
         for c in contacts.iter_mut() {
-            let r = g.radius[c.grain as usize];
+            let r = r[c.grain as usize];
             c.force = (self.wall_stiffness(r) * c.overlap + self.params.normal_damping * c.approach_speed).max(0.0);
         }
     }

@@ -101,6 +101,9 @@ impl IceWall {
 }
 
 impl BoundaryCondition for IceWall {
+    fn touches_grains_each_step(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "ice-wall"
     }

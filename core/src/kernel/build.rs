@@ -1,0 +1,124 @@
+//! Neighbour-list builds on the kernel's arrays: cell order, the half pair list and the
+//! tangential springs carried over by grain identity.
+//!
+//! On a build, grains are (optionally) sorted into cell order so that neighbours sit
+//! close in memory, candidate pairs `i < j` closer than `r_i + r_j + skin` are listed in
+//! a fixed order (by `i`, then `j`), and the spring of every pair that already existed
+//! is carried over by grain identity (see [`crate::neighbors`] for the cell grid).
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::{HotGrains, HotPairs, Vec3s};
+use crate::geometry::Domain;
+use crate::neighbors::CellGrid;
+
+/// Rebuilds `pairs` for `grains`; when `reorder` is set, first sorts the grains into
+/// cell order. Returns the permutation applied (new index `k` holds old grain `perm[k]`)
+/// when the grains were reordered.
+pub fn rebuild(grains: &mut HotGrains, pairs: &mut HotPairs, domain: &Domain, reorder: bool) -> Option<Vec<u32>> {
+    let n = grains.len();
+    let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
+    let skin = pairs.skin;
+    let cutoff = 2.0 * r_max + skin;
+    let grid = CellGrid::new(domain, cutoff);
+
+    // Old springs keyed by grain identity (lower id first, spring as seen from it).
+    let mut old: HashMap<(u32, u32), DVec3> = HashMap::with_capacity(pairs.len());
+    for k in 0..pairs.len() {
+        let h = pairs.history.get(k);
+        if h != DVec3::ZERO {
+            let (a, b) = (grains.id[pairs.i[k] as usize], grains.id[pairs.j[k] as usize]);
+            if a < b {
+                old.insert((a, b), h);
+            } else {
+                old.insert((b, a), -h);
+            }
+        }
+    }
+
+    let cell_index = |g: &HotGrains| -> Vec<usize> {
+        (0..n).into_par_iter().with_min_len(super::GRAIN_CHUNK).map(|k| grid.index(grid.coord(g.position.get(k)))).collect()
+    };
+    let mut cell_of = cell_index(grains);
+    let mut applied = None;
+    if reorder {
+        let mut perm: Vec<u32> = (0..n as u32).collect();
+        perm.sort_by_key(|&k| (cell_of[k as usize], grains.id[k as usize]));
+        if perm.iter().enumerate().any(|(k, &p)| k as u32 != p) {
+            grains.permute(&perm);
+            cell_of = cell_index(grains);
+            applied = Some(perm);
+        }
+    }
+
+    // Grains per cell (counting sort; indices stay ascending within a cell).
+    let ncell = grid.count();
+    let mut start = vec![0u32; ncell + 1];
+    for &c in &cell_of {
+        start[c + 1] += 1;
+    }
+    for c in 0..ncell {
+        start[c + 1] += start[c];
+    }
+    let mut fill = start.clone();
+    let mut members = vec![0u32; n];
+    for (k, &c) in cell_of.iter().enumerate() {
+        members[fill[c] as usize] = k as u32;
+        fill[c] += 1;
+    }
+
+    let pos = &grains.position;
+    let rad = &grains.radius;
+    let per_grain: Vec<Vec<u32>> = (0..n)
+        .into_par_iter()
+        .with_min_len(256)
+        .map_init(Vec::new, |stencil, i| {
+            let xi = pos.get(i);
+            let c = grid.coord(xi);
+            grid.stencil(c, stencil);
+            let mut js = Vec::new();
+            for &cell in stencil.iter() {
+                for &j in &members[start[cell] as usize..start[cell + 1] as usize] {
+                    if (j as usize) <= i {
+                        continue;
+                    }
+                    let d = domain.min_image(pos.get(j as usize) - xi);
+                    let reach = rad[i] + rad[j as usize] + skin;
+                    if d.length_squared() < reach * reach {
+                        js.push(j);
+                    }
+                }
+            }
+            js.sort_unstable();
+            js
+        })
+        .collect();
+
+    let total: usize = per_grain.iter().map(Vec::len).sum();
+    pairs.i.clear();
+    pairs.j.clear();
+    pairs.i.reserve(total);
+    pairs.j.reserve(total);
+    for (i, js) in per_grain.iter().enumerate() {
+        pairs.i.extend(std::iter::repeat_n(i as u32, js.len()));
+        pairs.j.extend_from_slice(js);
+    }
+    let mut history = Vec3s::zeros(total);
+    for k in 0..total {
+        let (a, b) = (grains.id[pairs.i[k] as usize], grains.id[pairs.j[k] as usize]);
+        let h = if a < b {
+            old.get(&(a, b)).copied().unwrap_or(DVec3::ZERO)
+        } else {
+            -old.get(&(b, a)).copied().unwrap_or(DVec3::ZERO)
+        };
+        history.set(k, h);
+    }
+    pairs.history = history;
+    pairs.index(n);
+    grains.reference = grains.position.clone();
+    pairs.builds += 1;
+    applied
+}

@@ -1,0 +1,245 @@
+//! The block loop of [`PairLaw`] contact laws: gather the per-component grain arrays,
+//! evaluate the law pair by pair, scatter the small per-pair result.
+//!
+//! The loop is written once ([`block_body`]) and compiled three times: for AVX-512, for
+//! AVX2 and for the baseline x86-64 (or any other CPU). [`run_block`] picks the widest
+//! path the CPU at hand supports when it is first called ([`VectorPath::detect`]);
+//! [`set_vector_path`] forces one (tests compare the paths bit for bit). With a
+//! branch-free law LLVM vectorises the loop with gathers; the paths give the same bits,
+//! because the physics uses no fused multiply-add (Rust never contracts `a * b + c` on
+//! its own) and every lane does the same IEEE operations as the scalar loop.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use glam::DVec3;
+
+use crate::plugin::{PairBlock, PairContext, PairInput, PairLaw};
+
+/// Which compiled version of the pair loop runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VectorPath {
+    /// Baseline instructions of the target (SSE2 on x86-64).
+    Scalar,
+    /// 256-bit AVX2 (with gathers).
+    Avx2,
+    /// 512-bit AVX-512F.
+    Avx512,
+}
+
+impl VectorPath {
+    /// The widest path this CPU supports.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return VectorPath::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return VectorPath::Avx2;
+            }
+        }
+        VectorPath::Scalar
+    }
+
+    /// Whether this CPU can run the path.
+    pub fn supported(self) -> bool {
+        match self {
+            VectorPath::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            VectorPath::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            VectorPath::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// Short name for reports (`scalar`, `avx2`, `avx512`).
+    pub fn name(self) -> &'static str {
+        match self {
+            VectorPath::Scalar => "scalar",
+            VectorPath::Avx2 => "avx2",
+            VectorPath::Avx512 => "avx512",
+        }
+    }
+}
+
+/// 0: not chosen yet; else 1 + the path's index.
+static PATH: AtomicU8 = AtomicU8::new(0);
+
+/// The path [`run_block`] uses (detected on first use unless set).
+pub fn vector_path() -> VectorPath {
+    match PATH.load(Ordering::Relaxed) {
+        1 => VectorPath::Scalar,
+        2 => VectorPath::Avx2,
+        3 => VectorPath::Avx512,
+        _ => {
+            let p = VectorPath::detect();
+            set_vector_path(p);
+            p
+        }
+    }
+}
+
+/// Forces a path for the whole process (falls back to the widest supported one when the
+/// CPU lacks it). Returns the path now in use.
+pub fn set_vector_path(path: VectorPath) -> VectorPath {
+    let p = if path.supported() { path } else { VectorPath::detect() };
+    let code = match p {
+        VectorPath::Scalar => 1,
+        VectorPath::Avx2 => 2,
+        VectorPath::Avx512 => 3,
+    };
+    PATH.store(code, Ordering::Relaxed);
+    p
+}
+
+/// Runs `law` over a block of pairs on the current [`vector_path`]; returns the block's
+/// largest overlap as a fraction of the smaller radius (≥ 0).
+///
+/// # Panics
+/// When the block's slices differ in length or an index lies outside the grain arrays
+/// (a bug of the caller, never of user input).
+pub fn run_block<L: PairLaw>(law: &L, ctx: &PairContext<'_>, block: &mut PairBlock<'_>) -> f64 {
+    run_block_on(vector_path(), law, ctx, block)
+}
+
+/// [`run_block`] on a given path (tests compare the paths).
+pub fn run_block_on<L: PairLaw>(path: VectorPath, law: &L, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
+    let n = b.i.len();
+    let g = &ctx.grains;
+    let ng = g.radius.len();
+    assert!(b.j.len() == n, "pair block: {} first and {} second grains", n, b.j.len());
+    for s in b.history.iter().chain(&b.force).chain(&b.torque_i).chain(&b.torque_j) {
+        assert!(s.len() == n, "pair block: an output slice of {} for {n} pairs", s.len());
+    }
+    let diag = !b.normal_force.is_empty();
+    assert!(!diag || (b.normal_force.len() == n && b.overlap.len() == n), "pair block: diagnostics of another length");
+    for s in g.position.iter().chain(&g.velocity).chain(&g.angular_velocity) {
+        assert!(s.len() == ng, "grain arrays of different lengths");
+    }
+    if n == 0 {
+        return 0.0;
+    }
+    let top = b.i.iter().zip(b.j).fold(0u32, |m, (&i, &j)| m.max(i).max(j));
+    assert!((top as usize) < ng, "pair block: grain index {top} beyond {ng} grains");
+    let path = if path.supported() { path } else { VectorPath::Scalar };
+    // SAFETY: lengths and indices checked above; the target-feature versions run only
+    // where the CPU has the feature.
+    unsafe {
+        match (path, diag) {
+            #[cfg(target_arch = "x86_64")]
+            (VectorPath::Avx512, false) => block_avx512::<L, false>(law, ctx, b),
+            #[cfg(target_arch = "x86_64")]
+            (VectorPath::Avx512, true) => block_avx512::<L, true>(law, ctx, b),
+            #[cfg(target_arch = "x86_64")]
+            (VectorPath::Avx2, false) => block_avx2::<L, false>(law, ctx, b),
+            #[cfg(target_arch = "x86_64")]
+            (VectorPath::Avx2, true) => block_avx2::<L, true>(law, ctx, b),
+            (_, false) => block_body::<L, false>(law, ctx, b),
+            (_, true) => block_body::<L, true>(law, ctx, b),
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,avx")]
+unsafe fn block_avx512<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
+    // SAFETY: the caller's contract.
+    unsafe { block_body::<L, DIAG>(law, ctx, b) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx")]
+unsafe fn block_avx2<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
+    // SAFETY: the caller's contract.
+    unsafe { block_body::<L, DIAG>(law, ctx, b) }
+}
+
+/// Minimum image of one separation component: `half` is half the box length along a
+/// periodic axis and +∞ along the others (so neither select fires). Exact for
+/// |d| ≤ 1.5 L, which holds for every pair of wrapped positions, and the same bits as
+/// [`crate::geometry::Domain::min_image`] there.
+#[inline(always)]
+fn min_image_select(d: f64, half: f64, l: f64) -> f64 {
+    let a = if d > half { d - l } else { d };
+    if d < -half {
+        d + l
+    } else {
+        a
+    }
+}
+
+/// The loop. Safety: `b`'s slices all have `b.i.len()` entries (diagnostics too when
+/// `DIAG`), every index is below the grain count, and the grain slices share one length.
+#[inline(always)]
+unsafe fn block_body<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
+    let g = &ctx.grains;
+    let [px, py, pz] = g.position;
+    let [vx, vy, vz] = g.velocity;
+    let [wx, wy, wz] = g.angular_velocity;
+    let r = g.radius;
+    let size = ctx.domain.size();
+    let per = ctx.domain.periodic;
+    let half = |a: usize| if per[a] { 0.5 * size[a] } else { f64::INFINITY };
+    let (hx, hy, hz) = (half(0), half(1), half(2));
+    let (lx, ly, lz) = (size.x, size.y, size.z);
+    let dt = ctx.dt;
+    let n = b.i.len();
+    let (ii, jj) = (b.i, b.j);
+    let [shx, shy, shz] = &mut b.history;
+    let [fx, fy, fz] = &mut b.force;
+    let [tix, tiy, tiz] = &mut b.torque_i;
+    let [tjx, tjy, tjz] = &mut b.torque_j;
+    let nf = &mut *b.normal_force;
+    let ov = &mut *b.overlap;
+    // Largest relative overlap as the bits of a non-negative double: integer maxima
+    // vectorise where floating-point ones would need fast-math.
+    let mut top: u64 = 0;
+    for k in 0..n {
+        // SAFETY: the function's contract.
+        unsafe {
+            let a = *ii.get_unchecked(k) as usize;
+            let c = *jj.get_unchecked(k) as usize;
+            let d = DVec3::new(
+                min_image_select(*px.get_unchecked(c) - *px.get_unchecked(a), hx, lx),
+                min_image_select(*py.get_unchecked(c) - *py.get_unchecked(a), hy, ly),
+                min_image_select(*pz.get_unchecked(c) - *pz.get_unchecked(a), hz, lz),
+            );
+            let (ri, rj) = (*r.get_unchecked(a), *r.get_unchecked(c));
+            let input = PairInput {
+                d,
+                ri,
+                rj,
+                vi: DVec3::new(*vx.get_unchecked(a), *vy.get_unchecked(a), *vz.get_unchecked(a)),
+                vj: DVec3::new(*vx.get_unchecked(c), *vy.get_unchecked(c), *vz.get_unchecked(c)),
+                wi: DVec3::new(*wx.get_unchecked(a), *wy.get_unchecked(a), *wz.get_unchecked(a)),
+                wj: DVec3::new(*wx.get_unchecked(c), *wy.get_unchecked(c), *wz.get_unchecked(c)),
+            };
+            let mut h = DVec3::new(*shx.get_unchecked(k), *shy.get_unchecked(k), *shz.get_unchecked(k));
+            let out = law.pair(dt, &input, &mut h);
+            *shx.get_unchecked_mut(k) = h.x;
+            *shy.get_unchecked_mut(k) = h.y;
+            *shz.get_unchecked_mut(k) = h.z;
+            *fx.get_unchecked_mut(k) = out.force.x;
+            *fy.get_unchecked_mut(k) = out.force.y;
+            *fz.get_unchecked_mut(k) = out.force.z;
+            *tix.get_unchecked_mut(k) = out.torque_i.x;
+            *tiy.get_unchecked_mut(k) = out.torque_i.y;
+            *tiz.get_unchecked_mut(k) = out.torque_i.z;
+            *tjx.get_unchecked_mut(k) = out.torque_j.x;
+            *tjy.get_unchecked_mut(k) = out.torque_j.y;
+            *tjz.get_unchecked_mut(k) = out.torque_j.z;
+            if DIAG {
+                *nf.get_unchecked_mut(k) = out.normal_force;
+                *ov.get_unchecked_mut(k) = out.overlap;
+            }
+            // max over pairs of δ/min(r_i, r_j) = max over grains of δ/r (the overlap
+            // observable), with the same rounding: δ · (1/r).
+            let rel = out.overlap * (1.0 / ri.min(rj));
+            let rel = if rel > 0.0 { rel } else { 0.0 };
+            top = top.max(rel.to_bits());
+        }
+    }
+    f64::from_bits(top)
+}

@@ -949,6 +949,10 @@ impl Model for DemScene {
         Some(self)
     }
 
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        Some(self)
+    }
+
     fn checkpoint(&self) -> Result<Vec<u8>, ModelError> {
         let ck = Checkpoint {
             world: self.world.clone(),

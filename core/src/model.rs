@@ -117,6 +117,10 @@ pub trait Model: Send {
     fn as_any(&self) -> Option<&dyn std::any::Any> {
         None
     }
+    /// The concrete model, mutably (benchmarks switch on the DEM scene's phase clock).
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        None
+    }
     /// Serialises the full state (restart file body).
     fn checkpoint(&self) -> Result<Vec<u8>, ModelError>;
     /// Restores a state written by [`Model::checkpoint`] of the same scenario.

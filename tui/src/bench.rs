@@ -1,10 +1,13 @@
 //! `esker bench`: particle-steps per second on a dense packing with the paper's
-//! parameters (Table 1), for several thread counts, and bytes of memory per grain.
+//! parameters (Table 1), for several thread counts, where the step's time goes (per
+//! phase, in ns per grain-step) and bytes of memory per grain.
 
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
-use esker_core::dem::DemScene;
+use esker_core::dem::{DemScene, PhaseTimes};
+use esker_core::geometry::Wall;
+use esker_core::kernel::pairs::{set_vector_path, VectorPath};
 use esker_core::model::Model;
 use esker_core::plugin::{ModuleInstance, PluginConfig, World};
 use esker_core::scenario::{IntegrationParameters, LatticeSpec, StageSpec};
@@ -12,8 +15,10 @@ use glam::DVec3;
 
 use crate::CmdResult;
 
-/// A dense packing: a simple-cubic lattice with spacing 0.0205 m (below the mean diameter
-/// of r = 8-12 mm grains), so neighbours overlap as in a pack under load.
+/// A dense packing in a closed box: a simple-cubic lattice with spacing 0.0205 m (about
+/// the mean diameter of r = 8-12 mm grains, so neighbours overlap as in a pack under
+/// load), inside six static walls half a spacing outside the lattice, so the grains that
+/// the overlaps push apart stay in the box for any grain count.
 fn scene(grains: usize) -> Result<DemScene> {
     let side = ((grains as f64) / 4.0).cbrt();
     let nx = (side * 2.0).round().max(1.0) as usize;
@@ -26,9 +31,21 @@ fn scene(grains: usize) -> Result<DemScene> {
     for i in 0..grains.min(all.len()) {
         g2.push(all.position[i], all.radius[i], 2600.0);
     }
-    let hi = DVec3::new(nx as f64, ny as f64, nz as f64) * spacing + DVec3::splat(0.05);
-    let domain = esker_core::geometry::Domain { lo: DVec3::splat(-0.05), hi, periodic: [false; 3] };
-    let world = World { grains: g2, domain, ..Default::default() };
+    let lo = DVec3::splat(-0.5 * spacing);
+    let hi = DVec3::new(nx as f64, ny as f64, nz as f64) * spacing + lo;
+    let domain = esker_core::geometry::Domain { lo: lo - DVec3::splat(0.05), hi: hi + DVec3::splat(0.05), periodic: [false; 3] };
+    let mut world = World { grains: g2, domain, ..Default::default() };
+    let size = hi - lo;
+    for (name, normal, point, area) in [
+        ("x-", DVec3::X, lo, size.y * size.z),
+        ("x+", -DVec3::X, hi, size.y * size.z),
+        ("y-", DVec3::Y, lo, size.x * size.z),
+        ("y+", -DVec3::Y, hi, size.x * size.z),
+        ("z-", DVec3::Z, lo, size.x * size.y),
+        ("z+", -DVec3::Z, hi, size.x * size.y),
+    ] {
+        world.walls.add(Wall::fixed(name, normal, point, area));
+    }
     let ModuleInstance::Contact(law) = esker_hookean_coulomb::HookeanCoulombParams::default()
         .build(&esker_core::plugin::BuildContext { scenario_dir: ".".into(), seed: 1, stage_names: vec![] })
         .map_err(|e| anyhow!("{e}"))?
@@ -39,88 +56,161 @@ fn scene(grains: usize) -> Result<DemScene> {
     Ok(DemScene::new(world, law, Vec::new(), Vec::new(), params))
 }
 
+/// The CPU's model name (from /proc/cpuinfo), for the report.
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|s| s.trim().to_string()))
+        .unwrap_or_else(|| "unknown CPU".into())
+}
+
+/// What one timed repetition measured.
+struct Sample {
+    rate: f64,
+    phases: PhaseTimes,
+}
+
+/// Times `steps` steps of `scene` (after 20 warm-up steps): particle-steps/s with the
+/// phase clock off, then the phase breakdown from a second, shorter timed run with it on.
+fn time_scene(scene: &mut DemScene, steps: u64) -> Result<Sample> {
+    scene.advance(f64::INFINITY, 20).map_err(|e| anyhow!("{e}"))?;
+    let t0 = Instant::now();
+    let r = scene.advance(f64::INFINITY, steps).map_err(|e| anyhow!("{e}"))?;
+    let rate = r.particle_steps as f64 / t0.elapsed().as_secs_f64();
+    scene.phase_times = PhaseTimes::default();
+    scene.time_phases = true;
+    scene.advance(f64::INFINITY, (steps / 4).max(10)).map_err(|e| anyhow!("{e}"))?;
+    scene.time_phases = false;
+    Ok(Sample { rate, phases: scene.phase_times })
+}
+
+fn header(what: &str, steps: u64, repeats: usize, path: VectorPath) {
+    println!("esker bench: {what}, {steps} steps × {repeats} repeats");
+    println!(
+        "machine: {} ({} logical cores available); pair loop: {}",
+        cpu_model(),
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        path.name()
+    );
+}
+
 /// Times `steps` steps of a scenario's grain scene (its first stage's modules), built
 /// afresh for each repetition; returns the median particle-steps/s per thread count.
-fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &[usize]) -> CmdResult {
+fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &[usize], vpath: VectorPath) -> CmdResult {
     let loaded = crate::headless::load(path, &[])?;
-    println!(
-        "esker bench: scenario {} (its first stage's modules), {steps} steps × {repeats} repeats",
-        path.display()
-    );
-    println!("machine: {} logical cores available", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    header(&format!("scenario {} (its first stage's modules)", path.display()), steps, repeats, vpath);
     let stage = loaded.scenario.stages[0].clone();
     let mut base = None;
     for &t in threads {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
-        let mut rates = Vec::new();
-        let (mut mem, mut pairs, mut n) = (0usize, 0usize, 0usize);
+        let mut samples = Vec::new();
+        let mut facts = Facts::default();
         for _ in 0..repeats.max(1) {
             let mut model = pool.install(|| esker_core::build::build_model(&loaded)).map_err(|e| anyhow!("{e}"))?;
-            let rate = pool.install(|| -> Result<f64> {
+            let rate = pool.install(|| -> Result<Sample> {
                 model.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;
-                model.advance(f64::INFINITY, 20).map_err(|e| anyhow!("{e}"))?;
-                let t0 = Instant::now();
-                let r = model.advance(f64::INFINITY, steps).map_err(|e| anyhow!("{e}"))?;
-                Ok(r.particle_steps as f64 / t0.elapsed().as_secs_f64())
+                let scene = dem_mut(model.as_mut()).ok_or_else(|| anyhow!("{} is not a grain scene", path.display()))?;
+                let sample = time_scene(scene, steps)?;
+                facts = Facts::of(scene);
+                Ok(sample)
             })?;
-            if let Some(s) = model.as_any().and_then(|a| a.downcast_ref::<DemScene>()) {
-                mem = s.memory_bytes();
-                pairs = s.pair_count();
-                n = s.world.grains.len();
-            }
-            rates.push(rate);
+            samples.push(rate);
         }
-        report(t, &mut rates, &mut base, pairs, mem, n);
+        report(t, &mut samples, &mut base, &facts);
     }
     Ok(0)
 }
 
-fn report(t: usize, rates: &mut [f64], base: &mut Option<f64>, pairs: usize, mem: usize, grains: usize) {
-    rates.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
-    let median = rates[rates.len() / 2];
+/// The grain scene behind a model, mutably.
+fn dem_mut(model: &mut dyn Model) -> Option<&mut DemScene> {
+    model.as_any_mut().and_then(|a| a.downcast_mut::<DemScene>())
+}
+
+/// Sizes of the measured scene.
+#[derive(Default)]
+struct Facts {
+    grains: usize,
+    pairs: usize,
+    bytes: usize,
+    kernel_bytes: usize,
+}
+
+impl Facts {
+    fn of(s: &DemScene) -> Self {
+        Facts { grains: s.world.grains.len(), pairs: s.pair_count(), bytes: s.memory_bytes(), kernel_bytes: s.kernel_bytes() }
+    }
+}
+
+fn report(t: usize, samples: &mut [Sample], base: &mut Option<f64>, f: &Facts) {
+    samples.sort_by(|a, b| a.rate.partial_cmp(&b.rate).expect("finite"));
+    let mid = &samples[samples.len() / 2];
+    let median = mid.rate;
     let speedup = base.map(|b: f64| median / b).unwrap_or(1.0);
     if base.is_none() {
         *base = Some(median);
     }
-    let n = grains.max(1) as f64;
+    let n = f.grains.max(1) as f64;
     println!(
-        "threads {t}: median {median:.3e} particle-steps/s (min {:.3e}, max {:.3e}), speed-up {speedup:.2}×; {grains} grains, {:.2} pairs/grain in the half list; {:.0} bytes/grain",
-        rates[0],
-        rates[rates.len() - 1],
-        pairs as f64 / n,
-        mem as f64 / n
+        "threads {t}: median {median:.3e} particle-steps/s (min {:.3e}, max {:.3e}), {:.1} ns per grain-step, speed-up {speedup:.2}×; {} grains, {:.2} pairs/grain in the half list; {:.0} bytes/grain in all, {:.0} in the kernel",
+        samples[0].rate,
+        samples[samples.len() - 1].rate,
+        1e9 / median,
+        f.grains,
+        f.pairs as f64 / n,
+        f.bytes as f64 / n,
+        f.kernel_bytes as f64 / n,
+    );
+    let p = &mid.phases;
+    let per = |s: f64| 1e9 * s / (p.steps.max(1) as f64 * n);
+    println!(
+        "  phases (ns per grain-step, clocked run): pairs {:.1}, gather+update {:.1}, walls+modules {:.1}, rebuild {:.1}, view sync {:.1}, fluid {:.1}",
+        per(p.pairs),
+        per(p.gather_update),
+        per(p.walls_and_modules),
+        per(p.rebuild),
+        per(p.sync),
+        per(p.fluid)
     );
 }
 
 /// Runs the benchmark and prints a table.
-pub fn bench(grains: usize, steps: u64, repeats: usize, threads: &[usize], scenario: Option<std::path::PathBuf>) -> CmdResult {
+pub fn bench(
+    grains: usize,
+    steps: u64,
+    repeats: usize,
+    threads: &[usize],
+    scenario: Option<std::path::PathBuf>,
+    vector_path: Option<VectorPath>,
+) -> CmdResult {
+    let vpath = match vector_path {
+        Some(p) => set_vector_path(p),
+        None => esker_core::kernel::pairs::vector_path(),
+    };
     if let Some(path) = scenario {
-        return bench_scenario(&path, steps, repeats, threads);
+        return bench_scenario(&path, steps, repeats, threads, vpath);
     }
-    println!("esker bench: {grains} grains, Hookean-Coulomb (Table 1: E = 7e8 Pa, μ = 0.5), ε = 0.07, {steps} steps × {repeats} repeats");
-    println!("machine: {} logical cores available", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    header(
+        &format!("{grains} grains in a closed box, Hookean-Coulomb (Table 1: E = 7e8 Pa, μ = 0.5), ε = 0.07"),
+        steps,
+        repeats,
+        vpath,
+    );
     let mut base = None;
     for &t in threads {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
-        let mut rates = Vec::new();
-        let mut mem = 0usize;
-        let mut pairs = 0usize;
+        let mut samples = Vec::new();
+        let mut facts = Facts::default();
         for _ in 0..repeats.max(1) {
             let mut s = scene(grains)?;
             let stage = StageSpec { name: "bench".into(), duration: 1.0, steady: None };
-            let rate = pool.install(|| -> Result<f64> {
+            let sample = pool.install(|| -> Result<Sample> {
                 s.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;
-                // Warm up (first rebuild, caches).
-                s.advance(f64::INFINITY, 20).map_err(|e| anyhow!("{e}"))?;
-                let t0 = Instant::now();
-                let r = s.advance(f64::INFINITY, steps).map_err(|e| anyhow!("{e}"))?;
-                Ok(r.particle_steps as f64 / t0.elapsed().as_secs_f64())
+                time_scene(&mut s, steps)
             })?;
-            mem = s.memory_bytes();
-            pairs = s.pair_count();
-            rates.push(rate);
+            facts = Facts::of(&s);
+            samples.push(sample);
         }
-        report(t, &mut rates, &mut base, pairs, mem, grains);
+        report(t, &mut samples, &mut base, &facts);
     }
     Ok(0)
 }

@@ -161,7 +161,20 @@ enum Command {
         /// (its preparation runs once and is cached).
         #[arg(long)]
         scenario: Option<PathBuf>,
+        /// Pair-loop version: scalar, avx2 or avx512 (default: the widest this CPU has).
+        #[arg(long, value_parser = parse_vector_path)]
+        vector_path: Option<esker_core::kernel::pairs::VectorPath>,
     },
+}
+
+fn parse_vector_path(s: &str) -> Result<esker_core::kernel::pairs::VectorPath, String> {
+    use esker_core::kernel::pairs::VectorPath;
+    match s {
+        "scalar" => Ok(VectorPath::Scalar),
+        "avx2" => Ok(VectorPath::Avx2),
+        "avx512" => Ok(VectorPath::Avx512),
+        _ => Err(format!("unknown vector path `{s}` (scalar, avx2, avx512)")),
+    }
 }
 
 #[derive(Subcommand, Debug)]
@@ -250,8 +263,8 @@ fn main() {
         Some(Command::Study { study: StudyCommand::Accuracy { study, out, jobs, merge } }) => {
             study::accuracy(&study, out, jobs, merge)
         }
-        Some(Command::Bench { grains, steps, repeats, threads, scenario }) => {
-            bench::bench(grains, steps, repeats, &threads, scenario)
+        Some(Command::Bench { grains, steps, repeats, threads, scenario, vector_path }) => {
+            bench::bench(grains, steps, repeats, &threads, scenario, vector_path)
         }
         Some(Command::Tui { scenario, out, threads, overrides }) => {
             tui::run(tui::TuiOptions { target: scenario, out, threads, overrides })

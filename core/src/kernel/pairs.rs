@@ -175,24 +175,81 @@ fn min_image_select(d: f64, half: f64, l: f64) -> f64 {
 #[inline(always)]
 unsafe fn block_body<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
     let g = &ctx.grains;
-    let [px, py, pz] = g.position;
-    let [vx, vy, vz] = g.velocity;
-    let [wx, wy, wz] = g.angular_velocity;
-    let r = g.radius;
     let size = ctx.domain.size();
     let per = ctx.domain.periodic;
     let half = |a: usize| if per[a] { 0.5 * size[a] } else { f64::INFINITY };
-    let (hx, hy, hz) = (half(0), half(1), half(2));
-    let (lx, ly, lz) = (size.x, size.y, size.z);
-    let dt = ctx.dt;
-    let n = b.i.len();
-    let (ii, jj) = (b.i, b.j);
+    let box_ = Box3 { half: [half(0), half(1), half(2)], len: [size.x, size.y, size.z] };
     let [shx, shy, shz] = &mut b.history;
     let [fx, fy, fz] = &mut b.force;
     let [tix, tiy, tiz] = &mut b.torque_i;
     let [tjx, tjy, tjz] = &mut b.torque_j;
-    let nf = &mut *b.normal_force;
-    let ov = &mut *b.overlap;
+    // SAFETY: the caller's contract. Each array is its own parameter, so the compiler
+    // knows they do not alias (without that it would not vectorise the loop).
+    unsafe {
+        pair_loop::<L, DIAG>(
+            law,
+            ctx.dt,
+            &box_,
+            b.i,
+            b.j,
+            [g.position[0], g.position[1], g.position[2]],
+            [g.velocity[0], g.velocity[1], g.velocity[2]],
+            [g.angular_velocity[0], g.angular_velocity[1], g.angular_velocity[2]],
+            g.radius,
+            shx,
+            shy,
+            shz,
+            fx,
+            fy,
+            fz,
+            tix,
+            tiy,
+            tiz,
+            tjx,
+            tjy,
+            tjz,
+            b.normal_force,
+            b.overlap,
+        )
+    }
+}
+
+/// The minimum-image box of the pair loop.
+struct Box3 {
+    half: [f64; 3],
+    len: [f64; 3],
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
+    law: &L,
+    dt: f64,
+    bx: &Box3,
+    ii: &[u32],
+    jj: &[u32],
+    [px, py, pz]: [&[f64]; 3],
+    [vx, vy, vz]: [&[f64]; 3],
+    [wx, wy, wz]: [&[f64]; 3],
+    r: &[f64],
+    shx: &mut [f64],
+    shy: &mut [f64],
+    shz: &mut [f64],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+    tix: &mut [f64],
+    tiy: &mut [f64],
+    tiz: &mut [f64],
+    tjx: &mut [f64],
+    tjy: &mut [f64],
+    tjz: &mut [f64],
+    nf: &mut [f64],
+    ov: &mut [f64],
+) -> f64 {
+    let n = ii.len();
+    let [hx, hy, hz] = bx.half;
+    let [lx, ly, lz] = bx.len;
     // Largest relative overlap as the bits of a non-negative double: integer maxima
     // vectorise where floating-point ones would need fast-math.
     let mut top: u64 = 0;

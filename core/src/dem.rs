@@ -41,10 +41,11 @@ use crate::error::ModelError;
 use crate::geometry::{Domain, WallMotion};
 use crate::grains::GrainFlags;
 use crate::kernel::sweep::{ForceStart, Sampled, SweepParams};
-use crate::kernel::{HotGrains, HotPairs, SharedMut, Vec3s};
+use crate::kernel::{HotGrains, HotPairs, Vec3s};
 use crate::model::{AdvanceReport, GrainView, Model, ObservableInfo};
 use crate::neighbors::NeighborList;
-use crate::plugin::{BoundaryCondition, ContactLaw, FluidCoupling, PairBlock, PairContext, WallContact, WallContext, World};
+use crate::kernel::step::StepMode;
+use crate::plugin::{BoundaryCondition, ContactLaw, FluidCoupling, WallContact, WallContext, World};
 use crate::scenario::{IntegrationParameters, StageSpec};
 
 pub use crate::kernel::{GRAIN_CHUNK, PAIR_CHUNK};
@@ -81,12 +82,14 @@ pub fn det_sum<T: Sync>(items: &[T], f: impl Fn(&T) -> f64 + Sync) -> f64 {
 pub struct PhaseTimes {
     /// Neighbour-list rebuilds (cell sort, pair search, spring carry-over), s.
     pub rebuild: f64,
-    /// The pair pass (contact law over all pairs), s.
+    /// The pair pass (contact law over all pairs; [`StepMode::TwoPass`] only), s.
     pub pairs: f64,
     /// Grain-wall contacts and the modules' per-step hooks, s.
     pub walls_and_modules: f64,
     /// The grain pass (gather, accelerations, Taylor update), s.
     pub gather_update: f64,
+    /// The fused pair and grain passes ([`StepMode::Fused`]: not separable), s.
+    pub fused: f64,
     /// Bringing `world.grains` up to date for modules and observers, s.
     pub sync: f64,
     /// Fluid steps, s.
@@ -111,6 +114,9 @@ pub struct DemScene {
     pub time_phases: bool,
     /// Phase times so far (when [`DemScene::time_phases`] is on).
     pub phase_times: PhaseTimes,
+    /// How the pair and grain passes are scheduled (fused by default; the two-pass
+    /// reference gives the same bits).
+    pub step_mode: StepMode,
     grains: HotGrains,
     pairs: HotPairs,
     wall_contacts: Vec<WallContact>,
@@ -273,6 +279,7 @@ impl DemScene {
             params,
             time_phases: false,
             phase_times: PhaseTimes::default(),
+            step_mode: StepMode::default(),
             grains,
             pairs: HotPairs { skin, ..Default::default() },
             wall_contacts: Vec::new(),
@@ -518,58 +525,6 @@ impl DemScene {
         }
         let t1 = self.clock();
 
-        // 2. Pair forces into the per-pair result.
-        let npairs = self.pairs.len();
-        if sampled {
-            self.pairs.normal_force.resize(npairs, 0.0);
-            self.pairs.overlap.resize(npairs, 0.0);
-        } else {
-            self.pairs.normal_force.clear();
-            self.pairs.overlap.clear();
-        }
-        let pair_overlap = {
-            let arrays = self.grains.arrays();
-            let law = &*self.contact;
-            law.begin_step(&arrays);
-            let ctx = PairContext { grains: arrays, domain: &self.world.domain, dt };
-            let p = &mut self.pairs;
-            let (i, j) = (&p.i, &p.j);
-            let ptr = |v: &mut Vec<f64>| SharedMut(v.as_mut_ptr());
-            let hist = [ptr(&mut p.history.x), ptr(&mut p.history.y), ptr(&mut p.history.z)];
-            let force = [ptr(&mut p.force.x), ptr(&mut p.force.y), ptr(&mut p.force.z)];
-            let ti = [ptr(&mut p.torque_i.x), ptr(&mut p.torque_i.y), ptr(&mut p.torque_i.z)];
-            let tj = [ptr(&mut p.torque_j.x), ptr(&mut p.torque_j.y), ptr(&mut p.torque_j.z)];
-            let (nf, ov) = (ptr(&mut p.normal_force), ptr(&mut p.overlap));
-            let blocks = npairs.div_ceil(PAIR_CHUNK);
-            (0..blocks)
-                .into_par_iter()
-                .map(|b| {
-                    let lo = b * PAIR_CHUNK;
-                    let hi = (lo + PAIR_CHUNK).min(npairs);
-                    let three = |a: &[SharedMut<f64>; 3]| {
-                        // SAFETY: blocks cover disjoint ranges of each per-pair array.
-                        unsafe { [a[0].slice(lo, hi), a[1].slice(lo, hi), a[2].slice(lo, hi)] }
-                    };
-                    let (dlo, dhi) = if sampled { (lo, hi) } else { (0, 0) };
-                    // SAFETY: as above (empty ranges when not sampled).
-                    let (normal_force, overlap) = unsafe { (nf.slice(dlo, dhi), ov.slice(dlo, dhi)) };
-                    let mut block = PairBlock {
-                        i: &i[lo..hi],
-                        j: &j[lo..hi],
-                        history: three(&hist),
-                        force: three(&force),
-                        torque_i: three(&ti),
-                        torque_j: three(&tj),
-                        normal_force,
-                        overlap,
-                    };
-                    law.pair_block(&ctx, &mut block)
-                })
-                .reduce(|| 0.0, f64::max)
-        };
-        self.contact_failure()?;
-        let t2 = self.clock();
-
         // 3. Grain-wall contacts, then the modules' hooks (ice-wall load, Eq 12, ...).
         let mut wall_overlap = 0.0f64;
         if self.world.walls.walls.is_empty() {
@@ -627,8 +582,8 @@ impl DemScene {
         }
         let t3 = self.clock();
 
-        // 5. The grain pass.
-        let maxima = {
+        // 2 and 5. The pair rows and the grain pass (fused by default).
+        let (pair_overlap, maxima, pair_secs) = {
             let sp = SweepParams {
                 dt,
                 gravity: self.world.gravity,
@@ -648,8 +603,18 @@ impl DemScene {
                 torque: &mut self.sampled_torque,
                 normal_force_sum: &mut self.sampled_normal_force_sum,
             });
-            crate::kernel::sweep::integrate(&mut self.grains, &self.pairs, &sp, start, out)
+            crate::kernel::step::run(
+                self.step_mode,
+                &*self.contact,
+                &self.world.domain,
+                &mut self.grains,
+                &mut self.pairs,
+                &sp,
+                start,
+                out,
+            )
         };
+        self.contact_failure()?;
         self.view_motion_at = None;
         self.drift = Some((self.pairs.builds, maxima.drift_sq));
         for wall in self.world.walls.walls.iter_mut() {
@@ -696,12 +661,18 @@ impl DemScene {
         if self.view_motion_at.is_some() {
             self.view_motion_at = Some(self.world.step);
         }
-        if let (Some(t0), Some(t1), Some(t2), Some(t3), Some(t4), Some(t5)) = (t0, t1, t2, t3, t4, t5) {
+        if let (Some(t0), Some(t1), Some(t3), Some(t4), Some(t5)) = (t0, t1, t3, t4, t5) {
             let p = &mut self.phase_times;
             p.rebuild += (t1 - t0).as_secs_f64();
-            p.pairs += (t2 - t1).as_secs_f64();
-            p.walls_and_modules += (t3 - t2).as_secs_f64();
-            p.gather_update += (t4 - t3).as_secs_f64();
+            p.walls_and_modules += (t3 - t1).as_secs_f64();
+            let passes = (t4 - t3).as_secs_f64();
+            match pair_secs {
+                Some(ps) => {
+                    p.pairs += ps;
+                    p.gather_update += passes - ps;
+                }
+                None => p.fused += passes,
+            }
             p.sync += (t5 - t4).as_secs_f64();
             p.fluid += t5.elapsed().as_secs_f64();
             p.steps += 1;

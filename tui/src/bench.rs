@@ -8,6 +8,7 @@ use anyhow::{anyhow, Result};
 use esker_core::dem::{DemScene, PhaseTimes};
 use esker_core::geometry::Wall;
 use esker_core::kernel::pairs::{set_vector_path, VectorPath};
+use esker_core::kernel::step::StepMode;
 use esker_core::model::Model;
 use esker_core::plugin::{ModuleInstance, PluginConfig, World};
 use esker_core::scenario::{IntegrationParameters, LatticeSpec, StageSpec};
@@ -84,8 +85,8 @@ fn time_scene(scene: &mut DemScene, steps: u64) -> Result<Sample> {
     Ok(Sample { rate, phases: scene.phase_times })
 }
 
-fn header(what: &str, steps: u64, repeats: usize, path: VectorPath) {
-    println!("esker bench: {what}, {steps} steps × {repeats} repeats");
+fn header(what: &str, steps: u64, repeats: usize, path: VectorPath, mode: StepMode) {
+    println!("esker bench: {what}, {steps} steps × {repeats} repeats, {mode:?} step");
     println!(
         "machine: {} ({} logical cores available); pair loop: {}",
         cpu_model(),
@@ -96,9 +97,9 @@ fn header(what: &str, steps: u64, repeats: usize, path: VectorPath) {
 
 /// Times `steps` steps of a scenario's grain scene (its first stage's modules), built
 /// afresh for each repetition; returns the median particle-steps/s per thread count.
-fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &[usize], vpath: VectorPath) -> CmdResult {
+fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &[usize], vpath: VectorPath, mode: StepMode) -> CmdResult {
     let loaded = crate::headless::load(path, &[])?;
-    header(&format!("scenario {} (its first stage's modules)", path.display()), steps, repeats, vpath);
+    header(&format!("scenario {} (its first stage's modules)", path.display()), steps, repeats, vpath, mode);
     let stage = loaded.scenario.stages[0].clone();
     let mut base = None;
     for &t in threads {
@@ -110,6 +111,7 @@ fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &
             let rate = pool.install(|| -> Result<Sample> {
                 model.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;
                 let scene = dem_mut(model.as_mut()).ok_or_else(|| anyhow!("{} is not a grain scene", path.display()))?;
+                scene.step_mode = mode;
                 let sample = time_scene(scene, steps)?;
                 facts = Facts::of(scene);
                 Ok(sample)
@@ -163,7 +165,8 @@ fn report(t: usize, samples: &mut [Sample], base: &mut Option<f64>, f: &Facts) {
     let p = &mid.phases;
     let per = |s: f64| 1e9 * s / (p.steps.max(1) as f64 * n);
     println!(
-        "  phases (ns per grain-step, clocked run): pairs {:.1}, gather+update {:.1}, walls+modules {:.1}, rebuild {:.1}, view sync {:.1}, fluid {:.1}",
+        "  phases (ns per grain-step, clocked run): fused pairs+grains {:.1}, pairs {:.1}, gather+update {:.1}, walls+modules {:.1}, rebuild {:.1}, view sync {:.1}, fluid {:.1}",
+        per(p.fused),
         per(p.pairs),
         per(p.gather_update),
         per(p.walls_and_modules),
@@ -173,27 +176,40 @@ fn report(t: usize, samples: &mut [Sample], base: &mut Option<f64>, f: &Facts) {
     );
 }
 
+/// What `esker bench` measures.
+pub struct BenchOptions<'a> {
+    /// Grains of the synthetic scene.
+    pub grains: usize,
+    /// Steps timed per repetition.
+    pub steps: u64,
+    /// Repetitions (the median is reported).
+    pub repeats: usize,
+    /// Thread counts.
+    pub threads: &'a [usize],
+    /// A scenario's grain scene instead of the synthetic one.
+    pub scenario: Option<std::path::PathBuf>,
+    /// The pair-loop path (None: the widest the CPU has).
+    pub vector_path: Option<VectorPath>,
+    /// Fused or two-pass step.
+    pub mode: StepMode,
+}
+
 /// Runs the benchmark and prints a table.
-pub fn bench(
-    grains: usize,
-    steps: u64,
-    repeats: usize,
-    threads: &[usize],
-    scenario: Option<std::path::PathBuf>,
-    vector_path: Option<VectorPath>,
-) -> CmdResult {
+pub fn bench(o: BenchOptions<'_>) -> CmdResult {
+    let BenchOptions { grains, steps, repeats, threads, scenario, vector_path, mode } = o;
     let vpath = match vector_path {
         Some(p) => set_vector_path(p),
         None => esker_core::kernel::pairs::vector_path(),
     };
     if let Some(path) = scenario {
-        return bench_scenario(&path, steps, repeats, threads, vpath);
+        return bench_scenario(&path, steps, repeats, threads, vpath, mode);
     }
     header(
         &format!("{grains} grains in a closed box, Hookean-Coulomb (Table 1: E = 7e8 Pa, μ = 0.5), ε = 0.07"),
         steps,
         repeats,
         vpath,
+        mode,
     );
     let mut base = None;
     for &t in threads {
@@ -202,6 +218,7 @@ pub fn bench(
         let mut facts = Facts::default();
         for _ in 0..repeats.max(1) {
             let mut s = scene(grains)?;
+            s.step_mode = mode;
             let stage = StageSpec { name: "bench".into(), duration: 1.0, steady: None };
             let sample = pool.install(|| -> Result<Sample> {
                 s.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;

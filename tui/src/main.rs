@@ -164,6 +164,10 @@ enum Command {
         /// Pair-loop version: scalar, avx2 or avx512 (default: the widest this CPU has).
         #[arg(long, value_parser = parse_vector_path)]
         vector_path: Option<esker_core::kernel::pairs::VectorPath>,
+        /// Time the two-pass reference step (all pairs, then all grains) instead of the
+        /// fused one.
+        #[arg(long)]
+        two_pass: bool,
     },
 }
 
@@ -263,8 +267,9 @@ fn main() {
         Some(Command::Study { study: StudyCommand::Accuracy { study, out, jobs, merge } }) => {
             study::accuracy(&study, out, jobs, merge)
         }
-        Some(Command::Bench { grains, steps, repeats, threads, scenario, vector_path }) => {
-            bench::bench(grains, steps, repeats, &threads, scenario, vector_path)
+        Some(Command::Bench { grains, steps, repeats, threads, scenario, vector_path, two_pass }) => {
+            let mode = if two_pass { esker_core::kernel::step::StepMode::TwoPass } else { esker_core::kernel::step::StepMode::Fused };
+            bench::bench(bench::BenchOptions { grains, steps, repeats, threads: &threads, scenario, vector_path, mode })
         }
         Some(Command::Tui { scenario, out, threads, overrides }) => {
             tui::run(tui::TuiOptions { target: scenario, out, threads, overrides })

@@ -35,6 +35,7 @@
 
 pub mod build;
 pub mod pairs;
+pub mod step;
 pub mod sweep;
 
 use glam::DVec3;
@@ -284,6 +285,10 @@ pub struct HotPairs {
     pub as_j_start: Vec<u32>,
     /// The pairs each grain is `j` of, ascending, grain after grain.
     pub as_j: Vec<u32>,
+    /// For each grain index `k` (and `n`): max(k, 1 + the largest `j` of the pairs whose
+    /// `i` is below `k`). Grains `k..reach[k]` are read by the rows of grains below `k`
+    /// (the fused step integrates them only after those rows are done).
+    pub reach: Vec<u32>,
     /// Result: force on grain `i`, N.
     pub force: Vec3s,
     /// Result: torque on grain `i`, N m.
@@ -331,9 +336,19 @@ impl HotPairs {
             as_j[fill[b as usize] as usize] = p as u32;
             fill[b as usize] += 1;
         }
+        let mut reach = vec![0u32; n + 1];
+        let mut top = 0u32;
+        for k in 0..n {
+            reach[k] = top.max(k as u32);
+            for p in row[k] as usize..row[k + 1] as usize {
+                top = top.max(self.j[p] + 1);
+            }
+        }
+        reach[n] = top.max(n as u32);
         self.row = row;
         self.as_j_start = js;
         self.as_j = as_j;
+        self.reach = reach;
         let m = self.len();
         for v in [&mut self.force, &mut self.torque_i, &mut self.torque_j] {
             v.resize(m);

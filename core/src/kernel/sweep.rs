@@ -69,7 +69,278 @@ pub struct SweepMaxima {
     pub drift_sq: f64,
 }
 
-/// Runs the pass over all grains.
+/// Raw access to the arrays of the grain pass, so that parallel tasks can integrate
+/// disjoint grain ranges while other tasks compute pair rows (see [`super::step`]).
+pub(crate) struct GrainPass<'a> {
+    n: usize,
+    radius: &'a [f64],
+    mass: &'a [f64],
+    inv_m: &'a [f64],
+    inv_i: &'a [f64],
+    flags: &'a [u8],
+    reference: Option<[&'a [f64]; 3]>,
+    position: [SharedMut<f64>; 3],
+    velocity: [SharedMut<f64>; 3],
+    angular_velocity: [SharedMut<f64>; 3],
+    acceleration: [SharedMut<f64>; 3],
+    angular_acceleration: [SharedMut<f64>; 3],
+    displacement: [SharedMut<f64>; 3],
+    out: Option<(SharedMut<DVec3>, SharedMut<DVec3>, SharedMut<f64>)>,
+    start: ForceStart<'a>,
+    s: &'a SweepParams<'a>,
+    row: &'a [u32],
+    as_j_start: &'a [u32],
+    as_j: &'a [u32],
+    force: [&'a [f64]; 3],
+    torque_i: [&'a [f64]; 3],
+    torque_j: [&'a [f64]; 3],
+    normal_force: &'a [f64],
+    diag: bool,
+}
+
+// SAFETY: tasks touch disjoint grain ranges of the written arrays (see `range`).
+unsafe impl Send for GrainPass<'_> {}
+unsafe impl Sync for GrainPass<'_> {}
+
+impl<'a> GrainPass<'a> {
+    /// Sets up the pass. The per-pair arrays are read through raw pointers: `pairs`'
+    /// result arrays are written by the pair rows while the pass runs, and
+    /// [`GrainPass::range`] reads only the entries of rows that are complete.
+    pub(crate) fn new(
+        g: &'a mut HotGrains,
+        p: &'a HotPairs,
+        s: &'a SweepParams<'a>,
+        start: ForceStart<'a>,
+        sampled: Option<Sampled<'a>>,
+    ) -> Self {
+        let n = g.len();
+        let diag = p.normal_force.len() == p.len() && sampled.is_some();
+        let out = sampled.map(|o| {
+            o.force.resize(n, DVec3::ZERO);
+            o.torque.resize(n, DVec3::ZERO);
+            o.normal_force_sum.resize(n, 0.0);
+            (SharedMut(o.force.as_mut_ptr()), SharedMut(o.torque.as_mut_ptr()), SharedMut(o.normal_force_sum.as_mut_ptr()))
+        });
+        if let ForceStart::Accumulators(f, t) = &start {
+            assert!(f.len() == n && t.len() == n, "force accumulators of another length");
+        }
+        assert!(p.row.len() == n + 1 && p.as_j_start.len() == n + 1, "pair incidence made for another grain count");
+        let ptr3 = |v: &mut super::Vec3s| [SharedMut(v.x.as_mut_ptr()), SharedMut(v.y.as_mut_ptr()), SharedMut(v.z.as_mut_ptr())];
+        let has_ref = g.reference.len() == n;
+        // Read-only views of the pair results that the rows fill in while the pass runs.
+        let view = |v: &super::Vec3s| -> [&'a [f64]; 3] {
+            // SAFETY: the arrays live as long as `p`; entries are read only after their
+            // row has been written (the order of `super::step`).
+            unsafe {
+                [
+                    std::slice::from_raw_parts(v.x.as_ptr(), v.x.len()),
+                    std::slice::from_raw_parts(v.y.as_ptr(), v.y.len()),
+                    std::slice::from_raw_parts(v.z.as_ptr(), v.z.len()),
+                ]
+            }
+        };
+        let reference = if has_ref {
+            // SAFETY: the reference positions are not written during a step.
+            Some(unsafe {
+                [
+                    std::slice::from_raw_parts(g.reference.x.as_ptr(), n),
+                    std::slice::from_raw_parts(g.reference.y.as_ptr(), n),
+                    std::slice::from_raw_parts(g.reference.z.as_ptr(), n),
+                ]
+            })
+        } else {
+            None
+        };
+        // SAFETY: as `reference`: not written during a step.
+        let ro = |v: &Vec<f64>| unsafe { std::slice::from_raw_parts(v.as_ptr(), v.len()) };
+        let (radius, mass, inv_m, inv_i) = (ro(&g.radius), ro(&g.mass), ro(&g.inv_mass), ro(&g.inv_inertia));
+        // SAFETY: as above.
+        let flags = unsafe { std::slice::from_raw_parts(g.flags.as_ptr(), n) };
+        GrainPass {
+            n,
+            radius,
+            mass,
+            inv_m,
+            inv_i,
+            flags,
+            reference,
+            position: ptr3(&mut g.position),
+            velocity: ptr3(&mut g.velocity),
+            angular_velocity: ptr3(&mut g.angular_velocity),
+            acceleration: ptr3(&mut g.acceleration),
+            angular_acceleration: ptr3(&mut g.angular_acceleration),
+            displacement: ptr3(&mut g.displacement),
+            out,
+            start,
+            s,
+            row: &p.row,
+            as_j_start: &p.as_j_start,
+            as_j: &p.as_j,
+            force: view(&p.force),
+            torque_i: view(&p.torque_i),
+            torque_j: view(&p.torque_j),
+            // SAFETY: as `view`.
+            normal_force: unsafe { std::slice::from_raw_parts(p.normal_force.as_ptr(), p.normal_force.len()) },
+            diag,
+        }
+    }
+
+    /// Number of grains.
+    pub(crate) fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Integrates grains `lo..hi`; returns the largest move (squared, in radii) and
+    /// drift (squared, m²).
+    ///
+    /// Safety: no other task integrates an overlapping range at the same time, every
+    /// pair row that contains one of these grains is complete, and no pair row still to
+    /// be computed reads one of these grains.
+    pub(crate) unsafe fn range(&self, lo: usize, hi: usize) -> (f64, f64) {
+        if lo >= hi {
+            return (0.0, 0.0);
+        }
+        let s = self.s;
+        let sl = |a: &[SharedMut<f64>; 3]| {
+            // SAFETY: the caller's contract: `lo..hi` is ours alone.
+            unsafe { [a[0].slice(lo, hi), a[1].slice(lo, hi), a[2].slice(lo, hi)] }
+        };
+        let [px, py, pz] = sl(&self.position);
+        let [vx, vy, vz] = sl(&self.velocity);
+        let [wx, wy, wz] = sl(&self.angular_velocity);
+        let [ax, ay, az] = sl(&self.acceleration);
+        let [alx, aly, alz] = sl(&self.angular_acceleration);
+        let [ddx, ddy, ddz] = sl(&self.displacement);
+        // SAFETY: as above.
+        let mut out = self.out.map(|(f, t, n)| unsafe { (f.slice(lo, hi), t.slice(lo, hi), n.slice(lo, hi)) });
+        let dt = s.dt;
+        let inv_dt = 1.0 / dt;
+        let (dt2, dt3) = (dt * dt / 2.0, dt * dt * dt / 6.0);
+        let (gravity, domain, first, rotation) = (s.gravity, s.domain, s.first, s.rotation);
+        let (contacts, walls) = (s.wall_contacts, s.walls);
+        let (row, ajs, aj) = (self.row, self.as_j_start, self.as_j);
+        let [fx, fy, fz] = self.force;
+        let [tix, tiy, tiz] = self.torque_i;
+        let [tjx, tjy, tjz] = self.torque_j;
+        let (nf, diag) = (self.normal_force, self.diag);
+        let mut wc = contacts.partition_point(|c| (c.grain as usize) < lo);
+        let (mut max_mv, mut max_dr) = (0.0f64, 0.0f64);
+        for k in 0..hi - lo {
+            let i = lo + k;
+            let r = self.radius[i];
+            let (mut f, mut t) = match &self.start {
+                ForceStart::Walls => (DVec3::ZERO, DVec3::ZERO),
+                ForceStart::Accumulators(f, t) => (f[i], t[i]),
+            };
+            let mut nsum = 0.0f64;
+            while wc < contacts.len() && contacts[wc].grain as usize == i {
+                let c = &contacts[wc];
+                if let ForceStart::Walls = self.start {
+                    f += walls[c.wall as usize].normal * c.force;
+                }
+                nsum += c.force;
+                wc += 1;
+            }
+            // The pairs the grain is `j` of, then its row: the pair order.
+            for &e in &aj[ajs[i] as usize..ajs[i + 1] as usize] {
+                let e = e as usize;
+                f -= DVec3::new(fx[e], fy[e], fz[e]);
+                t += DVec3::new(tjx[e], tjy[e], tjz[e]);
+                if diag {
+                    nsum += nf[e];
+                }
+            }
+            for e in row[i] as usize..row[i + 1] as usize {
+                f += DVec3::new(fx[e], fy[e], fz[e]);
+                t += DVec3::new(tix[e], tiy[e], tiz[e]);
+                if diag {
+                    nsum += nf[e];
+                }
+            }
+            let inv_r = 1.0 / r;
+            f += gravity * self.mass[i];
+            if let Some((of, ot, on)) = out.as_mut() {
+                of[k] = f;
+                ot[k] = t;
+                on[k] = nsum;
+            }
+
+            let fl = GrainFlags(self.flags[i]);
+            let mut acc = f * self.inv_m[i];
+            let mut ang = if rotation { t * self.inv_i[i] } else { DVec3::ZERO };
+            if fl.has(GrainFlags::FIXED) {
+                acc = DVec3::ZERO;
+                ang = DVec3::ZERO;
+            } else {
+                if fl.has(GrainFlags::VERTICAL_ONLY) {
+                    acc.x = 0.0;
+                    acc.y = 0.0;
+                    ang = DVec3::ZERO;
+                }
+                if fl.has(GrainFlags::NO_ROTATION) {
+                    ang = DVec3::ZERO;
+                }
+            }
+            let prev = if first { acc } else { DVec3::new(ax[k], ay[k], az[k]) };
+            let jerk = (acc - prev) * inv_dt;
+            let v = DVec3::new(vx[k], vy[k], vz[k]);
+            let mut dx = v * dt + acc * dt2 + jerk * dt3;
+            let mut nv = v + acc * dt + jerk * dt2;
+            if fl.has(GrainFlags::FIXED) {
+                dx = DVec3::ZERO;
+                nv = DVec3::ZERO;
+            } else if fl.has(GrainFlags::VERTICAL_ONLY) {
+                dx.x = 0.0;
+                dx.y = 0.0;
+                nv.x = 0.0;
+                nv.y = 0.0;
+            }
+            let x = DVec3::new(
+                domain.wrap_axis(0, px[k] + dx.x),
+                domain.wrap_axis(1, py[k] + dx.y),
+                domain.wrap_axis(2, pz[k] + dx.z),
+            );
+            px[k] = x.x;
+            py[k] = x.y;
+            pz[k] = x.z;
+            vx[k] = nv.x;
+            vy[k] = nv.y;
+            vz[k] = nv.z;
+            ddx[k] += dx.x;
+            ddy[k] += dx.y;
+            ddz[k] += dx.z;
+            ax[k] = acc.x;
+            ay[k] = acc.y;
+            az[k] = acc.z;
+            if rotation {
+                let aprev = if first { ang } else { DVec3::new(alx[k], aly[k], alz[k]) };
+                let ajerk = (ang - aprev) * inv_dt;
+                let mut w = DVec3::new(wx[k], wy[k], wz[k]);
+                w += ang * dt + ajerk * dt2;
+                if fl.has(GrainFlags::FIXED | GrainFlags::VERTICAL_ONLY | GrainFlags::NO_ROTATION) {
+                    w = DVec3::ZERO;
+                }
+                wx[k] = w.x;
+                wy[k] = w.y;
+                wz[k] = w.z;
+            }
+            alx[k] = ang.x;
+            aly[k] = ang.y;
+            alz[k] = ang.z;
+            let moved = dx.length_squared() * (inv_r * inv_r);
+            max_mv = max_mv.max(if moved.is_nan() { f64::INFINITY } else { moved });
+            if let Some([rx, ry, rz]) = self.reference {
+                let d = domain.min_image(x - DVec3::new(rx[i], ry[i], rz[i])).length_squared();
+                max_dr = max_dr.max(if d.is_nan() { f64::INFINITY } else { d });
+            } else {
+                max_dr = f64::INFINITY;
+            }
+        }
+        (max_mv, max_dr)
+    }
+}
+
+/// Runs the pass over all grains (the two-pass step: every pair row is complete).
 pub fn integrate(
     g: &mut HotGrains,
     p: &HotPairs,
@@ -77,185 +348,15 @@ pub fn integrate(
     start: ForceStart<'_>,
     sampled: Option<Sampled<'_>>,
 ) -> SweepMaxima {
-    let n = g.len();
-    let diag = p.normal_force.len() == p.len() && sampled.is_some();
-    let mut sampled = sampled;
-    if let Some(o) = sampled.as_mut() {
-        o.force.resize(n, DVec3::ZERO);
-        o.torque.resize(n, DVec3::ZERO);
-        o.normal_force_sum.resize(n, 0.0);
-    }
-    let out_f = sampled.as_mut().map(|o| SharedMut(o.force.as_mut_ptr()));
-    let out_t = sampled.as_mut().map(|o| SharedMut(o.torque.as_mut_ptr()));
-    let out_n = sampled.as_mut().map(|o| SharedMut(o.normal_force_sum.as_mut_ptr()));
-    if let ForceStart::Accumulators(f, t) = &start {
-        assert!(f.len() == n && t.len() == n, "force accumulators of another length");
-    }
-    let has_ref = g.reference.len() == n;
-
-    // Shared read-only inputs.
-    let (radius, mass, inv_m, inv_i, flags) = (&g.radius, &g.mass, &g.inv_mass, &g.inv_inertia, &g.flags);
-    let (rx, ry, rz) = (&g.reference.x, &g.reference.y, &g.reference.z);
-    // Written per block (disjoint ranges).
-    let ptr = |v: &mut Vec<f64>| SharedMut(v.as_mut_ptr());
-    let (px, py, pz) = (ptr(&mut g.position.x), ptr(&mut g.position.y), ptr(&mut g.position.z));
-    let (vx, vy, vz) = (ptr(&mut g.velocity.x), ptr(&mut g.velocity.y), ptr(&mut g.velocity.z));
-    let (wx, wy, wz) = (ptr(&mut g.angular_velocity.x), ptr(&mut g.angular_velocity.y), ptr(&mut g.angular_velocity.z));
-    let (ax, ay, az) = (ptr(&mut g.acceleration.x), ptr(&mut g.acceleration.y), ptr(&mut g.acceleration.z));
-    let (alx, aly, alz) =
-        (ptr(&mut g.angular_acceleration.x), ptr(&mut g.angular_acceleration.y), ptr(&mut g.angular_acceleration.z));
-    let (dx_, dy_, dz_) = (ptr(&mut g.displacement.x), ptr(&mut g.displacement.y), ptr(&mut g.displacement.z));
-
-    let dt = s.dt;
-    let inv_dt = 1.0 / dt;
-    let (dt2, dt3) = (dt * dt / 2.0, dt * dt * dt / 6.0);
-    let gravity = s.gravity;
-    let domain = s.domain;
-    let first = s.first;
-    let rotation = s.rotation;
-    let contacts = s.wall_contacts;
-    let walls = s.walls;
-    let (row, ajs, aj) = (&p.row, &p.as_j_start, &p.as_j);
-    let (fx, fy, fz) = (&p.force.x, &p.force.y, &p.force.z);
-    let (tix, tiy, tiz) = (&p.torque_i.x, &p.torque_i.y, &p.torque_i.z);
-    let (tjx, tjy, tjz) = (&p.torque_j.x, &p.torque_j.y, &p.torque_j.z);
-    let nf = &p.normal_force;
-    assert!(row.len() == n + 1 && ajs.len() == n + 1, "pair incidence made for another grain count");
-
-    let blocks = n.div_ceil(GRAIN_CHUNK);
-    (0..blocks)
+    let pass = GrainPass::new(g, p, s, start, sampled);
+    let n = pass.len();
+    (0..n.div_ceil(GRAIN_CHUNK))
         .into_par_iter()
         .map(|b| {
             let lo = b * GRAIN_CHUNK;
-            let hi = (lo + GRAIN_CHUNK).min(n);
-            // SAFETY: blocks cover disjoint ranges `lo..hi` of every written array.
-            let (px, py, pz) = unsafe { (px.slice(lo, hi), py.slice(lo, hi), pz.slice(lo, hi)) };
-            let (vx, vy, vz) = unsafe { (vx.slice(lo, hi), vy.slice(lo, hi), vz.slice(lo, hi)) };
-            let (wx, wy, wz) = unsafe { (wx.slice(lo, hi), wy.slice(lo, hi), wz.slice(lo, hi)) };
-            let (ax, ay, az) = unsafe { (ax.slice(lo, hi), ay.slice(lo, hi), az.slice(lo, hi)) };
-            let (alx, aly, alz) = unsafe { (alx.slice(lo, hi), aly.slice(lo, hi), alz.slice(lo, hi)) };
-            let (ddx, ddy, ddz) = unsafe { (dx_.slice(lo, hi), dy_.slice(lo, hi), dz_.slice(lo, hi)) };
-            let mut out = out_f.map(|f| unsafe {
-                (
-                    f.slice(lo, hi),
-                    out_t.expect("with force").slice(lo, hi),
-                    out_n.expect("with force").slice(lo, hi),
-                )
-            });
-            let mut wc = contacts.partition_point(|c| (c.grain as usize) < lo);
-            let (mut max_mv, mut max_dr) = (0.0f64, 0.0f64);
-            for k in 0..hi - lo {
-                let i = lo + k;
-                let r = radius[i];
-                let (mut f, mut t) = match &start {
-                    ForceStart::Walls => (DVec3::ZERO, DVec3::ZERO),
-                    ForceStart::Accumulators(f, t) => (f[i], t[i]),
-                };
-                let mut nsum = 0.0f64;
-                while wc < contacts.len() && contacts[wc].grain as usize == i {
-                    let c = &contacts[wc];
-                    if let ForceStart::Walls = start {
-                        f += walls[c.wall as usize].normal * c.force;
-                    }
-                    nsum += c.force;
-                    wc += 1;
-                }
-                // The pairs the grain is `j` of, then its row: the pair order.
-                for &e in &aj[ajs[i] as usize..ajs[i + 1] as usize] {
-                    let e = e as usize;
-                    f -= DVec3::new(fx[e], fy[e], fz[e]);
-                    t += DVec3::new(tjx[e], tjy[e], tjz[e]);
-                    if diag {
-                        nsum += nf[e];
-                    }
-                }
-                for e in row[i] as usize..row[i + 1] as usize {
-                    f += DVec3::new(fx[e], fy[e], fz[e]);
-                    t += DVec3::new(tix[e], tiy[e], tiz[e]);
-                    if diag {
-                        nsum += nf[e];
-                    }
-                }
-                let inv_r = 1.0 / r;
-                f += gravity * mass[i];
-                if let Some((of, ot, on)) = out.as_mut() {
-                    of[k] = f;
-                    ot[k] = t;
-                    on[k] = nsum;
-                }
-
-                let fl = GrainFlags(flags[i]);
-                let mut acc = f * inv_m[i];
-                let mut ang = if rotation { t * inv_i[i] } else { DVec3::ZERO };
-                if fl.has(GrainFlags::FIXED) {
-                    acc = DVec3::ZERO;
-                    ang = DVec3::ZERO;
-                } else {
-                    if fl.has(GrainFlags::VERTICAL_ONLY) {
-                        acc.x = 0.0;
-                        acc.y = 0.0;
-                        ang = DVec3::ZERO;
-                    }
-                    if fl.has(GrainFlags::NO_ROTATION) {
-                        ang = DVec3::ZERO;
-                    }
-                }
-                let prev = if first { acc } else { DVec3::new(ax[k], ay[k], az[k]) };
-                let jerk = (acc - prev) * inv_dt;
-                let v = DVec3::new(vx[k], vy[k], vz[k]);
-                let mut dx = v * dt + acc * dt2 + jerk * dt3;
-                let mut nv = v + acc * dt + jerk * dt2;
-                if fl.has(GrainFlags::FIXED) {
-                    dx = DVec3::ZERO;
-                    nv = DVec3::ZERO;
-                } else if fl.has(GrainFlags::VERTICAL_ONLY) {
-                    dx.x = 0.0;
-                    dx.y = 0.0;
-                    nv.x = 0.0;
-                    nv.y = 0.0;
-                }
-                let x = DVec3::new(
-                    domain.wrap_axis(0, px[k] + dx.x),
-                    domain.wrap_axis(1, py[k] + dx.y),
-                    domain.wrap_axis(2, pz[k] + dx.z),
-                );
-                px[k] = x.x;
-                py[k] = x.y;
-                pz[k] = x.z;
-                vx[k] = nv.x;
-                vy[k] = nv.y;
-                vz[k] = nv.z;
-                ddx[k] += dx.x;
-                ddy[k] += dx.y;
-                ddz[k] += dx.z;
-                ax[k] = acc.x;
-                ay[k] = acc.y;
-                az[k] = acc.z;
-                if rotation {
-                    let aprev = if first { ang } else { DVec3::new(alx[k], aly[k], alz[k]) };
-                    let ajerk = (ang - aprev) * inv_dt;
-                    let mut w = DVec3::new(wx[k], wy[k], wz[k]);
-                    w += ang * dt + ajerk * dt2;
-                    if fl.has(GrainFlags::FIXED | GrainFlags::VERTICAL_ONLY | GrainFlags::NO_ROTATION) {
-                        w = DVec3::ZERO;
-                    }
-                    wx[k] = w.x;
-                    wy[k] = w.y;
-                    wz[k] = w.z;
-                }
-                alx[k] = ang.x;
-                aly[k] = ang.y;
-                alz[k] = ang.z;
-                let moved = dx.length_squared() * (inv_r * inv_r);
-                max_mv = max_mv.max(if moved.is_nan() { f64::INFINITY } else { moved });
-                if has_ref {
-                    let d = domain.min_image(x - DVec3::new(rx[i], ry[i], rz[i])).length_squared();
-                    max_dr = max_dr.max(if d.is_nan() { f64::INFINITY } else { d });
-                } else {
-                    max_dr = f64::INFINITY;
-                }
-            }
-            (max_mv, max_dr)
+            // SAFETY: blocks are disjoint; all rows are complete and no row is computed
+            // during this pass.
+            unsafe { pass.range(lo, (lo + GRAIN_CHUNK).min(n)) }
         })
         .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)))
         .into()

@@ -482,16 +482,25 @@ pub fn tile(tile: &World, t: &crate::scenario::TiledSpec) -> Result<(crate::grai
     Ok((out, domain))
 }
 
-/// Reads the grains of a DEM checkpoint (`restart.esk`) to start a new scene from them.
-/// Velocities are kept; displacements, accelerations and forces are reset.
+/// Reads the grains of a DEM checkpoint (`restart.esk`) or a shipped packing to start a
+/// new scene from them. Velocities are kept; displacements, accelerations and forces are
+/// reset.
 pub fn load_grains(bytes: &[u8]) -> Result<crate::grains::GrainSet, ModelError> {
-    let payload = decode_checkpoint("dem", bytes)?;
-    let world: World = crate::dem::world_from_checkpoint(payload)?;
-    let mut g = world.grains;
+    Ok(load_world(bytes)?.grains)
+}
+
+/// The world of a DEM checkpoint (`restart.esk`) or a shipped packing (`.packing`), with
+/// displacements, accelerations and forces reset (velocities kept).
+pub fn load_world(bytes: &[u8]) -> Result<World, ModelError> {
+    let mut world: World = match decode_checkpoint("packing", bytes) {
+        Ok(_) => decode_packing(bytes)?,
+        Err(_) => crate::dem::world_from_checkpoint(decode_checkpoint("dem", bytes)?)?,
+    };
+    let g = &mut world.grains;
     for v in [&mut g.acceleration, &mut g.angular_acceleration, &mut g.force, &mut g.torque, &mut g.displacement] {
         v.iter_mut().for_each(|x| *x = glam::DVec3::ZERO);
     }
-    Ok(g)
+    Ok(world)
 }
 
 /// Progress of a preparation (which writes no files of its own): one engine message about

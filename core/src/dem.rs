@@ -694,7 +694,7 @@ impl DemScene {
             + p.row.capacity() * 4
             + p.as_j_start.capacity() * 4
             + p.as_j.capacity() * 4
-            + (p.force.x.capacity() + p.torque_i.x.capacity() + p.torque_j.x.capacity()) * 24
+            + p.result.capacity() * std::mem::size_of::<crate::plugin::PairResult>()
             + (p.normal_force.capacity() + p.overlap.capacity()) * 8
             + self.wall_contacts.capacity() * size_of::<WallContact>()
             + (self.sampled_force.capacity() + self.sampled_torque.capacity()) * 24

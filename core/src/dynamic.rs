@@ -651,9 +651,7 @@ impl ContactLaw for DynamicContactLaw {
     fn pair_block(&self, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
         let n = b.len();
         let zero = |b: &mut PairBlock<'_>| {
-            for s in b.force.iter_mut().chain(b.torque_i.iter_mut()).chain(b.torque_j.iter_mut()) {
-                s.fill(0.0);
-            }
+            b.result.fill(crate::plugin::PairResult::default());
             b.normal_force.fill(0.0);
             b.overlap.fill(0.0);
         };
@@ -694,10 +692,12 @@ impl ContactLaw for DynamicContactLaw {
         for (k, (o, h)) in out.iter().zip(&history).enumerate() {
             for a in 0..3 {
                 b.history[a][k] = h[a];
-                b.force[a][k] = o.force[a];
-                b.torque_i[a][k] = o.torque_i[a];
-                b.torque_j[a][k] = o.torque_j[a];
             }
+            b.result[k] = crate::plugin::PairResult {
+                force: o.force.to_array(),
+                torque_i: o.torque_i.to_array(),
+                torque_j: o.torque_j.to_array(),
+            };
             if diag {
                 b.normal_force[k] = o.normal_force;
                 b.overlap[k] = o.overlap;

@@ -58,6 +58,8 @@ pub(crate) struct CellGrid {
     cell: DVec3,
     dims: [usize; 3],
     periodic: [bool; 3],
+    /// Axes from slowest to fastest in the cell index.
+    order: [usize; 3],
 }
 
 impl CellGrid {
@@ -73,7 +75,15 @@ impl CellGrid {
             dims[a] = n;
             cell[a] = size[a] / n as f64;
         }
-        Self { lo: domain.lo, cell, dims, periodic: domain.periodic }
+        let order = match std::env::var("ESKER_CELL_ORDER").as_deref() {
+            Ok("longest") => {
+                let mut axes = [0usize, 1, 2];
+                axes.sort_by(|&a, &b| size[b].partial_cmp(&size[a]).unwrap_or(std::cmp::Ordering::Equal));
+                axes
+            }
+            _ => [2, 1, 0],
+        };
+        Self { lo: domain.lo, cell, dims, periodic: domain.periodic, order }
     }
 
     #[inline]
@@ -88,7 +98,8 @@ impl CellGrid {
 
     #[inline]
     pub(crate) fn index(&self, c: [usize; 3]) -> usize {
-        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+        let [a, b, f] = self.order;
+        (c[a] * self.dims[b] + c[b]) * self.dims[f] + c[f]
     }
 
     pub(crate) fn count(&self) -> usize {

@@ -132,12 +132,9 @@ pub struct PairBlock<'a> {
     /// Tangential spring δ_t of each pair as seen from grain `i`, m (x, y, z); updated in
     /// place.
     pub history: [&'a mut [f64]; 3],
-    /// Output: force on grain `i` (grain `j` gets the opposite), N.
-    pub force: [&'a mut [f64]; 3],
-    /// Output: torque on grain `i`, N m.
-    pub torque_i: [&'a mut [f64]; 3],
-    /// Output: torque on grain `j`, N m.
-    pub torque_j: [&'a mut [f64]; 3],
+    /// Output: each pair's forces and torques (one record per pair, so the gather onto
+    /// grains reads one or two cache lines per pair).
+    pub result: &'a mut [PairResult],
     /// Output, only on sampled steps (empty slices otherwise): magnitude of the normal
     /// force, N (0 when not touching), for the contact pressure of Fig 9.
     pub normal_force: &'a mut [f64],
@@ -162,6 +159,18 @@ impl PairBlock<'_> {
     pub fn diagnostics(&self) -> bool {
         !self.normal_force.is_empty()
     }
+}
+
+/// What a pair passes on to its grains each step.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PairResult {
+    /// Force on grain `i` (grain `j` gets the opposite), N.
+    pub force: [f64; 3],
+    /// Torque on grain `i`, N m.
+    pub torque_i: [f64; 3],
+    /// Torque on grain `j`, N m.
+    pub torque_j: [f64; 3],
 }
 
 /// Inputs of one grain pair, for [`PairLaw::pair`].

@@ -3,6 +3,7 @@
 //! See `esker --help` and the README for the commands.
 
 mod bench;
+mod export;
 mod figures;
 mod headless;
 mod study;
@@ -142,6 +143,18 @@ enum Command {
         #[command(subcommand)]
         study: StudyCommand,
     },
+    /// Write a run's final grains (RUN_DIR/restart.esk), a checkpoint or a shipped packing
+    /// as a LAMMPS data file or a CSV table.
+    Export {
+        /// A run folder, a `restart.esk` or a `.packing` file.
+        source: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "lammps-data")]
+        format: export::ExportFormat,
+        /// Output file.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Measure particle-steps per second and memory per grain on a dense packing.
     Bench {
         /// Number of grains (default: the paper's 58,000).
@@ -260,6 +273,7 @@ fn main() {
         }
         Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
         Some(Command::Plugins { load }) => headless::plugins(&load),
+        Some(Command::Export { source, format, out }) => export::export(&source, format, &out),
         Some(Command::Plot { run, observables, out }) => headless::plot(&run, &observables, out.as_deref()),
         Some(Command::Prepare { scenario, ship, adopt, threads }) => headless::prepare(&scenario, ship, adopt.as_deref(), threads),
         Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),

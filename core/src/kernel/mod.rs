@@ -11,7 +11,8 @@
 //!   the last neighbour build, radius, 1/m, 1/I and the constraint flags;
 //! - [`HotPairs`]: the half pair list `(i, j)` in cell order, each pair's tangential
 //!   spring, the row starts of each grain's pairs as `i` and the list of its pairs as
-//!   `j`, and the per-pair result (force on `i`, torque on `i`, torque on `j`: 72 bytes);
+//!   `j`, and the per-pair result (force on `i`, torque on `i`, torque on `j`: a 72-byte
+//!   record, so the gather reads one or two cache lines per pair);
 //!   the normal force and overlap per pair only on sampled steps.
 //!
 //! [`crate::grains::GrainSet`] (in [`crate::plugin::World`]) is the view that modules,
@@ -44,7 +45,7 @@ use rayon::prelude::*;
 use crate::geometry::Domain;
 use crate::grains::GrainSet;
 use crate::neighbors::{NeighborList, Pair, AS_J};
-use crate::plugin::GrainArrays;
+use crate::plugin::{GrainArrays, PairResult};
 
 /// Pairs per contact-law call (and per parallel task of the pair pass).
 pub const PAIR_CHUNK: usize = 1024;
@@ -289,12 +290,8 @@ pub struct HotPairs {
     /// `i` is below `k`). Grains `k..reach[k]` are read by the rows of grains below `k`
     /// (the fused step integrates them only after those rows are done).
     pub reach: Vec<u32>,
-    /// Result: force on grain `i`, N.
-    pub force: Vec3s,
-    /// Result: torque on grain `i`, N m.
-    pub torque_i: Vec3s,
-    /// Result: torque on grain `j`, N m.
-    pub torque_j: Vec3s,
+    /// Result of each pair (force on `i`, torques on `i` and `j`).
+    pub result: Vec<PairResult>,
     /// Normal force of each pair on the last sampled step, N.
     pub normal_force: Vec<f64>,
     /// Overlap of each pair on the last sampled step, m.
@@ -349,10 +346,7 @@ impl HotPairs {
         self.as_j_start = js;
         self.as_j = as_j;
         self.reach = reach;
-        let m = self.len();
-        for v in [&mut self.force, &mut self.torque_i, &mut self.torque_j] {
-            v.resize(m);
-        }
+        self.result.resize(self.len(), PairResult::default());
         self.normal_force.clear();
         self.overlap.clear();
     }

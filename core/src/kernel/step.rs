@@ -19,7 +19,7 @@ use rayon::prelude::*;
 use super::sweep::{ForceStart, GrainPass, Sampled, SweepMaxima, SweepParams};
 use super::{HotGrains, HotPairs, SharedMut, GRAIN_CHUNK, PAIR_CHUNK};
 use crate::geometry::Domain;
-use crate::plugin::{ContactLaw, GrainArrays, PairBlock, PairContext};
+use crate::plugin::{ContactLaw, GrainArrays, PairBlock, PairContext, PairResult};
 
 /// How the two passes of a step are scheduled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -37,9 +37,7 @@ struct PairPass<'a> {
     i: &'a [u32],
     j: &'a [u32],
     history: [SharedMut<f64>; 3],
-    force: [SharedMut<f64>; 3],
-    torque_i: [SharedMut<f64>; 3],
-    torque_j: [SharedMut<f64>; 3],
+    result: SharedMut<PairResult>,
     normal_force: SharedMut<f64>,
     overlap: SharedMut<f64>,
     sampled: bool,
@@ -67,9 +65,8 @@ impl PairPass<'_> {
             i: &self.i[lo..hi],
             j: &self.j[lo..hi],
             history: three(&self.history),
-            force: three(&self.force),
-            torque_i: three(&self.torque_i),
-            torque_j: three(&self.torque_j),
+            // SAFETY: as above.
+            result: unsafe { self.result.slice(lo, hi) },
             normal_force,
             overlap,
         };
@@ -102,9 +99,7 @@ pub fn run(
     }
     let ptr = |v: &mut Vec<f64>| SharedMut(v.as_mut_ptr());
     let history = [ptr(&mut p.history.x), ptr(&mut p.history.y), ptr(&mut p.history.z)];
-    let force = [ptr(&mut p.force.x), ptr(&mut p.force.y), ptr(&mut p.force.z)];
-    let torque_i = [ptr(&mut p.torque_i.x), ptr(&mut p.torque_i.y), ptr(&mut p.torque_i.z)];
-    let torque_j = [ptr(&mut p.torque_j.x), ptr(&mut p.torque_j.y), ptr(&mut p.torque_j.z)];
+    let result = SharedMut(p.result.as_mut_ptr());
     let (normal_force, overlap) = (ptr(&mut p.normal_force), ptr(&mut p.overlap));
     // The rows read the grains through these views while the grain pass writes other
     // grains through raw pointers; a row never reads a grain that is written before all
@@ -131,9 +126,7 @@ pub fn run(
         i: pi,
         j: pj,
         history,
-        force,
-        torque_i,
-        torque_j,
+        result,
         normal_force,
         overlap,
         sampled: sampled.is_some(),

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use super::{HotGrains, HotPairs, SharedMut, GRAIN_CHUNK};
 use crate::geometry::{Domain, Wall};
 use crate::grains::GrainFlags;
-use crate::plugin::WallContact;
+use crate::plugin::{PairResult, WallContact};
 
 /// Where each grain's force starts before the pair forces are added.
 pub enum ForceStart<'a> {
@@ -91,9 +91,7 @@ pub(crate) struct GrainPass<'a> {
     row: &'a [u32],
     as_j_start: &'a [u32],
     as_j: &'a [u32],
-    force: [&'a [f64]; 3],
-    torque_i: [&'a [f64]; 3],
-    torque_j: [&'a [f64]; 3],
+    result: &'a [PairResult],
     normal_force: &'a [f64],
     diag: bool,
 }
@@ -127,18 +125,6 @@ impl<'a> GrainPass<'a> {
         assert!(p.row.len() == n + 1 && p.as_j_start.len() == n + 1, "pair incidence made for another grain count");
         let ptr3 = |v: &mut super::Vec3s| [SharedMut(v.x.as_mut_ptr()), SharedMut(v.y.as_mut_ptr()), SharedMut(v.z.as_mut_ptr())];
         let has_ref = g.reference.len() == n;
-        // Read-only views of the pair results that the rows fill in while the pass runs.
-        let view = |v: &super::Vec3s| -> [&'a [f64]; 3] {
-            // SAFETY: the arrays live as long as `p`; entries are read only after their
-            // row has been written (the order of `super::step`).
-            unsafe {
-                [
-                    std::slice::from_raw_parts(v.x.as_ptr(), v.x.len()),
-                    std::slice::from_raw_parts(v.y.as_ptr(), v.y.len()),
-                    std::slice::from_raw_parts(v.z.as_ptr(), v.z.len()),
-                ]
-            }
-        };
         let reference = if has_ref {
             // SAFETY: the reference positions are not written during a step.
             Some(unsafe {
@@ -176,9 +162,10 @@ impl<'a> GrainPass<'a> {
             row: &p.row,
             as_j_start: &p.as_j_start,
             as_j: &p.as_j,
-            force: view(&p.force),
-            torque_i: view(&p.torque_i),
-            torque_j: view(&p.torque_j),
+            // SAFETY: a read-only view of the results that the rows fill in while the
+            // pass runs; entries are read only after their row has been written (the
+            // order of `super::step`).
+            result: unsafe { std::slice::from_raw_parts(p.result.as_ptr(), p.result.len()) },
             // SAFETY: as `view`.
             normal_force: unsafe { std::slice::from_raw_parts(p.normal_force.as_ptr(), p.normal_force.len()) },
             diag,
@@ -219,9 +206,7 @@ impl<'a> GrainPass<'a> {
         let (gravity, domain, first, rotation) = (s.gravity, s.domain, s.first, s.rotation);
         let (contacts, walls) = (s.wall_contacts, s.walls);
         let (row, ajs, aj) = (self.row, self.as_j_start, self.as_j);
-        let [fx, fy, fz] = self.force;
-        let [tix, tiy, tiz] = self.torque_i;
-        let [tjx, tjy, tjz] = self.torque_j;
+        let res = self.result;
         let (nf, diag) = (self.normal_force, self.diag);
         let mut wc = contacts.partition_point(|c| (c.grain as usize) < lo);
         let (mut max_mv, mut max_dr) = (0.0f64, 0.0f64);
@@ -244,15 +229,17 @@ impl<'a> GrainPass<'a> {
             // The pairs the grain is `j` of, then its row: the pair order.
             for &e in &aj[ajs[i] as usize..ajs[i + 1] as usize] {
                 let e = e as usize;
-                f -= DVec3::new(fx[e], fy[e], fz[e]);
-                t += DVec3::new(tjx[e], tjy[e], tjz[e]);
+                let q = &res[e];
+                f -= DVec3::from_array(q.force);
+                t += DVec3::from_array(q.torque_j);
                 if diag {
                     nsum += nf[e];
                 }
             }
             for e in row[i] as usize..row[i + 1] as usize {
-                f += DVec3::new(fx[e], fy[e], fz[e]);
-                t += DVec3::new(tix[e], tiy[e], tiz[e]);
+                let q = &res[e];
+                f += DVec3::from_array(q.force);
+                t += DVec3::from_array(q.torque_i);
                 if diag {
                     nsum += nf[e];
                 }

@@ -11,7 +11,7 @@ root="$(cd "$here/../.." && pwd)"
 steps="${1:-2000}"
 repeats="${2:-3}"
 command -v lmp >/dev/null || { echo "LAMMPS (lmp) not found: apt-get install lammps openmpi-bin" >&2; exit 2; }
-cargo build --release --manifest-path "$root/Cargo.toml" -q
+[ -n "${ESKER_NO_BUILD:-}" ] || cargo build --release --manifest-path "$root/Cargo.toml" -q
 esker="$root/target/release/esker"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT

@@ -180,6 +180,22 @@ impl Default for Closure {
     }
 }
 
+/// How the bedload flux Q_s (Eq 2) is carried to the control-volume faces in the Exner
+/// update (Eq 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum FluxScheme {
+    /// Second-order upwind (linear upwind, κ = −1): the node fluxes f_i = Q_s(Q_i, S_i) are
+    /// extrapolated from upstream to the face, F_{i+½} = max(0, 3/2 f_i − 1/2 f_{i−1})
+    /// (first order, F = f_i, at a node with no upstream neighbour or at a flow divide).
+    /// Consistent: f is evaluated with the Q and S of the same node. The default.
+    #[default]
+    SecondOrderUpwind,
+    /// The scheme before issue 17: F_{i+½} = Q_s(Q_{i+½}, S_i), the discharge of the face
+    /// with the area of the upstream node. First order, and it shifts S about half a cell
+    /// downstream; kept for comparison.
+    FirstOrderFace,
+}
+
 /// Time stepping and solver tolerances.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -198,6 +214,8 @@ pub struct Numerics {
     pub picard_tolerance: f64,
     /// Most Picard iterations per step before the step is retried with half the Δt.
     pub max_picard_iterations: u32,
+    /// Face flux of the bedload in the Exner update (Eq 1).
+    pub flux_scheme: FluxScheme,
     /// Relative tolerance of the per-node Newton solves of the implicit Exner update.
     pub newton_tolerance: f64,
 }
@@ -211,6 +229,7 @@ impl Default for Numerics {
             min_time_step: 1e-3,
             picard_tolerance: 1e-6,
             max_picard_iterations: 12,
+            flux_scheme: FluxScheme::SecondOrderUpwind,
             newton_tolerance: 1e-12,
         }
     }
@@ -353,7 +372,7 @@ ice_density, water_density, sediment_density: kg/m3 [917, 1000, 2600]
 gravity: m/s2 [9.81]
 evolve_area: bool, integrate Exner (false: S fixed) [true]
 existence_factor: 1, channel exists where S >= factor * S_min [2]
-numerics: (max_relative_change: 1, initial_time_step: s, max_time_step: s, min_time_step: s, picard_tolerance: 1, max_picard_iterations, newton_tolerance: 1)
+numerics: (max_relative_change: 1, initial_time_step: s, max_time_step: s, min_time_step: s, picard_tolerance: 1, max_picard_iterations, newton_tolerance: 1, flux_scheme: SecondOrderUpwind|FirstOrderFace)
 figure: (enabled: bool, file: name, width: px, height: px) [profiles.png]";
 
 fn positive(errors: &mut Vec<ParamError>, field: &str, value: f64, unit: &str) {

@@ -28,7 +28,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::closure::SedimentClosure;
-use crate::params::{ContinuumChannelParams, PressureGradient};
+use crate::params::{ContinuumChannelParams, FluxScheme, PressureGradient};
 use crate::physics::{area_pow_8_3, friction_coefficient, Bedload};
 
 /// Sediment volumes (m³ of solids, cumulative since t = 0) behind the Exner budget:
@@ -132,10 +132,76 @@ pub enum SolverError {
     },
 }
 
-/// One face of the control volumes: its water discharge (m³/s, + downstream).
+/// "No node" in [`Face`].
+const NONE: u32 = u32::MAX;
+
+/// One face of the control volumes: its water discharge and how its bedload flux is
+/// formed, F = max(0, c1 Q_s(q, S_up) − (c1 − 1) Q_s(q2, S_upup)) (Eq 2 at the nodes,
+/// extrapolated from upstream), or `fixed` where no node is upstream (the head inflow,
+/// nothing at a stagnant face or at the terminus under reversed flow).
 #[derive(Debug, Clone, Copy)]
 struct Face {
+    /// Water discharge through the face, m³/s (+ downstream).
     discharge: f64,
+    /// The node upstream of the face ([`NONE`]: none).
+    up: u32,
+    /// The node upstream of `up` ([`NONE`]: first order).
+    upup: u32,
+    /// |Q| used with S_up, m³/s.
+    q: f64,
+    /// |Q| used with S_upup, m³/s.
+    q2: f64,
+    /// Extrapolation weight (3/2 second order, 1 first order).
+    c1: f64,
+    /// Flux where no node is upstream, m³/s.
+    fixed: f64,
+}
+
+impl Face {
+    fn stagnant(discharge: f64, fixed: f64) -> Self {
+        Face { discharge, up: NONE, upup: NONE, q: 0.0, q2: 0.0, c1: 1.0, fixed }
+    }
+    fn first(discharge: f64, up: usize, q: f64) -> Self {
+        Face { discharge, up: up as u32, upup: NONE, q: q.abs(), q2: 0.0, c1: 1.0, fixed: 0.0 }
+    }
+}
+
+/// The faces for nodal discharges `q` (n nodes → n + 1 faces): head face, n − 1 interior
+/// faces (discharge ½(Q_{k−1} + Q_k)), terminus face.
+fn build_faces(q: &[f64], scheme: FluxScheme, head_sediment_flux: f64) -> Vec<Face> {
+    let n = q.len();
+    let mut faces = Vec::with_capacity(n + 1);
+    faces.push(if q[0] < 0.0 { Face::first(q[0], 0, q[0]) } else { Face::stagnant(q[0], if q[0] > 0.0 { head_sediment_flux } else { 0.0 }) });
+    for k in 1..n {
+        let d = 0.5 * (q[k - 1] + q[k]);
+        if d == 0.0 {
+            faces.push(Face::stagnant(d, 0.0));
+            continue;
+        }
+        // Upstream node u, the face on u's far side (index), and the node beyond it.
+        let (u, far_face, beyond) = if d > 0.0 { (k - 1, k - 1, (k >= 2).then(|| k - 2)) } else { (k, k + 1, (k + 1 < n).then_some(k + 1)) };
+        let far = if far_face == k - 1 {
+            if far_face == 0 { q[0] } else { 0.5 * (q[far_face - 1] + q[far_face]) }
+        } else if far_face == n {
+            q[n - 1]
+        } else {
+            0.5 * (q[far_face - 1] + q[far_face])
+        };
+        // Does the far face flow into u (same direction), away from u (u is a divide), or not at all?
+        let into_u = far * d > 0.0;
+        let away = far * d < 0.0;
+        let face = match scheme {
+            FluxScheme::FirstOrderFace => Face::first(d, u, d),
+            FluxScheme::SecondOrderUpwind if away => Face::first(d, u, d),
+            FluxScheme::SecondOrderUpwind => match beyond {
+                Some(b) if into_u => Face { discharge: d, up: u as u32, upup: b as u32, q: q[u].abs(), q2: q[b].abs(), c1: 1.5, fixed: 0.0 },
+                _ => Face::first(d, u, q[u]),
+            },
+        };
+        faces.push(face);
+    }
+    faces.push(if q[n - 1] > 0.0 { Face::first(q[n - 1], n - 1, q[n - 1]) } else { Face::stagnant(q[n - 1], 0.0) });
+    faces
 }
 
 /// The continuum channel model on a fixed grid.
@@ -148,7 +214,6 @@ pub struct ChannelSolver {
     sign: f64,
     solid_fraction: f64,
     min_area: f64,
-    head_sediment_flux: f64,
     evolve: bool,
     existence_factor: f64,
     max_change: f64,
@@ -184,6 +249,7 @@ pub struct ChannelSolver {
     work_unlimited: Vec<f64>,
     work_cap: Vec<f64>,
     work_creep: Vec<f64>,
+    work_flux: Vec<f64>,
 }
 
 /// Result of one sweep of the implicit Exner update.
@@ -240,12 +306,7 @@ impl ChannelSolver {
             let q = discharge[i - 1] + 0.5 * (melt[i - 1] + melt[i]) * ds;
             discharge.push(q);
         }
-        let mut faces = Vec::with_capacity(n + 1);
-        faces.push(Face { discharge: discharge[0] });
-        for i in 1..n {
-            faces.push(Face { discharge: 0.5 * (discharge[i - 1] + discharge[i]) });
-        }
-        faces.push(Face { discharge: discharge[n - 1] });
+        let faces = build_faces(&discharge, params.numerics.flux_scheme, params.head_sediment_flux);
         let order = flow_order(&faces);
         let sign = match params.pressure_gradient {
             PressureGradient::Derived => 1.0,
@@ -269,7 +330,6 @@ impl ChannelSolver {
             sign,
             solid_fraction: 1.0 - params.porosity,
             min_area: params.min_area,
-            head_sediment_flux: params.head_sediment_flux,
             evolve: params.evolve_area,
             existence_factor: params.existence_factor,
             max_change: num.max_relative_change,
@@ -301,6 +361,7 @@ impl ChannelSolver {
             work_unlimited: vec![0.0; n],
             work_cap: vec![0.0; n],
             work_creep: vec![0.0; n],
+            work_flux: vec![0.0; n + 1],
         };
         // The initial state: limit S to its bounds without booking anything (it is the
         // initial condition).
@@ -426,20 +487,47 @@ impl ChannelSolver {
     pub fn channel_length(&self) -> f64 {
         (0..self.s.len()).filter(|&i| self.channel_exists(i)).map(|i| self.volume[i]).sum()
     }
-    /// Upstream end (m) of the channel reach that is connected to the terminus: the
-    /// smallest s such that a channel exists at every node of [s, L]; L when none exists
+    /// Upstream end (m) of the channel reach that is connected to the terminus: where S
+    /// crosses existence_factor × S_min upstream of the last node of the unbroken reach
+    /// [s_i, L] on which a channel exists, found by linear interpolation of S between that
+    /// node and the one above it (second order where S is smooth; a node value would be
+    /// first order); the head (0) when the channel runs the whole length, L when none exists
     /// at the terminus.
     pub fn channel_start(&self) -> f64 {
         let n = self.s.len();
-        let mut start = self.s[n - 1];
-        for i in (0..n).rev() {
-            if self.channel_exists(i) {
-                start = self.s[i];
-            } else {
-                break;
+        let level = self.existence_factor * self.min_area;
+        let a = &self.state.area;
+        if a[n - 1] < level {
+            return self.s[n - 1];
+        }
+        let mut i = n - 1;
+        while i > 0 && a[i - 1] >= level {
+            i -= 1;
+        }
+        if i == 0 {
+            return self.s[0];
+        }
+        // a[i − 1] < level ≤ a[i]. Where S rises monotonically over i − 1, i, i + 1, s(S)
+        // is interpolated by the quadratic through the three nodes (inverse quadratic
+        // interpolation, third order, so that the crossing converges with the scheme rather
+        // than with where it falls inside a cell); otherwise linearly.
+        let s = &self.s;
+        let linear = s[i - 1] + (level - a[i - 1]) / (a[i] - a[i - 1]) * (s[i] - s[i - 1]);
+        if i + 1 < n && a[i + 1] > a[i] {
+            let (y0, y1, y2) = (a[i - 1], a[i], a[i + 1]);
+            let y = level;
+            let v = s[i - 1] * (y - y1) * (y - y2) / ((y0 - y1) * (y0 - y2))
+                + s[i] * (y - y0) * (y - y2) / ((y1 - y0) * (y1 - y2))
+                + s[i + 1] * (y - y0) * (y - y1) / ((y2 - y0) * (y2 - y1));
+            if v.is_finite() && v >= s[i - 1] && v <= s[i] {
+                return v;
             }
         }
-        start
+        linear
+    }
+    /// P_c at s (m), linearly interpolated between the nodes, Pa.
+    pub fn effective_pressure_at(&self, s: f64) -> f64 {
+        interpolate(&self.s, &self.effective_pressure, s)
     }
     /// Largest bound violation over the nodes, relative (0 when S_min ≤ S ≤ max(S_min, S_max)).
     pub fn bound_violation(&self) -> f64 {
@@ -673,36 +761,41 @@ impl ChannelSolver {
     /// root the node would have without its upper bound (what the limiter may let it rise
     /// to when the bound moves up). Nodes are visited in flow order, so each node's
     /// upstream neighbours are final when it is solved.
-    fn sweep(&self, dt: f64, caps: &[f64], creep: &[f64], out: &mut [f64], unlimited: &mut [f64]) -> SweepResult {
+    fn sweep(&self, dt: f64, caps: &[f64], creep: &[f64], out: &mut [f64], unlimited: &mut [f64], flux: &mut [f64]) -> SweepResult {
         let n = out.len();
         let mut res = SweepResult::default();
         let law = &self.bedload;
         let phi_s = self.solid_fraction;
         let creeps = self.closure.creeps();
+        let faces = &self.faces;
+        for (k, f) in faces.iter().enumerate() {
+            if f.up == NONE {
+                flux[k] = f.fixed;
+            }
+        }
         for &iu in &self.order {
             let i = iu as usize;
-            let left = self.faces[i].discharge; // face i: between node i−1 and i (head face for i = 0)
-            let right = self.faces[i + 1].discharge; // face i+1: between node i and i+1 (terminus face for i = n−1)
-            // Inflow of sediment, m³/s, and the discharges of the outgoing faces.
+            // Faces i (upstream side, the head face for i = 0) and i + 1 (downstream side,
+            // the terminus face for i = n − 1). Incoming faces are final (their upstream
+            // nodes come earlier in flow order); outgoing ones depend on S_i through
+            // F = max(0, c1 Q_s(q, S_i) − c0).
             let mut inflow = 0.0;
-            let mut out_q = [0.0f64; 2];
+            let mut outs = [(0.0f64, 0.0f64, 0.0f64); 2];
             let mut n_out = 0;
-            if left > 0.0 {
-                inflow += if i == 0 { self.head_sediment_flux } else { law.flux(left, out[i - 1]) };
-            } else if left < 0.0 {
-                out_q[n_out] = -left;
-                n_out += 1;
-            }
-            if right > 0.0 {
-                out_q[n_out] = right;
-                n_out += 1;
-            } else if right < 0.0 && i + 1 < n {
-                inflow += law.flux(-right, out[i + 1]);
+            for k in [i, i + 1] {
+                let f = &faces[k];
+                if f.up == iu {
+                    let c0 = if f.upup == NONE { 0.0 } else { (f.c1 - 1.0) * law.flux(f.q2, out[f.upup as usize]) };
+                    outs[n_out] = (f.q, f.c1, c0);
+                    n_out += 1;
+                } else {
+                    inflow += flux[k];
+                }
             }
             let w = phi_s * self.volume[i];
             let s_old = self.old[i];
             let c = if creeps { creep[i] } else { 0.0 };
-            // g(S) = α S + β − Σ_out Q_s(q, S), increasing in S.
+            // g(S) = α S + β − Σ_out F(S), increasing in S.
             // Creep acts on the channel above the floor, −c (S − S_min): there is nothing to
             // close in a channel that does not exist. Closing (c ≥ 0) is implicit, opening
             // (overpressure, c < 0) explicit and bounded by the step control and the guard.
@@ -716,17 +809,20 @@ impl ChannelSolver {
             let outflow = |x: f64| -> (f64, f64) {
                 let mut q = 0.0;
                 let mut d = 0.0;
-                for &qq in &out_q[..n_out] {
+                for &(qq, c1, c0) in &outs[..n_out] {
                     let (a, b) = law.flux_and_slope(qq, x);
-                    q += a;
-                    d += b;
+                    let v = c1 * a - c0;
+                    if v > 0.0 {
+                        q += v;
+                        d += c1 * b;
+                    }
                 }
                 (q, d)
             };
             let g = |x: f64| alpha * x + beta - outflow(x).0;
             // Root of g on [a, b] given g(a) < 0 < g(b). At and beyond the threshold area
             // there is no transport and g is linear.
-            let thr = out_q[..n_out].iter().map(|&q| law.threshold_area(q)).fold(0.0f64, f64::max);
+            let thr = outs[..n_out].iter().map(|o| law.threshold_area(o.0)).fold(0.0f64, f64::max);
             let root = |a: f64, b: f64| -> (f64, u32) {
                 if thr < b {
                     let t = thr.max(a);
@@ -767,17 +863,20 @@ impl ChannelSolver {
             }
             let c_term = if c >= 0.0 { w * c * (x - lo) } else { w * c * (s_old - lo) };
             res.budget.creep_inflow += c_term * dt;
-            // Boundary faces.
-            if i == 0 {
-                if left > 0.0 {
-                    res.budget.imported += self.head_sediment_flux * dt;
-                } else if left < 0.0 {
-                    res.budget.imported -= law.flux(-left, x) * dt;
+            // The outgoing face fluxes, now final.
+            for k in [i, i + 1] {
+                let f = &faces[k];
+                if f.up == iu {
+                    let c0 = if f.upup == NONE { 0.0 } else { (f.c1 - 1.0) * law.flux(f.q2, out[f.upup as usize]) };
+                    flux[k] = (f.c1 * law.flux(f.q, x) - c0).max(0.0);
                 }
             }
-            if i == n - 1 && right > 0.0 {
-                res.budget.exported += law.flux(right, x) * dt;
-            }
+        }
+        // Boundary faces: the head face carries bedload in (fixed) or out (node 0's), the
+        // terminus face carries node n − 1's out (nothing comes in there).
+        res.budget.imported += if faces[0].up == NONE { flux[0] } else { -flux[0] } * dt;
+        if faces[n].up != NONE {
+            res.budget.exported += flux[n] * dt;
         }
         res
     }
@@ -792,6 +891,7 @@ impl ChannelSolver {
         let mut pc = std::mem::take(&mut self.work_pc);
         let mut new = std::mem::take(&mut self.work_new);
         let mut unlimited = std::mem::take(&mut self.work_unlimited);
+        let mut flux = std::mem::take(&mut self.work_flux);
         caps.copy_from_slice(&self.max_area);
         creep.copy_from_slice(&self.creep);
         let mut result = SweepResult::default();
@@ -803,7 +903,7 @@ impl ChannelSolver {
         for k in 0..self.picard_max {
             iterations = k + 1;
             // Forward: implicit Exner with the current bounds and creep rates.
-            result = self.sweep(dt, &caps, &creep, &mut new, &mut unlimited);
+            result = self.sweep(dt, &caps, &creep, &mut new, &mut unlimited, &mut flux);
             newton += result.newton_iterations;
             // Backward: P_c and the consistent limit, which also gives the next bounds.
             removed = self.limit_sweep(&mut new, Some(&unlimited), &mut pc, &mut caps);
@@ -870,6 +970,7 @@ impl ChannelSolver {
         }
         self.work_new = new;
         self.work_unlimited = unlimited;
+        self.work_flux = flux;
         self.work_cap = caps;
         self.work_creep = creep;
         self.work_pc = pc;
@@ -930,6 +1031,20 @@ impl ChannelSolver {
         }
         Ok(taken)
     }
+}
+
+/// Linear interpolation of `v` (given at increasing `x`) at `at`, clamped to the ends.
+pub(crate) fn interpolate(x: &[f64], v: &[f64], at: f64) -> f64 {
+    let n = x.len();
+    if at <= x[0] {
+        return v[0];
+    }
+    if at >= x[n - 1] {
+        return v[n - 1];
+    }
+    let k = x.partition_point(|&y| y <= at).clamp(1, n - 1);
+    let w = (at - x[k - 1]) / (x[k] - x[k - 1]);
+    v[k - 1] + w * (v[k] - v[k - 1])
 }
 
 /// Safeguarded Newton for α x + β − out(x) = 0 on [lo, hi] where the left side is
@@ -1014,7 +1129,7 @@ mod tests {
     fn flow_order_respects_dependencies() {
         // Divide at node 2 and confluence at node 5.
         let q = [1.0, -1.0, -2.0, 1.0, 2.0, 3.0, -1.0, -2.0, -1.0];
-        let faces: Vec<Face> = q.iter().map(|&d| Face { discharge: d }).collect();
+        let faces: Vec<Face> = q.iter().map(|&d| Face::stagnant(d, 0.0)).collect();
         let order = flow_order(&faces);
         let n = faces.len() - 1;
         assert_eq!(order.len(), n);

@@ -1,7 +1,8 @@
-//! Wall time of the Fig 12 run (2 days of forcing, sampled hourly as the runner does) at
-//! 1,000 and 10,000 nodes, single thread; prints the median of several runs.
+//! Cost of the Fig 12 run (2 days of forcing, landing on hourly samples as the runner
+//! does) against the number of nodes, single thread: median wall time of several runs,
+//! steps (rejected), and the cost per node and accepted step.
 //!
-//! `cargo run --release -p esker-continuum-channel --example bench [runs]`
+//! `cargo run --release -p esker-continuum-channel --example bench [runs] [nodes,nodes,...]`
 //!
 //! The parameters are the plugin defaults, which are those of
 //! `scenarios/continuum-channel.ron` (the bench checks a few of them).
@@ -25,11 +26,18 @@ fn run(nodes: usize) -> (f64, ChannelSolver) {
 }
 
 fn main() {
-    let runs: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(7);
+    let args: Vec<String> = std::env::args().collect();
+    let runs: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(7);
+    let sizes: Vec<usize> = args
+        .get(2)
+        .map(|a| a.split(',').map(|x| x.parse().expect("nodes")).collect())
+        .unwrap_or_else(|| vec![1000, 2000, 5000, 10_000, 20_000, 100_000]);
     let d = ContinuumChannelParams::default();
     assert_eq!((d.nodes, d.length, d.min_area, d.initial_area, d.melt.terminus), (1000, 1000.0, 0.01, 1.0, 1e-5));
-    println!("Fig 12 run, 2 days, hourly samples; median of {runs} runs (min, max)");
-    for nodes in [1000usize, 10000] {
+    println!("Fig 12 run, 2 days, hourly samples; median of {runs} runs (min, max), one thread");
+    println!("| nodes | median wall (s) | min | max | steps | rejected | ns per node and step | channel start (m) |");
+    println!("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+    for nodes in sizes {
         let mut times = Vec::new();
         let mut last = None;
         for _ in 0..runs {
@@ -40,13 +48,14 @@ fn main() {
         times.sort_by(f64::total_cmp);
         let s = last.unwrap();
         let st = s.stats();
+        let med = times[times.len() / 2];
         println!(
-            "nodes {nodes:>6}: median {:.4} s (min {:.4}, max {:.4}); {} steps, {} rejected; channel from s = {:.1} m",
-            times[times.len() / 2],
+            "| {nodes} | {med:.4} | {:.4} | {:.4} | {} | {} | {:.0} | {:.2} |",
             times[0],
             times[times.len() - 1],
             st.steps,
             st.rejected_steps,
+            med * 1e9 / (nodes as f64 * st.steps as f64),
             s.channel_start()
         );
     }

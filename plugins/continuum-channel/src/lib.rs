@@ -20,6 +20,7 @@
 //! and the defaults in `docs/continuum.md`.
 
 pub mod closure;
+pub mod forcing;
 pub mod model;
 pub mod output;
 pub mod params;

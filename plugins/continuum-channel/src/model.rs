@@ -9,7 +9,7 @@ use esker_core::scenario::StageSpec;
 
 use crate::output;
 use crate::params::ContinuumChannelParams;
-use crate::solver::{ChannelSolver, SolverState};
+use crate::solver::{ChannelSolver, Inputs, SolverState};
 
 /// Model kind string.
 pub const KIND: &str = "continuum-channel";
@@ -36,7 +36,7 @@ pub const OBSERVABLES: &[(&str, &str, &str)] = &[
     ("rejected_steps", "1", "rejected (retried) steps"),
     ("unconverged_steps", "1", "steps accepted at the minimum time step without meeting the Picard tolerance"),
     ("picard_iterations", "1", "Picard iterations of the last step"),
-    ("picard_residual", "1", "Picard residual (relative) of the last step"),
+    ("picard_residual", "1", "Picard residual of the last step: volume-weighted relative change of S between the last two iterates"),
     ("newton_iterations", "1", "mean Newton iterations per node solve in the last step"),
 ];
 
@@ -58,9 +58,10 @@ impl ContinuumChannelModel {
             return Err(ModelError::Setup(format!("continuum-channel: {}: {}", e.field, e.message)));
         }
         let closure = params.closure_law(scenario_dir).map_err(|m| ModelError::Setup(format!("continuum-channel: {m}")))?;
+        let inputs = Inputs::load(params, scenario_dir).map_err(|e| ModelError::Setup(format!("continuum-channel: {e}")))?;
         Ok(Self {
             params: params.clone(),
-            solver: ChannelSolver::new(params, closure),
+            solver: ChannelSolver::with_inputs(params, closure, inputs),
             stage: String::new(),
             last_frame_time: std::cell::Cell::new(None),
         })
@@ -97,7 +98,7 @@ impl Model for ContinuumChannelModel {
         self.solver.time_step()
     }
     fn begin_stage(&mut self, stage: &StageSpec, _index: usize) -> Result<(), ModelError> {
-        // Constant forcing: a stage only names the interval.
+        // The forcing is a function of time alone (`forcing`): a stage only names the interval.
         self.stage = stage.name.clone();
         Ok(())
     }

@@ -9,6 +9,7 @@ use std::path::Path;
 use esker_core::error::ParamError;
 use serde::{Deserialize, Serialize};
 
+use crate::forcing::MeltForcing;
 use crate::closure::{Overpressure, PlasticLimit, SedimentClosure, ViscousCreep, WidthFit};
 use crate::physics::CrossSection;
 
@@ -200,7 +201,9 @@ pub enum FluxScheme {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Numerics {
-    /// Largest accepted relative change of S at any node in one step (accuracy control).
+    /// Largest accepted relative change of S in one step (accuracy control), measured
+    /// volume-weighted, Σ V_i |ΔS_i| / Σ V_i S_i, over the nodes not held on a bound; any
+    /// single node may change by up to 4 × this.
     pub max_relative_change: f64,
     /// First time step, s.
     pub initial_time_step: f64,
@@ -210,7 +213,8 @@ pub struct Numerics {
     /// counted in `unconverged_steps`), so a run always ends.
     pub min_time_step: f64,
     /// Relative tolerance of the fixed-point (Picard) iteration that couples S, P_c and the
-    /// closure's bounds within a step.
+    /// closure's bounds within a step, on the volume-weighted change of S between two
+    /// iterates, Σ V_i |ΔS_i| / Σ V_i S_i.
     pub picard_tolerance: f64,
     /// Most Picard iterations per step before the step is retried with half the Δt.
     pub max_picard_iterations: u32,
@@ -267,8 +271,14 @@ pub struct ContinuumChannelParams {
     pub ice: IceGeometry,
     /// Bed elevation b(s).
     pub bed: BedGeometry,
-    /// Melt input ṁ(s), m²/s.
+    /// Melt input ṁ(s), m²/s (its shape along s; `forcing` scales it in time).
     pub melt: MeltInput,
+    /// Time dependence of the melt input and of `head_discharge`: built-in seasonal and
+    /// diurnal cycles and a CSV hydrograph (constant when empty).
+    pub forcing: MeltForcing,
+    /// Bed and ice profile from a CSV (`s [m], bed [m], thickness [m]` or
+    /// `surface [m]`), relative to the scenario folder; replaces `ice` and `bed`.
+    pub profile: Option<String>,
     /// Water discharge entering at the head, Q(0), m³/s (0: the channel starts there).
     pub head_discharge: f64,
     /// Bedload entering at the head with that water, m³/s of solids.
@@ -323,6 +333,8 @@ impl Default for ContinuumChannelParams {
             ice: IceGeometry::default(),
             bed: BedGeometry::default(),
             melt: MeltInput::default(),
+            forcing: MeltForcing::default(),
+            profile: None,
             head_discharge: 0.0,
             head_sediment_flux: 0.0,
             initial_area: 1.0,
@@ -355,6 +367,8 @@ length: m, channel length L [1000]
 ice: SquareRoot(scale: m^1/2, offset: m, terminus_thickness: m) | Linear(head_thickness: m, terminus_thickness: m) [SquareRoot(6, 5000, 1)]
 bed: (head_elevation: m, terminus_elevation: m), linear bed b(s) [flat, 0]
 melt: (head: m2/s, terminus: m2/s), melt input, linear in s (Eq 6) [(0, 1e-5)]
+forcing: (seasonal: Some((start_day: d, length_days: d, base: 1)), diurnal: Some((amplitude: 1, peak_hour: h)), hydrograph: Some(\"melt.csv\")), melt and head_discharge times f(t) [constant]
+profile: Some(\"profile.csv\"), bed and ice along s from CSV (s [m], bed [m], thickness [m] | surface [m]); replaces ice and bed [None]
 head_discharge: m3/s, Q(0) [0]
 head_sediment_flux: m3/s, bedload entering at the head [0]
 initial_area: m2, S(t = 0), limited to [S_min, S_max] [1.0]
@@ -421,6 +435,14 @@ impl ContinuumChannelParams {
         finite(&mut e, "melt.head", self.melt.head);
         finite(&mut e, "melt.terminus", self.melt.terminus);
         finite(&mut e, "head_discharge", self.head_discharge);
+        for (field, message) in self.forcing.check() {
+            e.push(ParamError::new(&field, message));
+        }
+        if let Some(f) = &self.profile {
+            if f.is_empty() {
+                e.push(ParamError::new("profile", "must name a CSV file".to_string()));
+            }
+        }
         if !(self.head_sediment_flux.is_finite() && self.head_sediment_flux >= 0.0) {
             e.push(ParamError::new("head_sediment_flux", format!("must be ≥ 0 m³/s, got {}", self.head_sediment_flux)));
         }
@@ -503,8 +525,9 @@ impl ContinuumChannelParams {
                 e.push(ParamError::new("figure.file", format!("must be a plain file name, got `{}`", self.figure.file)));
             }
         }
-        // Ice must not be negative anywhere (checked on the nodes).
-        if e.is_empty() {
+        // Ice must not be negative anywhere (checked on the nodes; a profile file is checked
+        // when it is read).
+        if e.is_empty() && self.profile.is_none() {
             let ds = self.length / (self.nodes - 1) as f64;
             for i in 0..self.nodes {
                 let (h, _) = self.ice.thickness_and_slope(i as f64 * ds, self.length);

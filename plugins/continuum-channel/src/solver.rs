@@ -27,7 +27,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use std::path::Path;
+
 use crate::closure::SedimentClosure;
+use crate::forcing::{CsvError, MeltSchedule, Profile};
 use crate::params::{ContinuumChannelParams, FluxScheme, PressureGradient};
 use crate::physics::{area_pow_8_3, friction_coefficient, Bedload};
 
@@ -77,12 +80,14 @@ pub struct SolverStats {
     pub unconverged_steps: u64,
     /// Picard iterations of the last accepted step.
     pub picard_iterations: u32,
-    /// Picard residual (max relative change of S between the last two iterates) of the last
+    /// Picard residual (volume-weighted relative change of S between the last two iterates,
+    /// Σ V_i |ΔS_i| / Σ V_i S_i) of the last
     /// accepted step.
     pub picard_residual: f64,
     /// Mean Newton iterations per node solve in the last accepted step.
     pub newton_iterations: f64,
-    /// Largest relative change of S in the last accepted step.
+    /// Step-size measure of the last accepted step: max(Σ V_i |ΔS_i| / Σ V_i S_i, ¼ max_i |ΔS_i|/S_i)
+    /// over the nodes not on a bound.
     pub last_change: f64,
     /// Δt of the last accepted step, s.
     pub last_time_step: f64,
@@ -130,6 +135,36 @@ pub enum SolverError {
         /// Nodes in the state.
         got: usize,
     },
+}
+
+/// What the parameters read from files: the melt schedule (built-in cycles and a CSV
+/// hydrograph) and the bed/ice profile.
+#[derive(Debug, Clone, Default)]
+pub struct Inputs {
+    /// Melt in time (None: constant).
+    pub schedule: Option<MeltSchedule>,
+    /// Bed and ice along s from CSV (None: the `ice` and `bed` parameters).
+    pub profile: Option<Profile>,
+}
+
+impl Inputs {
+    /// Reads the files `params` name (`forcing.hydrograph`, `profile`) relative to `dir`.
+    pub fn load(params: &ContinuumChannelParams, dir: &Path) -> Result<Inputs, CsvError> {
+        let schedule = if params.forcing.is_constant() { None } else { Some(MeltSchedule::new(&params.forcing, dir)?) };
+        let profile = match &params.profile {
+            Some(f) => Some(Profile::load(&dir.join(f), params.length)?),
+            None => None,
+        };
+        Ok(Inputs { schedule, profile })
+    }
+}
+
+/// Eq 6 by the trapezoid rule: Q_0 = `head`, Q_i = Q_{i−1} + (ṁ_{i−1} + ṁ_i) Δs/2.
+fn fill_discharge(q: &mut [f64], melt: &[f64], head: f64, ds: f64) {
+    q[0] = head;
+    for i in 1..q.len() {
+        q[i] = q[i - 1] + 0.5 * (melt[i - 1] + melt[i]) * ds;
+    }
 }
 
 /// "No node" in [`Face`].
@@ -231,6 +266,11 @@ pub struct ChannelSolver {
     psi: Vec<f64>,
     ice_pressure: Vec<f64>,
     melt: Vec<f64>,
+    melt_shape: Vec<f64>,
+    head_discharge: f64,
+    head_sediment_flux: f64,
+    flux_scheme: FluxScheme,
+    schedule: Option<MeltSchedule>,
     discharge: Vec<f64>,
     faces: Vec<Face>,
     order: Vec<u32>,
@@ -260,9 +300,20 @@ struct SweepResult {
 }
 
 impl ChannelSolver {
-    /// Sets up the grid, the fixed fields (H, b, ψ, P_i, ṁ, Q) and the initial state.
+    /// Sets up the grid, the fields (H, b, ψ, P_i, ṁ, Q) and the initial state, reading
+    /// any `forcing.hydrograph` and `profile` files relative to the current directory.
     /// `params` must have passed [`ContinuumChannelParams::check`].
+    ///
+    /// # Panics
+    /// If a file the parameters name cannot be read or is malformed; use
+    /// [`ChannelSolver::with_inputs`] with [`Inputs::load`] to get the error instead.
     pub fn new(params: &ContinuumChannelParams, closure: Box<dyn SedimentClosure>) -> Self {
+        let inputs = Inputs::load(params, Path::new(".")).unwrap_or_else(|e| panic!("continuum-channel: {e}"));
+        Self::with_inputs(params, closure, inputs)
+    }
+
+    /// As [`ChannelSolver::new`], with the file inputs already read.
+    pub fn with_inputs(params: &ContinuumChannelParams, closure: Box<dyn SedimentClosure>, inputs: Inputs) -> Self {
         let n = params.nodes;
         let length = params.length;
         let ds = length / (n - 1) as f64;
@@ -291,21 +342,39 @@ impl ChannelSolver {
             let si = if i == n - 1 { length } else { i as f64 * ds };
             s.push(si);
             volume.push(if i == 0 || i == n - 1 { 0.5 * ds } else { ds });
-            let (h, dh) = params.ice.thickness_and_slope(si, length);
-            thickness.push(h);
-            bed.push(params.bed.head_elevation + bed_slope * si);
-            // Eq 4: ψ = −ρ_i g ∂(b + H)/∂s − (ρ_w − ρ_i) g ∂b/∂s.
-            psi.push(-rho_i * g * (bed_slope + dh) - (rho_w - rho_i) * g * bed_slope);
-            ice_pressure.push(rho_i * g * h);
+            match &inputs.profile {
+                Some(pr) => {
+                    let (b, h) = pr.at(si);
+                    thickness.push(h);
+                    bed.push(b);
+                    psi.push(0.0); // below, from the node values
+                }
+                None => {
+                    let (h, dh) = params.ice.thickness_and_slope(si, length);
+                    thickness.push(h);
+                    bed.push(params.bed.head_elevation + bed_slope * si);
+                    // Eq 4: ψ = −ρ_i g ∂(b + H)/∂s − (ρ_w − ρ_i) g ∂b/∂s.
+                    psi.push(-rho_i * g * (bed_slope + dh) - (rho_w - rho_i) * g * bed_slope);
+                }
+            }
+            ice_pressure.push(rho_i * g * thickness[i]);
             melt.push(params.melt.head + (params.melt.terminus - params.melt.head) * si / length);
         }
-        // Eq 6 by the trapezoid rule.
-        let mut discharge = Vec::with_capacity(n);
-        discharge.push(params.head_discharge);
-        for i in 1..n {
-            let q = discharge[i - 1] + 0.5 * (melt[i - 1] + melt[i]) * ds;
-            discharge.push(q);
+        if inputs.profile.is_some() {
+            // Eq 4 with the slopes of the interpolated profile by central differences
+            // (one-sided at the ends).
+            for i in 0..n {
+                let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+                let d = s[b] - s[a];
+                let dz = (bed[b] + thickness[b] - bed[a] - thickness[a]) / d;
+                let db = (bed[b] - bed[a]) / d;
+                psi[i] = -rho_i * g * dz - (rho_w - rho_i) * g * db;
+            }
         }
+        let melt_shape = melt.clone();
+        let schedule = if params.forcing.is_constant() { None } else { inputs.schedule };
+        let mut discharge = vec![0.0; n];
+        fill_discharge(&mut discharge, &melt, params.head_discharge, ds);
         let faces = build_faces(&discharge, params.numerics.flux_scheme, params.head_sediment_flux);
         let order = flow_order(&faces);
         let sign = match params.pressure_gradient {
@@ -346,6 +415,11 @@ impl ChannelSolver {
             psi,
             ice_pressure,
             melt,
+            melt_shape,
+            head_discharge: params.head_discharge,
+            head_sediment_flux: params.head_sediment_flux,
+            flux_scheme: params.numerics.flux_scheme,
+            schedule,
             discharge,
             faces,
             order,
@@ -365,6 +439,7 @@ impl ChannelSolver {
         };
         // The initial state: limit S to its bounds without booking anything (it is the
         // initial condition).
+        solver.set_forcing_time(0.0);
         solver.apply_limits();
         solver.state.initial_volume = solver.channel_volume();
         solver.refresh_fluxes();
@@ -561,11 +636,34 @@ impl ChannelSolver {
             return Err(SolverError::Mismatch { expected: self.state.nodes, got: state.nodes });
         }
         self.state = state;
+        let t = self.state.time;
+        self.set_forcing_time(t);
         // The same backward sweep that ended the step that wrote the state: P_c and the
         // bounds come out bit for bit, and nothing is clipped.
         self.apply_limits();
         self.refresh_fluxes();
         Ok(())
+    }
+
+    // ---------------------------------------------------------------- forcing
+
+    /// Whether the melt input changes in time.
+    pub fn forcing_varies(&self) -> bool {
+        self.schedule.is_some()
+    }
+
+    /// Sets ṁ, Q (Eq 6) and the faces to the forcing at time t (s); nothing for a constant
+    /// forcing.
+    fn set_forcing_time(&mut self, t: f64) {
+        let Some(sched) = &self.schedule else { return };
+        let f = sched.factor(t);
+        let q0 = sched.head_discharge(self.head_discharge, t);
+        for (m, &m0) in self.melt.iter_mut().zip(&self.melt_shape) {
+            *m = m0 * f;
+        }
+        fill_discharge(&mut self.discharge, &self.melt, q0, self.ds);
+        self.faces = build_faces(&self.discharge, self.flux_scheme, self.head_sediment_flux);
+        self.order = flow_order(&self.faces);
     }
 
     // ---------------------------------------------------------------- Eq 5 and bounds
@@ -636,7 +734,8 @@ impl ChannelSolver {
         for i in (0..n - 1).rev() {
             let base = pc[i + 1] - half * g_next;
             let mut x = area[i];
-            let mut p = base - half * grad(i, x);
+            let mut g_i = grad(i, x);
+            let mut p = base - half * g_i;
             let mut cap = self.closure.max_area_at(p);
             let mut y = x;
             if x > cap.max(lo) {
@@ -654,12 +753,13 @@ impl ChannelSolver {
                 removed += self.volume[i] * (x - y);
                 x = y;
                 area[i] = x;
-                p = base - half * grad(i, x);
+                g_i = grad(i, x);
+                p = base - half * g_i;
                 cap = self.closure.max_area_at(p);
             }
             pc[i] = p;
             caps[i] = cap;
-            g_next = grad(i, x);
+            g_next = g_i;
         }
         removed
     }
@@ -780,13 +880,13 @@ impl ChannelSolver {
             // nodes come earlier in flow order); outgoing ones depend on S_i through
             // F = max(0, c1 Q_s(q, S_i) − c0).
             let mut inflow = 0.0;
-            let mut outs = [(0.0f64, 0.0f64, 0.0f64); 2];
+            let mut outs = [(0.0f64, 0.0f64, 0.0f64, 0usize); 2];
             let mut n_out = 0;
             for k in [i, i + 1] {
                 let f = &faces[k];
                 if f.up == iu {
                     let c0 = if f.upup == NONE { 0.0 } else { (f.c1 - 1.0) * law.flux(f.q2, out[f.upup as usize]) };
-                    outs[n_out] = (f.q, f.c1, c0);
+                    outs[n_out] = (f.q, f.c1, c0, k);
                     n_out += 1;
                 } else {
                     inflow += flux[k];
@@ -809,7 +909,7 @@ impl ChannelSolver {
             let outflow = |x: f64| -> (f64, f64) {
                 let mut q = 0.0;
                 let mut d = 0.0;
-                for &(qq, c1, c0) in &outs[..n_out] {
+                for &(qq, c1, c0, _) in &outs[..n_out] {
                     let (a, b) = law.flux_and_slope(qq, x);
                     let v = c1 * a - c0;
                     if v > 0.0 {
@@ -864,12 +964,8 @@ impl ChannelSolver {
             let c_term = if c >= 0.0 { w * c * (x - lo) } else { w * c * (s_old - lo) };
             res.budget.creep_inflow += c_term * dt;
             // The outgoing face fluxes, now final.
-            for k in [i, i + 1] {
-                let f = &faces[k];
-                if f.up == iu {
-                    let c0 = if f.upup == NONE { 0.0 } else { (f.c1 - 1.0) * law.flux(f.q2, out[f.upup as usize]) };
-                    flux[k] = (f.c1 * law.flux(f.q, x) - c0).max(0.0);
-                }
+            for &(qq, c1, c0, k) in &outs[..n_out] {
+                flux[k] = (c1 * law.flux(qq, x) - c0).max(0.0);
             }
         }
         // Boundary faces: the head face carries bedload in (fixed) or out (node 0's), the
@@ -881,9 +977,23 @@ impl ChannelSolver {
         res
     }
 
+    /// Volume-weighted relative change between the new iterate and the last one,
+    /// Σ V_i |S_i − S_i'| / Σ V_i S_i (the Picard residual).
+    fn picard_change(&self, new: &[f64]) -> f64 {
+        let (mut d, mut v) = (0.0, 0.0);
+        for i in 0..new.len() {
+            d += self.volume[i] * (new[i] - self.iterate[i]).abs();
+            v += self.volume[i] * new[i];
+        }
+        d / v
+    }
+
     /// Tries one step of length `dt`; on success the state is advanced.
     fn try_step(&mut self, dt: f64) -> Result<bool, SolverError> {
         let n = self.state.area.len();
+        // Backward Euler: the forcing of the end of the step.
+        let t_new = self.state.time + dt;
+        self.set_forcing_time(t_new);
         self.old.copy_from_slice(&self.state.area);
         self.iterate.copy_from_slice(&self.state.area);
         let mut caps = std::mem::take(&mut self.work_cap);
@@ -901,6 +1011,18 @@ impl ChannelSolver {
         let mut iterations = 0;
         let mut newton = 0u64;
         for k in 0..self.picard_max {
+            if k > 0 && esker_core::runner::stop_all_requested() {
+                // Abandon the step; the state is untouched and the run stops.
+                self.work_new = new;
+                self.work_unlimited = unlimited;
+                self.work_flux = flux;
+                self.work_cap = caps;
+                self.work_creep = creep;
+                self.work_pc = pc;
+                let t = self.state.time;
+                self.set_forcing_time(t);
+                return Ok(false);
+            }
             iterations = k + 1;
             // Forward: implicit Exner with the current bounds and creep rates.
             result = self.sweep(dt, &caps, &creep, &mut new, &mut unlimited, &mut flux);
@@ -910,7 +1032,7 @@ impl ChannelSolver {
             if self.closure.creeps() {
                 self.closure.creep_rate(&pc, &mut creep);
             }
-            residual = new.iter().zip(&self.iterate).fold(0.0, |r, (a, b)| f64::max(r, (a - b).abs() / a));
+            residual = self.picard_change(&new);
             self.iterate.copy_from_slice(&new);
             if residual <= self.picard_tol {
                 break;
@@ -928,15 +1050,26 @@ impl ChannelSolver {
         }
         let converged = residual <= self.picard_tol;
         // Accuracy control on the rate-driven part: nodes that end on a bound moved there by
-        // the (instantaneous, exact) limiter, not by integrating a rate.
-        let mut change: f64 = 0.0;
+        // the (instantaneous, exact) limiter, not by integrating a rate. The measure is the
+        // volume-weighted relative change Σ V_i |ΔS_i| / Σ V_i S_i over those nodes, a
+        // quantity that converges with the grid: a pointwise measure is set by the node a
+        // deposition front is crossing, which changes by O(1) whatever Δt, and forced steps
+        // of Δs / (front speed) (issue 17: 79 of 273 steps rejected at 10,000 nodes). A
+        // pointwise guard of 4 × `max_relative_change` remains for the explicit opening
+        // creep under overpressure.
+        let (mut moved, mut held, mut pointwise) = (0.0f64, 0.0f64, 0.0f64);
         for i in 0..n {
             let hi = caps[i].max(self.min_area);
             let bound = new[i] <= self.min_area * (1.0 + 1e-12) || new[i] >= hi * (1.0 - 1e-12);
             if !bound {
-                change = change.max((new[i] - self.old[i]).abs() / self.old[i]);
+                let d = (new[i] - self.old[i]).abs();
+                moved += self.volume[i] * d;
+                held += self.volume[i] * self.old[i];
+                pointwise = pointwise.max(d / self.old[i]);
             }
         }
+        let weighted = if held > 0.0 { moved / held } else { 0.0 };
+        let change = weighted.max(0.25 * pointwise);
         let at_min = dt <= self.dt_min * (1.0 + 1e-12);
         let accept = (converged && change <= self.max_change) || at_min;
         if accept {
@@ -967,6 +1100,8 @@ impl ChannelSolver {
             self.refresh_fluxes();
         } else {
             self.state.stats.rejected_steps += 1;
+            let t = self.state.time;
+            self.set_forcing_time(t);
         }
         self.work_new = new;
         self.work_unlimited = unlimited;
@@ -1005,6 +1140,13 @@ impl ChannelSolver {
             return Ok(taken);
         }
         while self.state.time < until && taken < max_steps {
+            // A stop asked of every run of the process (SIGTERM, Ctrl-C): return at once
+            // so that the runner sees it, rather than after a whole chunk of steps (issue 18
+            // item 9). One check per step attempt and per Picard iteration (below) keeps the
+            // reaction time to one sweep of the grid.
+            if esker_core::runner::stop_all_requested() {
+                break;
+            }
             let remaining = until - self.state.time;
             let proposed = self.state.time_step;
             // Land on `until`; avoid leaving a sliver shorter than Δt_min behind.

@@ -38,7 +38,44 @@ pub const OBSERVABLES: &[(&str, &str, &str)] = &[
     ("picard_iterations", "1", "Picard iterations of the last step"),
     ("picard_residual", "1", "Picard residual of the last step: volume-weighted relative change of S between the last two iterates"),
     ("newton_iterations", "1", "mean Newton iterations per node solve in the last step"),
+    ("max_shields", "1", "largest Shields number tau* along the channel (MPM, Eq 2, was fitted for tau* up to about 0.2)"),
+    ("eq15_extrapolated_length", "m", "length of channel held at S_max(N) with N outside the 2.5-40 kPa over which Eq 15 was fitted"),
+    ("discharge_speed", "m/s", "largest |Q| over the largest cross-section the closure allows (max of S_max(N = 0) and the largest S): the slowest the water could flow"),
+    ("warnings", "1", "warnings raised so far (parameters or states outside the model's stated range; see warnings.txt)"),
 ];
+
+/// Effective pressures (Pa) between which the paper fitted Eq 15 (§3: N = 2.5–40 kPa).
+pub const EQ15_RANGE: (f64, f64) = (2.5e3, 40e3);
+/// Shields number above which a warning says Eq 2 is used far outside the range it was
+/// fitted on (Meyer-Peter & Müller's data reach τ* ≈ 0.2; 1 is five times that).
+pub const SHIELDS_WARNING: f64 = 1.0;
+/// Speed (m/s) above which the discharge is called absurd: |Q| divided by the largest
+/// cross-section the closure allows is the slowest the water could flow, and no subglacial
+/// channel carries water at tens of metres per second.
+pub const SPEED_WARNING: f64 = 10.0;
+
+/// The warnings of a run: each kind is raised once (printed through the core's log and
+/// kept for `warnings.txt`), with the time it was first seen.
+#[derive(Debug, Default, Clone)]
+pub struct Warnings {
+    /// (kind, time s, message) in the order raised.
+    pub raised: Vec<(&'static str, f64, String)>,
+}
+
+impl Warnings {
+    /// Raises `kind` with `message` at `time` unless it was raised before.
+    pub fn raise(&mut self, kind: &'static str, time: f64, message: String) {
+        if self.raised.iter().any(|(k, _, _)| *k == kind) {
+            return;
+        }
+        esker_core::log::message(&format!("warning: continuum-channel: {message}"));
+        self.raised.push((kind, time, message));
+    }
+    /// Whether `kind` was raised.
+    pub fn has(&self, kind: &str) -> bool {
+        self.raised.iter().any(|(k, _, _)| *k == kind)
+    }
+}
 
 /// The continuum channel model.
 #[derive(Debug)]
@@ -48,6 +85,7 @@ pub struct ContinuumChannelModel {
     stage: String,
     /// Time of the last profile frame written (the runner may ask twice at the end).
     last_frame_time: std::cell::Cell<Option<f64>>,
+    warnings: Warnings,
 }
 
 impl ContinuumChannelModel {
@@ -59,12 +97,84 @@ impl ContinuumChannelModel {
         }
         let closure = params.closure_law(scenario_dir).map_err(|m| ModelError::Setup(format!("continuum-channel: {m}")))?;
         let inputs = Inputs::load(params, scenario_dir).map_err(|e| ModelError::Setup(format!("continuum-channel: {e}")))?;
-        Ok(Self {
+        let mut model = Self {
             params: params.clone(),
             solver: ChannelSolver::with_inputs(params, closure, inputs),
             stage: String::new(),
             last_frame_time: std::cell::Cell::new(None),
-        })
+            warnings: Warnings::default(),
+        };
+        // A bound that pins S everywhere is visible before the run.
+        let (lo, hi) = (params.min_area, model.solver.closure().max_area_at(0.0));
+        if lo >= hi {
+            model.warnings.raise(
+                "min_area_above_max_area",
+                0.0,
+                format!("S_min = {lo} m² ≥ S_max(N = 0) = {hi:.4} m² of the {} closure: S is pinned at S_min wherever N ≥ 0, no channel can form", model.solver.closure().name()),
+            );
+        }
+        model.check_state();
+        Ok(model)
+    }
+
+    /// The warnings raised so far.
+    pub fn warnings(&self) -> &Warnings {
+        &self.warnings
+    }
+
+    /// Range checks on the current state; returns (max τ*, Eq 15 extrapolated length m,
+    /// discharge speed m/s: max |Q| over the largest cross-section the closure allows).
+    fn check_state(&mut self) -> (f64, f64, f64) {
+        let s = &self.solver;
+        let (a, q, cap, pc) = (s.area(), s.discharge(), s.max_area(), s.effective_pressure());
+        let law = s.bedload();
+        let plastic = s.closure().name() == "plastic";
+        let (mut shields, mut speed, mut outside, mut where_shields, mut where_speed, mut n_out) = (0.0f64, 0.0f64, 0.0, 0.0, 0.0, f64::NAN);
+        let lo = s.min_area();
+        for i in 0..a.len() {
+            let tau = law.shields_number(q[i].abs(), a[i]);
+            if tau > shields {
+                shields = tau;
+                where_shields = s.coordinates()[i];
+            }
+            if q[i].abs() > speed {
+                speed = q[i].abs();
+                where_speed = s.coordinates()[i];
+            }
+            if plastic && cap[i] > lo && a[i] >= cap[i] * (1.0 - 1e-9) && !(EQ15_RANGE.0..=EQ15_RANGE.1).contains(&pc[i]) {
+                outside += s.control_volumes()[i];
+                if n_out.is_nan() {
+                    n_out = pc[i];
+                }
+            }
+        }
+        // The slowest the water could flow: through the largest channel the closure allows.
+        let widest = s.closure().max_area_at(0.0).max(a.iter().copied().fold(lo, f64::max));
+        let q_max = speed;
+        speed = q_max / widest;
+        let t = s.time();
+        if shields > SHIELDS_WARNING {
+            self.warnings.raise(
+                "shields_above_mpm_range",
+                t,
+                format!("Shields number τ* = {shields:.3} at s = {where_shields:.1} m (t = {t} s), far above the τ* ≲ 0.2 on which Meyer-Peter–Müller (Eq 2) was fitted"),
+            );
+        }
+        if outside > 0.0 {
+            self.warnings.raise(
+                "eq15_outside_fit",
+                t,
+                format!("{outside:.1} m of channel held at S_max(N) with N outside the 2.5–40 kPa where Eq 15 was fitted (e.g. N = {:.2} kPa, t = {t} s); overpressure rule {:?}", n_out / 1e3, self.params.closure_overpressure()),
+            );
+        }
+        if speed > SPEED_WARNING {
+            self.warnings.raise(
+                "absurd_discharge",
+                t,
+                format!("Q = {q_max:.4e} m³/s at s = {where_speed:.1} m (t = {t} s) would flow at {speed:.3} m/s or more through the largest cross-section the closure allows ({widest:.4} m²): no subglacial channel carries water above {SPEED_WARNING} m/s; is the discharge or the melt input in the right units?"),
+            );
+        }
+        (shields, outside, speed)
     }
 
     /// The solver (profiles, budget, counters).
@@ -115,6 +225,7 @@ impl Model for ContinuumChannelModel {
         OBSERVABLES.iter().map(|(n, u, d)| ObservableInfo::new(*n, u, d)).collect()
     }
     fn observables(&mut self, out: &mut Vec<f64>) {
+        let (shields, outside, speed) = self.check_state();
         let s = &self.solver;
         let a = s.area();
         let pc = s.effective_pressure();
@@ -147,6 +258,10 @@ impl Model for ContinuumChannelModel {
             st.picard_iterations as f64,
             st.picard_residual,
             st.newton_iterations,
+            shields,
+            outside,
+            speed,
+            self.warnings.raised.len() as f64,
         ]);
     }
     fn write_fields(&self, dir: &Path, frame: usize) -> Result<Vec<PathBuf>, ModelError> {
@@ -162,8 +277,18 @@ impl Model for ContinuumChannelModel {
         Ok(vec![PathBuf::from("profiles.csv")])
     }
     fn finish(&mut self, dir: &Path) -> Result<Vec<PathBuf>, ModelError> {
+        let mut files = Vec::new();
+        if !self.warnings.raised.is_empty() {
+            let mut text = String::from("# continuum-channel warnings: time of first occurrence (s), kind, message\n");
+            for (k, t, m) in &self.warnings.raised {
+                text += &format!("{t}\t{k}\t{m}\n");
+            }
+            let path = dir.join("warnings.txt");
+            std::fs::write(&path, text).map_err(|source| ModelError::Io { path, source })?;
+            files.push(PathBuf::from("warnings.txt"));
+        }
         if !self.params.figure.enabled {
-            return Ok(Vec::new());
+            return Ok(files);
         }
         let f = &self.params.figure;
         let path = dir.join(&f.file);
@@ -174,7 +299,8 @@ impl Model for ContinuumChannelModel {
             self.solver.channel_start()
         );
         output::write_figure(&path, &self.solver, f.width, f.height, &title).map_err(module_error)?;
-        Ok(vec![PathBuf::from(&f.file)])
+        files.push(PathBuf::from(&f.file));
+        Ok(files)
     }
     fn profile_view(&self) -> Option<ProfileView> {
         let s = &self.solver;

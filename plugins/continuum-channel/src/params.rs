@@ -540,6 +540,14 @@ impl ContinuumChannelParams {
         e
     }
 
+    /// The overpressure rule of a plastic closure (None for the viscous one).
+    pub fn closure_overpressure(&self) -> Option<Overpressure> {
+        match &self.closure {
+            Closure::Plastic { overpressure, .. } => Some(*overpressure),
+            Closure::Viscous { .. } => None,
+        }
+    }
+
     /// Builds the closure law, reading `fit_file` against `scenario_dir`.
     pub fn closure_law(&self, scenario_dir: &Path) -> Result<Box<dyn SedimentClosure>, String> {
         let tan_repose = self.repose_angle.to_radians().tan();

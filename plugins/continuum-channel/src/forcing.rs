@@ -288,13 +288,13 @@ impl Hydrograph {
         t.strictly_increasing(tc, &time)?;
         let fc = t.column("melt_factor");
         let qc = t.column("head_discharge");
-        if fc.is_none() && qc.is_none() {
-            return Err(t.header_error(0, "a hydrograph needs a `melt_factor [1]` or a `head_discharge [m3/s]` column".into()));
-        }
         for (j, name) in t.names.iter().enumerate() {
             if ![Some(tc), fc, qc].contains(&Some(j)) {
                 return Err(t.header_error(j, format!("unknown column `{name}`; a hydrograph has time, melt_factor, head_discharge")));
             }
+        }
+        if fc.is_none() && qc.is_none() {
+            return Err(t.header_error(0, "a hydrograph needs a `melt_factor [1]` or a `head_discharge [m3/s]` column".into()));
         }
         let melt_factor = match fc {
             Some(j) => {

@@ -25,6 +25,7 @@ pub mod model;
 pub mod output;
 pub mod params;
 pub mod physics;
+pub mod season;
 pub mod solver;
 
 use esker_core::error::{ModelError, ParamError};

@@ -8,6 +8,7 @@ use esker_core::model::{AdvanceReport, Model, ObservableInfo, ProfileView};
 use esker_core::scenario::StageSpec;
 
 use crate::output;
+use crate::season::{self, History};
 use crate::params::ContinuumChannelParams;
 use crate::solver::{ChannelSolver, Inputs, SolverState};
 
@@ -86,6 +87,10 @@ pub struct ContinuumChannelModel {
     /// Time of the last profile frame written (the runner may ask twice at the end).
     last_frame_time: std::cell::Cell<Option<f64>>,
     warnings: Warnings,
+    /// Space-time record for `figure.space_time` (None when not asked for).
+    history: Option<History>,
+    /// Least time between profile rows in `history`, s.
+    history_spacing: f64,
 }
 
 impl ContinuumChannelModel {
@@ -103,7 +108,12 @@ impl ContinuumChannelModel {
             stage: String::new(),
             last_frame_time: std::cell::Cell::new(None),
             warnings: Warnings::default(),
+            history: None,
+            history_spacing: 0.0,
         };
+        if params.figure.enabled && params.figure.space_time.is_some() {
+            model.history = Some(History::new(model.solver.closure().name(), &model.solver, 200));
+        }
         // A bound that pins S everywhere is visible before the run.
         let (lo, hi) = (params.min_area, model.solver.closure().max_area_at(0.0));
         if lo >= hi {
@@ -131,7 +141,12 @@ impl ContinuumChannelModel {
         let plastic = s.closure().name() == "plastic";
         let (mut shields, mut speed, mut outside, mut where_shields, mut where_speed, mut n_out) = (0.0f64, 0.0f64, 0.0, 0.0, 0.0, f64::NAN);
         let lo = s.min_area();
+        let pi = s.ice_pressure();
+        let mut jack: Option<usize> = None;
         for i in 0..a.len() {
+            if pc[i] < -pi[i].max(1e3) && jack.is_none_or(|j| pc[i] < pc[j]) {
+                jack = Some(i);
+            }
             let tau = law.shields_number(q[i].abs(), a[i]);
             if tau > shields {
                 shields = tau;
@@ -164,7 +179,14 @@ impl ContinuumChannelModel {
             self.warnings.raise(
                 "eq15_outside_fit",
                 t,
-                format!("{outside:.1} m of channel held at S_max(N) with N outside the 2.5–40 kPa where Eq 15 was fitted (e.g. N = {:.2} kPa, t = {t} s); overpressure rule {:?}", n_out / 1e3, self.params.closure_overpressure()),
+                format!("{outside:.1} m of channel held at S_max(N) with N outside the 2.5–40 kPa where Eq 15 was fitted (e.g. N = {:.4} kPa, t = {t} s); overpressure rule {:?}", n_out / 1e3, self.params.closure_overpressure()),
+            );
+        }
+        if let Some(i) = jack {
+            self.warnings.raise(
+                "water_above_twice_overburden",
+                t,
+                format!("P_c = {:.4e} Pa at s = {:.1} m (t = {t} s): the water pressure is more than twice the ice overburden P_i = {:.4e} Pa; the ice would lift off (hydraulic jacking, sheet flow), which this model does not have", pc[i], s.coordinates()[i], pi[i]),
             );
         }
         if speed > SPEED_WARNING {
@@ -208,6 +230,13 @@ impl Model for ContinuumChannelModel {
         self.solver.time_step()
     }
     fn begin_stage(&mut self, stage: &StageSpec, _index: usize) -> Result<(), ModelError> {
+        if self.history.is_some() && stage.duration.is_finite() {
+            // Each stage keeps ~400 profile rows at most; over long stages a whole number
+            // of days apart, so that they sample the diurnal cycle at one phase instead of
+            // drawing it as a moiré.
+            let spacing = stage.duration / 400.0;
+            self.history_spacing = if stage.duration >= 20.0 * 86400.0 { (spacing / 86400.0).ceil() * 86400.0 } else { spacing };
+        }
         // The forcing is a function of time alone (`forcing`): a stage only names the interval.
         self.stage = stage.name.clone();
         Ok(())
@@ -226,6 +255,16 @@ impl Model for ContinuumChannelModel {
     }
     fn observables(&mut self, out: &mut Vec<f64>) {
         let (shields, outside, speed) = self.check_state();
+        if let Some(h) = &mut self.history {
+            if h.time.last() != Some(&self.solver.time()) {
+                h.record(&self.solver);
+                // At most ~400 profile rows per stage: one per `history_spacing`.
+                let t = self.solver.time();
+                if h.profile_time.last().is_none_or(|&last| t - last >= self.history_spacing * (1.0 - 1e-9)) {
+                    h.record_profiles(&self.solver);
+                }
+            }
+        }
         let s = &self.solver;
         let a = s.area();
         let pc = s.effective_pressure();
@@ -300,6 +339,13 @@ impl Model for ContinuumChannelModel {
         );
         output::write_figure(&path, &self.solver, f.width, f.height, &title).map_err(module_error)?;
         files.push(PathBuf::from(&f.file));
+        if let (Some(h), Some(name)) = (&self.history, &f.space_time) {
+            if h.time.len() >= 2 {
+                let title = format!("continuum channel, {} closure: S and P_c along s through time", self.solver.closure().name());
+                season::write_season_figure(&dir.join(name), &[h], &title).map_err(module_error)?;
+                files.push(PathBuf::from(name));
+            }
+        }
         Ok(files)
     }
     fn profile_view(&self) -> Option<ProfileView> {
@@ -313,6 +359,9 @@ impl Model for ContinuumChannelModel {
                 ("S_max".into(), s.max_area().to_vec()),
             ],
         })
+    }
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
     }
     fn checkpoint(&self) -> Result<Vec<u8>, ModelError> {
         postcard::to_stdvec(self.solver.state()).map_err(|e| ModelError::Checkpoint(e.to_string()))

@@ -48,7 +48,7 @@ pub fn append_profiles(path: &Path, solver: &ChannelSolver, truncate: bool) -> s
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
 
-fn register_font() -> Result<(), String> {
+pub(crate) fn register_font() -> Result<(), String> {
     static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     DONE.get_or_init(|| {
         plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "invalid embedded font".to_string())

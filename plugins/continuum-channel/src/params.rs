@@ -251,11 +251,14 @@ pub struct Figure {
     pub width: u32,
     /// Height, px.
     pub height: u32,
+    /// Also draw S(s, t) and P_c(s, t) as space-time diagrams with the channel volume and
+    /// the sediment export against time, into this file (at the output samples; None: no).
+    pub space_time: Option<String>,
 }
 
 impl Default for Figure {
     fn default() -> Self {
-        Figure { enabled: true, file: "profiles.png".into(), width: 900, height: 1100 }
+        Figure { enabled: true, file: "profiles.png".into(), width: 900, height: 1100, space_time: None }
     }
 }
 
@@ -387,7 +390,7 @@ gravity: m/s2 [9.81]
 evolve_area: bool, integrate Exner (false: S fixed) [true]
 existence_factor: 1, channel exists where S >= factor * S_min [2]
 numerics: (max_relative_change: 1, initial_time_step: s, max_time_step: s, min_time_step: s, picard_tolerance: 1, max_picard_iterations, newton_tolerance: 1, flux_scheme: SecondOrderUpwind|FirstOrderFace)
-figure: (enabled: bool, file: name, width: px, height: px) [profiles.png]";
+figure: (enabled: bool, file: name, width: px, height: px, space_time: Some(\"season.png\")) [profiles.png, no space-time figure]";
 
 fn positive(errors: &mut Vec<ParamError>, field: &str, value: f64, unit: &str) {
     if !(value.is_finite() && value > 0.0) {
@@ -523,6 +526,11 @@ impl ContinuumChannelParams {
             let f = Path::new(&self.figure.file);
             if self.figure.file.is_empty() || f.components().count() != 1 {
                 e.push(ParamError::new("figure.file", format!("must be a plain file name, got `{}`", self.figure.file)));
+            }
+            if let Some(st) = &self.figure.space_time {
+                if st.is_empty() || Path::new(st).components().count() != 1 || *st == self.figure.file {
+                    e.push(ParamError::new("figure.space_time", format!("must be a plain file name other than figure.file, got `{st}`")));
+                }
             }
         }
         // Ice must not be negative anywhere (checked on the nodes; a profile file is checked

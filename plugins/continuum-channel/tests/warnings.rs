@@ -57,7 +57,10 @@ fn absurd_discharge_is_reported() {
     assert!(text.contains("eq15_outside_fit"), "{text}");
     assert!(text.contains("shields_above_mpm_range"), "{text}");
     assert!(f["eq15_extrapolated_length"].as_f64().unwrap() > 0.0);
-    assert_eq!(f["warnings"], 3.0);
+    // And a water pressure many times the overburden, which the ice could not hold down.
+    assert!(text.contains("water_above_twice_overburden"), "{text}");
+    assert!(f["min_effective_pressure"].as_f64().unwrap() < -1e6);
+    assert_eq!(f["warnings"], 4.0);
 }
 
 #[test]

@@ -55,23 +55,32 @@ fn main() {
         let wall = t0.elapsed().as_secs_f64();
         let cm = model.as_any().unwrap().downcast_ref::<ContinuumChannelModel>().unwrap();
         let st = cm.solver().stats();
-        println!("{file}: {:.2} s wall, {} steps ({} rejected, {} unconverged), budget error {:.2e} m³", wall, st.steps, st.rejected_steps, st.unconverged_steps, cm.solver().budget_error());
+        let b = cm.solver().budget();
+        println!(
+            "{file}: {:.2} s wall, {} steps ({} rejected, {} unconverged), budget error {:.2e} m³; exported {:.1}, flank collapse {:.1}, creep inflow {:.1}, floor fill {:.1} m³ of solids",
+            wall, st.steps, st.rejected_steps, st.unconverged_steps, cm.solver().budget_error(), b.exported, b.flank_collapse, b.creep_inflow, b.floor_fill
+        );
         runs.push(h);
     }
-    println!("| closure | peak channel volume (m³, day) | volume at day 120 (m³) | sediment exported (m³ of solids) | furthest upstream channel start (m, day) |");
-    println!("| --- | ---: | ---: | ---: | ---: |");
+    println!("| closure | peak channel volume (m³, day) | volume at day 120 (m³) | sediment exported (m³ of solids) | furthest upstream channel start (m, day) | lowest P_c at 15:00 (kPa) | share of (s, day) at 15:00 with P_c < 0 |");
+    println!("| --- | ---: | ---: | ---: | ---: | ---: | ---: |");
     for h in &runs {
         let (k, v) = h.volume.iter().enumerate().fold((0, f64::MIN), |a, (k, &v)| if v > a.1 { (k, v) } else { a });
         let (ks, s) = h.start.iter().enumerate().fold((0, f64::MAX), |a, (k, &v)| if v < a.1 { (k, v) } else { a });
+        let all: Vec<f64> = h.pressure.iter().flatten().copied().collect();
+        let low = all.iter().copied().fold(f64::MAX, f64::min);
+        let share = all.iter().filter(|&&p| p < 0.0).count() as f64 / all.len() as f64;
         println!(
-            "| {} | {:.2} (day {:.1}) | {:.2} | {:.2} | {:.0} (day {:.1}) |",
+            "| {} | {:.2} (day {:.1}) | {:.2} | {:.2} | {:.0} (day {:.1}) | {:.0} | {:.2} |",
             h.name,
             v,
             h.time[k] / 86400.0,
             h.volume.last().unwrap(),
             h.exported.last().unwrap(),
             s,
-            h.time[ks] / 86400.0
+            h.time[ks] / 86400.0,
+            low / 1e3,
+            share
         );
     }
     if let Some(dir) = out.parent() {

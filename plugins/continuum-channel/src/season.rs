@@ -150,7 +150,7 @@ fn space_time<DB: DrawingBackend>(
 }
 
 /// Writes the melt-season figure for two runs (PNG): S(s, t) (log colour scale, shared) and
-/// P_c(s, t) (kPa, shared, saturating at 100 kPa) at the profile times for each, then the channel volume and the cumulative sediment
+/// P_c(s, t) (kPa, shared, saturating at ±100 kPa) at the profile times for each, then the channel volume and the cumulative sediment
 /// export of both against time. `runs` holds one or two histories.
 pub fn write_season_figure(path: &Path, runs: &[&History], title: &str) -> Result<(), String> {
     crate::output::register_font()?;
@@ -179,16 +179,17 @@ pub fn write_season_figure(path: &Path, runs: &[&History], title: &str) -> Resul
     let (alo, ahi) = all(&|h| &h.area);
     let (alo, ahi) = (alo.max(1e-12).log10(), ahi.max(1e-12).log10().max(alo.max(1e-12).log10() + 1e-3));
     let (plo, phi) = all(&|h| &h.pressure);
-    // P_c spans hundreds of kPa upstream; the closures act below ~40 kPa: the colour
-    // saturates at 100 kPa.
-    let (plo, phi) = (plo / 1e3, (phi / 1e3).min(100.0).max(plo / 1e3 + 1.0));
+    // P_c spans hundreds of kPa upstream and may reach MPa of overpressure; the closures act
+    // within ~±40 kPa: the colour saturates at ±100 kPa.
+    let plo = (plo / 1e3).max(-100.0);
+    let phi = (phi / 1e3).min(100.0).max(plo + 1.0);
     let s_panels = rows[0].split_evenly((1, cols));
     let p_panels = rows[1].split_evenly((1, cols));
     for (k, h) in runs.iter().enumerate() {
         let ascale = |v: f64| (v.max(1e-12).log10() - alo) / (ahi - alo);
         space_time(&s_panels[k], h, &format!("{}: S(s, t) [m²]", h.name), &h.area, &ascale, alo, ahi, &|y| format!("{:.2e}", 10f64.powf(y)))?;
         let pscale = |v: f64| (v / 1e3 - plo) / (phi - plo);
-        space_time(&p_panels[k], h, &format!("{}: P_c(s, t) [kPa, colour saturates at {phi:.0}]", h.name), &h.pressure, &pscale, plo, phi, &|y| format!("{y:.0}"))?;
+        space_time(&p_panels[k], h, &format!("{}: P_c(s, t) [kPa, colour saturates at ±100]", h.name), &h.pressure, &pscale, plo, phi, &|y| format!("{y:.0}"))?;
     }
     // Bottom: volume and export against time, both runs.
     let bottom = rows[2].split_evenly((1, 2));

@@ -154,7 +154,7 @@ fn the_melt_season_scenarios_run_end_to_end() {
             let r: Vec<&str> = l.split(',').collect();
             let time: f64 = r[0].parse().unwrap();
             let q: f64 = r[k].parse().unwrap();
-            let exact = 0.5 * 1e-4 * 2000.0 * season.factor(time) * day.factor(time);
+            let exact = 0.5 * 3e-5 * 2000.0 * season.factor(time) * day.factor(time);
             assert!((q - exact).abs() < 1e-12 * exact.max(1e-9), "{file}: Q(L) at t = {time}: {q} vs {exact}");
             n += 1;
         }

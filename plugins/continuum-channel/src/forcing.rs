@@ -415,7 +415,7 @@ impl MeltSchedule {
     }
 }
 
-/// Bed and ice along the channel from CSV: `s [m]` (or [km]), `bed [m]`, and either
+/// Bed and ice along the channel from CSV: `s [m]` (or `[km]`), `bed [m]`, and either
 /// `thickness [m]` (H) or `surface [m]` (b + H). s must increase and cover [0, L].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Profile {

@@ -16,8 +16,11 @@
 //!   from the sediment closure law ([`closure::SedimentClosure`]): the paper's plastic
 //!   limit (Eqs 15–16) or a viscous-creep closure (Walder & Fowler 1994, Ng 2000 style).
 //!
-//! The numerics (implicit, bounded, adaptive) are described in [`solver`]; the science
-//! and the defaults in `docs/continuum.md`.
+//! The melt input may vary in time and the bed and ice may come from CSV ([`forcing`]);
+//! runs outside the model's stated range raise warnings ([`model::Warnings`]); [`season`]
+//! draws space-time diagrams of a run. The numerics (implicit, second order in space,
+//! bounded, adaptive) are described in [`solver`]; the science and the defaults in
+//! `docs/continuum.md`.
 
 pub mod closure;
 pub mod forcing;

@@ -11,17 +11,21 @@
 //! - Eq 5 (sign: see [`PressureGradient`]): P_c,n−1 = 0 and
 //!   P_c,i = P_c,i+1 − (g_i + g_{i+1}) Δs/2 with g = ∂P_c/∂s at the nodes (trapezoid,
 //!   second order).
-//! - Eq 1: finite volumes, (1 − Φ) V_i (S_i − S_i^old)/Δt = F_{i+½} − F_{i−½} − creep, with
-//!   the bedload face flux F upwinded on the water flow (Q_s of the upstream node, at the
-//!   face discharge), backward Euler. Because the flux is upwinded, the implicit system is
-//!   triangular along the flow: a single sweep in flow order solves it exactly, one
-//!   monotone scalar equation per node (∂Q_s/∂S ≤ 0), by bracketed Newton. The result is
-//!   projected onto [S_min, S_max,i]; the volume the projection adds or removes is booked
-//!   (flank collapse at S_max, floor fill at S_min), so the sediment budget closes.
+//! - Eq 1: finite volumes, (1 − Φ) V_i (S_i − S_i^old)/Δt = F_{i−½} − F_{i+½} − creep,
+//!   backward Euler, with the bedload face flux upwinded on the water flow: the node fluxes
+//!   f_i = Q_s(Q_i, S_i) extrapolated from upstream, F_{i+½} = max(0, 3/2 f_i − 1/2 f_{i−1})
+//!   (second order; [`FluxScheme::FirstOrderFace`] keeps the first-order face-discharge
+//!   flux of before issue 17). Because the flux depends on upstream unknowns only, the
+//!   implicit system is triangular along the flow: a single sweep in flow order solves it
+//!   exactly, one monotone scalar equation per node (∂F/∂S_i ≤ 0), by bracketed Newton.
+//!   The result is projected onto [S_min, S_max,i]; the volume the projection adds or
+//!   removes is booked (flank collapse at S_max, floor fill at S_min), so the sediment
+//!   budget closes. The forcing (ṁ, Q) is that of the end of the step.
 //! - Coupling S → P_c → S_max (and → creep rate) is iterated to a tolerance within each
-//!   step (Picard); a step that does not converge, or changes S by more than
-//!   `max_relative_change`, is retried with a smaller Δt. Δt grows again when changes
-//!   are small.
+//!   step (Picard, on the volume-weighted change of S); a step that does not converge, or
+//!   changes S by more than `max_relative_change` (volume-weighted; 4× that at any node), is
+//!   retried with a smaller Δt. Δt grows again when changes are small. A process-wide stop
+//!   ([`esker_core::runner::stop_all_requested`]) ends `advance` within one sweep.
 //!
 //! Every accepted state satisfies S_min ≤ S_i ≤ max(S_min, S_max(P_c,i)) exactly.
 

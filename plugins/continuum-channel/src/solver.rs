@@ -154,7 +154,7 @@ pub struct Inputs {
 impl Inputs {
     /// Reads the files `params` name (`forcing.hydrograph`, `profile`) relative to `dir`.
     pub fn load(params: &ContinuumChannelParams, dir: &Path) -> Result<Inputs, CsvError> {
-        let schedule = if params.forcing.is_constant() { None } else { Some(MeltSchedule::new(&params.forcing, dir)?) };
+        let schedule = if params.forcing.is_constant() { None } else { Some(MeltSchedule::new(&params.forcing, dir, params.length)?) };
         let profile = match &params.profile {
             Some(f) => Some(Profile::load(&dir.join(f), params.length)?),
             None => None,
@@ -367,12 +367,12 @@ impl ChannelSolver {
         if inputs.profile.is_some() {
             // Eq 4 with the slopes of the interpolated profile by central differences
             // (one-sided at the ends).
-            for i in 0..n {
+            for (i, p) in psi.iter_mut().enumerate() {
                 let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
                 let d = s[b] - s[a];
                 let dz = (bed[b] + thickness[b] - bed[a] - thickness[a]) / d;
                 let db = (bed[b] - bed[a]) / d;
-                psi[i] = -rho_i * g * dz - (rho_w - rho_i) * g * db;
+                *p = -rho_i * g * dz - (rho_w - rho_i) * g * db;
             }
         }
         let melt_shape = melt.clone();
@@ -662,8 +662,18 @@ impl ChannelSolver {
         let Some(sched) = &self.schedule else { return };
         let f = sched.factor(t);
         let q0 = sched.head_discharge(self.head_discharge, t);
-        for (m, &m0) in self.melt.iter_mut().zip(&self.melt_shape) {
-            *m = m0 * f;
+        match &sched.field {
+            Some(field) => {
+                field.sample(&self.s, t, &mut self.melt);
+                for m in self.melt.iter_mut() {
+                    *m *= f;
+                }
+            }
+            None => {
+                for (m, &m0) in self.melt.iter_mut().zip(&self.melt_shape) {
+                    *m = m0 * f;
+                }
+            }
         }
         fill_discharge(&mut self.discharge, &self.melt, q0, self.ds);
         self.faces = build_faces(&self.discharge, self.flux_scheme, self.head_sediment_flux);
@@ -985,9 +995,9 @@ impl ChannelSolver {
     /// Σ V_i |S_i − S_i'| / Σ V_i S_i (the Picard residual).
     fn picard_change(&self, new: &[f64]) -> f64 {
         let (mut d, mut v) = (0.0, 0.0);
-        for i in 0..new.len() {
-            d += self.volume[i] * (new[i] - self.iterate[i]).abs();
-            v += self.volume[i] * new[i];
+        for ((&w, &x), &y) in self.volume.iter().zip(new).zip(&self.iterate) {
+            d += w * (x - y).abs();
+            v += w * x;
         }
         d / v
     }

@@ -34,7 +34,7 @@ fn the_schedule_scales_eq_6_at_the_end_of_each_step() {
         nodes: 101,
         melt: MeltInput { head: 1e-6, terminus: 1e-5 },
         head_discharge: 2e-3,
-        forcing: MeltForcing { seasonal: Some(season.clone()), diurnal: Some(d.clone()), hydrograph: Some("h.csv".into()) },
+        forcing: MeltForcing { seasonal: Some(season.clone()), diurnal: Some(d.clone()), hydrograph: Some("h.csv".into()), field: None },
         ..Default::default()
     };
     let mut s = solver(&p, &dir);
@@ -58,6 +58,31 @@ fn the_schedule_scales_eq_6_at_the_end_of_each_step() {
     let mut s = solver(&p, &dir);
     s.advance(43200.0, u64::MAX).unwrap();
     assert!((s.discharge()[0] - 0.010).abs() < 1e-15, "{}", s.discharge()[0]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_melt_field_replaces_the_melt_shape() {
+    let dir = tmp("field");
+    std::fs::write(dir.join("f.csv"), "time [d],s [m],melt [m2/s]\n0,0,0\n0,1000,1e-5\n2,0,2e-5\n2,500,2e-5\n2,1000,2e-5\n").unwrap();
+    let p = ContinuumChannelParams {
+        nodes: 101,
+        melt: MeltInput { head: 1.0, terminus: 1.0 }, // replaced by the field
+        forcing: MeltForcing { field: Some("f.csv".into()), ..Default::default() },
+        ..Default::default()
+    };
+    let mut s = solver(&p, &dir);
+    // t = 0: ṁ = 1e-5 s/L, Q(L) = 5e-3 m³/s (trapezoid, exact for a linear ṁ).
+    let last = |s: &ChannelSolver| *s.discharge().last().unwrap();
+    assert!((last(&s) - 5e-3).abs() < 1e-15, "{}", last(&s));
+    // t = 1 d: half way between the two times.
+    s.advance(86400.0, u64::MAX).unwrap();
+    assert!((last(&s) - (0.5 * 5e-3 + 0.5 * 2e-2)).abs() < 1e-15, "{}", last(&s));
+    assert!((s.melt()[50] - 0.5 * (5e-6 + 2e-5)).abs() < 1e-20);
+    // Past the last time: held.
+    s.advance(4.0 * 86400.0, u64::MAX).unwrap();
+    assert!((last(&s) - 2e-2).abs() < 1e-15);
+    assert!(s.budget_error().abs() < 1e-12);
     std::fs::remove_dir_all(&dir).ok();
 }
 

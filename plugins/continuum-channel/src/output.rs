@@ -27,21 +27,29 @@ pub fn append_profiles(path: &Path, solver: &ChannelSolver, truncate: bool) -> s
     let t = solver.time();
     let (s, q, pc, pi) = (solver.coordinates(), solver.discharge(), solver.effective_pressure(), solver.ice_pressure());
     let (qs, a, amax, rate) = (solver.sediment_flux(), solver.area(), solver.max_area(), solver.area_rate());
+    // ryu's shortest round-trip text (the same values `{}` prints, in ryu's notation for
+    // fractions: 1e-5 for 0.00001),
+    // several times faster than the formatting machinery: a 10⁶-node frame is written in
+    // a fraction of a second.
+    let mut buf = ryu::Buffer::new();
+    let mut line = Vec::with_capacity(256);
+    let mut put = |line: &mut Vec<u8>, v: f64, last: bool| {
+        if v.fract() == 0.0 && v.abs() < 1e15 {
+            // Whole numbers as `{}` writes them ("0", "1000"), not ryu's "0.0".
+            line.extend_from_slice((v as i64).to_string().as_bytes());
+        } else if v.is_finite() {
+            line.extend_from_slice(buf.format_finite(v).as_bytes());
+        } else {
+            line.extend_from_slice(format!("{v}").as_bytes());
+        }
+        line.push(if last { b'\n' } else { b',' });
+    };
     for i in 0..s.len() {
-        writeln!(
-            w,
-            "{},{},{},{},{},{},{},{},{},{}",
-            t,
-            s[i],
-            q[i],
-            pc[i],
-            pi[i],
-            pi[i] - pc[i],
-            qs[i],
-            a[i],
-            amax[i],
-            rate[i]
-        )?;
+        line.clear();
+        for (k, v) in [t, s[i], q[i], pc[i], pi[i], pi[i] - pc[i], qs[i], a[i], amax[i], rate[i]].into_iter().enumerate() {
+            put(&mut line, v, k == 9);
+        }
+        w.write_all(&line)?;
     }
     w.flush()
 }
@@ -102,7 +110,36 @@ pub fn write_figure(path: &Path, solver: &ChannelSolver, width: u32, height: u32
     let green = RGBColor(44, 160, 44);
     let red = RGBColor(214, 39, 40);
     let purple = RGBColor(148, 103, 189);
-    let series = |v: &[f64]| -> Vec<(f64, f64)> { (0..n).map(|i| (km(s[i]), v[i])).collect() };
+    // A line cannot show more than a few points per pixel column: beyond 4 per column the
+    // nodes are binned and each bin drawn as its first, smallest and largest value (the
+    // envelope is kept), so that a 10⁶-node profile draws in milliseconds.
+    let bins = 2 * width as usize;
+    let series = |v: &[f64]| -> Vec<(f64, f64)> {
+        if n <= 4 * width as usize {
+            return (0..n).map(|i| (km(s[i]), v[i])).collect();
+        }
+        let mut out = Vec::with_capacity(3 * bins + 1);
+        for b in 0..bins {
+            let (lo, hi) = (b * n / bins, ((b + 1) * n / bins).min(n));
+            if lo >= hi {
+                continue;
+            }
+            let (mut imin, mut imax) = (lo, lo);
+            for i in lo..hi {
+                if v[i] < v[imin] {
+                    imin = i;
+                }
+                if v[i] > v[imax] {
+                    imax = i;
+                }
+            }
+            let mut idx = [lo, imin, imax];
+            idx.sort_unstable();
+            out.extend(idx.iter().map(|&i| (km(s[i]), v[i])));
+        }
+        out.push((km(s[n - 1]), v[n - 1]));
+        out
+    };
 
     // Top: pressures and Q.
     {

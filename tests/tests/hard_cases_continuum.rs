@@ -2,8 +2,10 @@
 //! same scene files and `--set` paths a user runs, checked for a completed run, finite
 //! observables, S inside [S_min, S_max] (`bound_violation`) and a conserved sediment
 //! budget. The solver-level versions (budget terms, node values) are in
-//! plugins/continuum-channel/tests/hard_cases.rs; this file adds the steep bed and checks
-//! each case end to end, including that a refused parameter stops with a clear error.
+//! plugins/continuum-channel/tests/hard_cases.rs; this file adds the steep bed, melt
+//! switching on and off with the day and the season, and absurd inputs that must run to the
+//! end with warnings (issue 17), and checks each case end to end, including that a refused
+//! parameter stops with a clear error.
 
 use std::path::{Path, PathBuf};
 
@@ -73,4 +75,54 @@ fn a_refused_parameter_stops_before_the_run_with_its_name() {
         .expect("a negative S_min is refused")
         .to_string();
     assert!(e.contains("min_area"), "{e}");
+}
+
+/// The hard scene with `forcing` inserted (the `--set` syntax takes scalars only), run like
+/// [`run`]: written next to a temporary copy so that relative paths resolve there.
+fn run_forced(name: &str, forcing: &str, sets: &[&str]) -> RunOutcome {
+    let text = std::fs::read_to_string(scene()).unwrap();
+    let anchor = "            head_discharge: 0.0,\n";
+    assert!(text.contains(anchor));
+    let text = text.replacen(anchor, &format!("{anchor}            forcing: {forcing},\n"), 1);
+    let dir = std::env::temp_dir().join(format!("esker-hard-cc-{}-{}", name.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("continuum.ron");
+    std::fs::write(&path, text).unwrap();
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let loaded = esker_core::scenario::load(&path, &esker_tests::registry(), &sets).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let model = build_model(&loaded).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let out = Executor::new(model, loaded.scenario.clone(), None).run();
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!(out.status, RunStatus::Completed, "{name}");
+    assert!((out.time - 172800.0).abs() < 1e-6, "{name}: ran to the end ({} s)", out.time);
+    for (k, v) in &out.final_values {
+        assert!(v.is_finite(), "{name}: {k} = {v}");
+    }
+    let f = |k: &str| out.final_value(k).unwrap_or_else(|| panic!("{name}: no {k}"));
+    assert!(f("bound_violation") <= 1e-12, "{name}: S left [S_min, S_max] by {}", f("bound_violation"));
+    let gross = 1.0 + f("sediment_exported").abs() + f("flank_collapse").abs() + f("floor_fill").abs();
+    assert!(f("sediment_budget_error").abs() < 1e-9 * gross, "{name}: budget error {}", f("sediment_budget_error"));
+    out
+}
+
+#[test]
+fn melt_switching_on_and_off_with_the_day_and_the_season() {
+    // Full diurnal amplitude (no melt at midnight) inside a one-day season with no melt
+    // outside it, at 100x the shipped melt: Q jumps from 0 to 1.5 m³/s and back.
+    let o = run_forced(
+        "on-off melt",
+        "(diurnal: Some((amplitude: 1.0, peak_hour: 12.0)), seasonal: Some((start_day: 0.5, length_days: 1.0, base: 0.0)))",
+        &["modules.continuum-channel.melt.terminus=1e-3"],
+    );
+    assert_eq!(o.final_value("terminus_discharge"), Some(0.0), "no melt after the season");
+    assert!(o.final_value("sediment_exported").unwrap() > 0.0, "the day's water moved sediment");
+}
+
+#[test]
+fn absurd_inputs_run_to_the_end_with_warnings() {
+    let o = run("Q(0) = 1000 m³/s", &["modules.continuum-channel.head_discharge=1000"]);
+    assert!(o.final_value("warnings").unwrap() >= 3.0, "warned: {:?}", o.final_value("warnings"));
+    assert!(o.final_value("discharge_speed").unwrap() > 100.0);
+    let o = run("S_min > S_max", &["modules.continuum-channel.min_area=4", "modules.continuum-channel.initial_area=4"]);
+    assert_eq!(o.final_value("warnings"), Some(1.0));
 }

@@ -61,8 +61,8 @@ fn main() {
     println!("observed order p = log2(|e_h - e_h/2| / |e_h/2 - e_h/4|) and Richardson limit (last triple)");
     for k in 2..rows.len() {
         let mut line = format!("{:>6}", nodes_list[k]);
-        for q in 0..4 {
-            let (a, b, c) = (rows[k - 2][q], rows[k - 1][q], rows[k][q]);
+        for ((a, b), c) in rows[k - 2].iter().zip(&rows[k - 1]).zip(&rows[k]) {
+            let (a, b, c) = (*a, *b, *c);
             let p = ((a - b) / (b - c)).abs().log2();
             let lim = c + (c - b) / (2f64.powf(p) - 1.0);
             line += &format!("  p={p:5.2} lim={lim:.5}");

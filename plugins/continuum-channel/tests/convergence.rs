@@ -121,6 +121,10 @@ fn fig12_is_grid_converged_at_1001_nodes() {
             let p = ContinuumChannelParams { nodes: n, ..Default::default() };
             let mut s = ChannelSolver::new(&p, p.closure_law(std::path::Path::new(".")).unwrap());
             run(&mut s);
+            // The step control measures a grid-converging quantity: the same steps on every
+            // grid, none rejected (with the pointwise control of before issue 17 this case
+            // took 127 steps at 1,001 nodes and 161, 40 of them rejected, at 4,001).
+            assert_eq!((s.stats().steps, s.stats().rejected_steps), (54, 0), "{n} nodes");
             let start = s.channel_start();
             [s.effective_pressure()[0], s.effective_pressure_at(start), start]
         })

@@ -9,6 +9,7 @@ use std::path::Path;
 use esker_core::error::ParamError;
 use serde::{Deserialize, Serialize};
 
+use crate::forcing::MeltForcing;
 use crate::closure::{Overpressure, PlasticLimit, SedimentClosure, ViscousCreep, WidthFit};
 use crate::physics::CrossSection;
 
@@ -180,11 +181,29 @@ impl Default for Closure {
     }
 }
 
+/// How the bedload flux Q_s (Eq 2) is carried to the control-volume faces in the Exner
+/// update (Eq 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum FluxScheme {
+    /// Second-order upwind (linear upwind, κ = −1): the node fluxes f_i = Q_s(Q_i, S_i) are
+    /// extrapolated from upstream to the face, F_{i+½} = max(0, 3/2 f_i − 1/2 f_{i−1})
+    /// (first order, F = f_i, at a node with no upstream neighbour or at a flow divide).
+    /// Consistent: f is evaluated with the Q and S of the same node. The default.
+    #[default]
+    SecondOrderUpwind,
+    /// The scheme before issue 17: F_{i+½} = Q_s(Q_{i+½}, S_i), the discharge of the face
+    /// with the area of the upstream node. First order, and it shifts S about half a cell
+    /// downstream; kept for comparison.
+    FirstOrderFace,
+}
+
 /// Time stepping and solver tolerances.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Numerics {
-    /// Largest accepted relative change of S at any node in one step (accuracy control).
+    /// Largest accepted relative change of S in one step (accuracy control), measured
+    /// volume-weighted, Σ V_i |ΔS_i| / Σ V_i S_i, over the nodes not held on a bound; any
+    /// single node may change by up to 4 × this.
     pub max_relative_change: f64,
     /// First time step, s.
     pub initial_time_step: f64,
@@ -194,10 +213,13 @@ pub struct Numerics {
     /// counted in `unconverged_steps`), so a run always ends.
     pub min_time_step: f64,
     /// Relative tolerance of the fixed-point (Picard) iteration that couples S, P_c and the
-    /// closure's bounds within a step.
+    /// closure's bounds within a step, on the volume-weighted change of S between two
+    /// iterates, Σ V_i |ΔS_i| / Σ V_i S_i.
     pub picard_tolerance: f64,
     /// Most Picard iterations per step before the step is retried with half the Δt.
     pub max_picard_iterations: u32,
+    /// Face flux of the bedload in the Exner update (Eq 1).
+    pub flux_scheme: FluxScheme,
     /// Relative tolerance of the per-node Newton solves of the implicit Exner update.
     pub newton_tolerance: f64,
 }
@@ -211,6 +233,7 @@ impl Default for Numerics {
             min_time_step: 1e-3,
             picard_tolerance: 1e-6,
             max_picard_iterations: 12,
+            flux_scheme: FluxScheme::SecondOrderUpwind,
             newton_tolerance: 1e-12,
         }
     }
@@ -228,11 +251,14 @@ pub struct Figure {
     pub width: u32,
     /// Height, px.
     pub height: u32,
+    /// Also draw S(s, t) and P_c(s, t) as space-time diagrams with the channel volume and
+    /// the sediment export against time, into this file (at the output samples; None: no).
+    pub space_time: Option<String>,
 }
 
 impl Default for Figure {
     fn default() -> Self {
-        Figure { enabled: true, file: "profiles.png".into(), width: 900, height: 1100 }
+        Figure { enabled: true, file: "profiles.png".into(), width: 900, height: 1100, space_time: None }
     }
 }
 
@@ -248,8 +274,14 @@ pub struct ContinuumChannelParams {
     pub ice: IceGeometry,
     /// Bed elevation b(s).
     pub bed: BedGeometry,
-    /// Melt input ṁ(s), m²/s.
+    /// Melt input ṁ(s), m²/s (its shape along s; `forcing` scales it in time).
     pub melt: MeltInput,
+    /// Time dependence of the melt input and of `head_discharge`: built-in seasonal and
+    /// diurnal cycles and a CSV hydrograph (constant when empty).
+    pub forcing: MeltForcing,
+    /// Bed and ice profile from a CSV (`s [m], bed [m], thickness [m]` or
+    /// `surface [m]`), relative to the scenario folder; replaces `ice` and `bed`.
+    pub profile: Option<String>,
     /// Water discharge entering at the head, Q(0), m³/s (0: the channel starts there).
     pub head_discharge: f64,
     /// Bedload entering at the head with that water, m³/s of solids.
@@ -304,6 +336,8 @@ impl Default for ContinuumChannelParams {
             ice: IceGeometry::default(),
             bed: BedGeometry::default(),
             melt: MeltInput::default(),
+            forcing: MeltForcing::default(),
+            profile: None,
             head_discharge: 0.0,
             head_sediment_flux: 0.0,
             initial_area: 1.0,
@@ -336,6 +370,8 @@ length: m, channel length L [1000]
 ice: SquareRoot(scale: m^1/2, offset: m, terminus_thickness: m) | Linear(head_thickness: m, terminus_thickness: m) [SquareRoot(6, 5000, 1)]
 bed: (head_elevation: m, terminus_elevation: m), linear bed b(s) [flat, 0]
 melt: (head: m2/s, terminus: m2/s), melt input, linear in s (Eq 6) [(0, 1e-5)]
+forcing: (seasonal: Some((start_day: d, length_days: d, base: 1)), diurnal: Some((amplitude: 1, peak_hour: h)), hydrograph: Some(\"melt.csv\"), field: Some(\"melt-field.csv\")), melt and head_discharge times f(t); field: melt per s and time from CSV (time, s [m], melt [m2/s]) [constant]
+profile: Some(\"profile.csv\"), bed and ice along s from CSV (s [m], bed [m], thickness [m] | surface [m]); replaces ice and bed [None]
 head_discharge: m3/s, Q(0) [0]
 head_sediment_flux: m3/s, bedload entering at the head [0]
 initial_area: m2, S(t = 0), limited to [S_min, S_max] [1.0]
@@ -353,8 +389,8 @@ ice_density, water_density, sediment_density: kg/m3 [917, 1000, 2600]
 gravity: m/s2 [9.81]
 evolve_area: bool, integrate Exner (false: S fixed) [true]
 existence_factor: 1, channel exists where S >= factor * S_min [2]
-numerics: (max_relative_change: 1, initial_time_step: s, max_time_step: s, min_time_step: s, picard_tolerance: 1, max_picard_iterations, newton_tolerance: 1)
-figure: (enabled: bool, file: name, width: px, height: px) [profiles.png]";
+numerics: (max_relative_change: 1, initial_time_step: s, max_time_step: s, min_time_step: s, picard_tolerance: 1, max_picard_iterations, newton_tolerance: 1, flux_scheme: SecondOrderUpwind|FirstOrderFace)
+figure: (enabled: bool, file: name, width: px, height: px, space_time: Some(\"season.png\")) [profiles.png, no space-time figure]";
 
 fn positive(errors: &mut Vec<ParamError>, field: &str, value: f64, unit: &str) {
     if !(value.is_finite() && value > 0.0) {
@@ -402,6 +438,14 @@ impl ContinuumChannelParams {
         finite(&mut e, "melt.head", self.melt.head);
         finite(&mut e, "melt.terminus", self.melt.terminus);
         finite(&mut e, "head_discharge", self.head_discharge);
+        for (field, message) in self.forcing.check() {
+            e.push(ParamError::new(&field, message));
+        }
+        if let Some(f) = &self.profile {
+            if f.is_empty() {
+                e.push(ParamError::new("profile", "must name a CSV file".to_string()));
+            }
+        }
         if !(self.head_sediment_flux.is_finite() && self.head_sediment_flux >= 0.0) {
             e.push(ParamError::new("head_sediment_flux", format!("must be ≥ 0 m³/s, got {}", self.head_sediment_flux)));
         }
@@ -483,9 +527,15 @@ impl ContinuumChannelParams {
             if self.figure.file.is_empty() || f.components().count() != 1 {
                 e.push(ParamError::new("figure.file", format!("must be a plain file name, got `{}`", self.figure.file)));
             }
+            if let Some(st) = &self.figure.space_time {
+                if st.is_empty() || Path::new(st).components().count() != 1 || *st == self.figure.file {
+                    e.push(ParamError::new("figure.space_time", format!("must be a plain file name other than figure.file, got `{st}`")));
+                }
+            }
         }
-        // Ice must not be negative anywhere (checked on the nodes).
-        if e.is_empty() {
+        // Ice must not be negative anywhere (checked on the nodes; a profile file is checked
+        // when it is read).
+        if e.is_empty() && self.profile.is_none() {
             let ds = self.length / (self.nodes - 1) as f64;
             for i in 0..self.nodes {
                 let (h, _) = self.ice.thickness_and_slope(i as f64 * ds, self.length);
@@ -496,6 +546,14 @@ impl ContinuumChannelParams {
             }
         }
         e
+    }
+
+    /// The overpressure rule of a plastic closure (None for the viscous one).
+    pub fn closure_overpressure(&self) -> Option<Overpressure> {
+        match &self.closure {
+            Closure::Plastic { overpressure, .. } => Some(*overpressure),
+            Closure::Viscous { .. } => None,
+        }
     }
 
     /// Builds the closure law, reading `fit_file` against `scenario_dir`.

@@ -11,24 +11,31 @@
 //! - Eq 5 (sign: see [`PressureGradient`]): P_c,n−1 = 0 and
 //!   P_c,i = P_c,i+1 − (g_i + g_{i+1}) Δs/2 with g = ∂P_c/∂s at the nodes (trapezoid,
 //!   second order).
-//! - Eq 1: finite volumes, (1 − Φ) V_i (S_i − S_i^old)/Δt = F_{i+½} − F_{i−½} − creep, with
-//!   the bedload face flux F upwinded on the water flow (Q_s of the upstream node, at the
-//!   face discharge), backward Euler. Because the flux is upwinded, the implicit system is
-//!   triangular along the flow: a single sweep in flow order solves it exactly, one
-//!   monotone scalar equation per node (∂Q_s/∂S ≤ 0), by bracketed Newton. The result is
-//!   projected onto [S_min, S_max,i]; the volume the projection adds or removes is booked
-//!   (flank collapse at S_max, floor fill at S_min), so the sediment budget closes.
+//! - Eq 1: finite volumes, (1 − Φ) V_i (S_i − S_i^old)/Δt = F_{i−½} − F_{i+½} − creep,
+//!   backward Euler, with the bedload face flux upwinded on the water flow: the node fluxes
+//!   f_i = Q_s(Q_i, S_i) extrapolated from upstream, F_{i+½} = max(0, 3/2 f_i − 1/2 f_{i−1})
+//!   (second order; [`FluxScheme::FirstOrderFace`] keeps the first-order face-discharge
+//!   flux of before issue 17). Because the flux depends on upstream unknowns only, the
+//!   implicit system is triangular along the flow: a single sweep in flow order solves it
+//!   exactly, one monotone scalar equation per node (∂F/∂S_i ≤ 0), by bracketed Newton.
+//!   The result is projected onto [S_min, S_max,i]; the volume the projection adds or
+//!   removes is booked (flank collapse at S_max, floor fill at S_min), so the sediment
+//!   budget closes. The forcing (ṁ, Q) is that of the end of the step.
 //! - Coupling S → P_c → S_max (and → creep rate) is iterated to a tolerance within each
-//!   step (Picard); a step that does not converge, or changes S by more than
-//!   `max_relative_change`, is retried with a smaller Δt. Δt grows again when changes
-//!   are small.
+//!   step (Picard, on the volume-weighted change of S); a step that does not converge, or
+//!   changes S by more than `max_relative_change` (volume-weighted; 4× that at any node), is
+//!   retried with a smaller Δt. Δt grows again when changes are small. A process-wide stop
+//!   ([`esker_core::runner::stop_all_requested`]) ends `advance` within one sweep.
 //!
 //! Every accepted state satisfies S_min ≤ S_i ≤ max(S_min, S_max(P_c,i)) exactly.
 
 use serde::{Deserialize, Serialize};
 
+use std::path::Path;
+
 use crate::closure::SedimentClosure;
-use crate::params::{ContinuumChannelParams, PressureGradient};
+use crate::forcing::{CsvError, MeltSchedule, Profile};
+use crate::params::{ContinuumChannelParams, FluxScheme, PressureGradient};
 use crate::physics::{area_pow_8_3, friction_coefficient, Bedload};
 
 /// Sediment volumes (m³ of solids, cumulative since t = 0) behind the Exner budget:
@@ -77,12 +84,14 @@ pub struct SolverStats {
     pub unconverged_steps: u64,
     /// Picard iterations of the last accepted step.
     pub picard_iterations: u32,
-    /// Picard residual (max relative change of S between the last two iterates) of the last
+    /// Picard residual (volume-weighted relative change of S between the last two iterates,
+    /// Σ V_i |ΔS_i| / Σ V_i S_i) of the last
     /// accepted step.
     pub picard_residual: f64,
     /// Mean Newton iterations per node solve in the last accepted step.
     pub newton_iterations: f64,
-    /// Largest relative change of S in the last accepted step.
+    /// Step-size measure of the last accepted step: max(Σ V_i |ΔS_i| / Σ V_i S_i, ¼ max_i |ΔS_i|/S_i)
+    /// over the nodes not on a bound.
     pub last_change: f64,
     /// Δt of the last accepted step, s.
     pub last_time_step: f64,
@@ -132,10 +141,106 @@ pub enum SolverError {
     },
 }
 
-/// One face of the control volumes: its water discharge (m³/s, + downstream).
+/// What the parameters read from files: the melt schedule (built-in cycles and a CSV
+/// hydrograph) and the bed/ice profile.
+#[derive(Debug, Clone, Default)]
+pub struct Inputs {
+    /// Melt in time (None: constant).
+    pub schedule: Option<MeltSchedule>,
+    /// Bed and ice along s from CSV (None: the `ice` and `bed` parameters).
+    pub profile: Option<Profile>,
+}
+
+impl Inputs {
+    /// Reads the files `params` name (`forcing.hydrograph`, `profile`) relative to `dir`.
+    pub fn load(params: &ContinuumChannelParams, dir: &Path) -> Result<Inputs, CsvError> {
+        let schedule = if params.forcing.is_constant() { None } else { Some(MeltSchedule::new(&params.forcing, dir, params.length)?) };
+        let profile = match &params.profile {
+            Some(f) => Some(Profile::load(&dir.join(f), params.length)?),
+            None => None,
+        };
+        Ok(Inputs { schedule, profile })
+    }
+}
+
+/// Eq 6 by the trapezoid rule: Q_0 = `head`, Q_i = Q_{i−1} + (ṁ_{i−1} + ṁ_i) Δs/2.
+fn fill_discharge(q: &mut [f64], melt: &[f64], head: f64, ds: f64) {
+    q[0] = head;
+    for i in 1..q.len() {
+        q[i] = q[i - 1] + 0.5 * (melt[i - 1] + melt[i]) * ds;
+    }
+}
+
+/// "No node" in [`Face`].
+const NONE: u32 = u32::MAX;
+
+/// One face of the control volumes: its water discharge and how its bedload flux is
+/// formed, F = max(0, c1 Q_s(q, S_up) − (c1 − 1) Q_s(q2, S_upup)) (Eq 2 at the nodes,
+/// extrapolated from upstream), or `fixed` where no node is upstream (the head inflow,
+/// nothing at a stagnant face or at the terminus under reversed flow).
 #[derive(Debug, Clone, Copy)]
 struct Face {
+    /// Water discharge through the face, m³/s (+ downstream).
     discharge: f64,
+    /// The node upstream of the face ([`NONE`]: none).
+    up: u32,
+    /// The node upstream of `up` ([`NONE`]: first order).
+    upup: u32,
+    /// |Q| used with S_up, m³/s.
+    q: f64,
+    /// |Q| used with S_upup, m³/s.
+    q2: f64,
+    /// Extrapolation weight (3/2 second order, 1 first order).
+    c1: f64,
+    /// Flux where no node is upstream, m³/s.
+    fixed: f64,
+}
+
+impl Face {
+    fn stagnant(discharge: f64, fixed: f64) -> Self {
+        Face { discharge, up: NONE, upup: NONE, q: 0.0, q2: 0.0, c1: 1.0, fixed }
+    }
+    fn first(discharge: f64, up: usize, q: f64) -> Self {
+        Face { discharge, up: up as u32, upup: NONE, q: q.abs(), q2: 0.0, c1: 1.0, fixed: 0.0 }
+    }
+}
+
+/// The faces for nodal discharges `q` (n nodes → n + 1 faces): head face, n − 1 interior
+/// faces (discharge ½(Q_{k−1} + Q_k)), terminus face.
+fn build_faces(q: &[f64], scheme: FluxScheme, head_sediment_flux: f64) -> Vec<Face> {
+    let n = q.len();
+    let mut faces = Vec::with_capacity(n + 1);
+    faces.push(if q[0] < 0.0 { Face::first(q[0], 0, q[0]) } else { Face::stagnant(q[0], if q[0] > 0.0 { head_sediment_flux } else { 0.0 }) });
+    for k in 1..n {
+        let d = 0.5 * (q[k - 1] + q[k]);
+        if d == 0.0 {
+            faces.push(Face::stagnant(d, 0.0));
+            continue;
+        }
+        // Upstream node u, the face on u's far side (index), and the node beyond it.
+        let (u, far_face, beyond) = if d > 0.0 { (k - 1, k - 1, (k >= 2).then(|| k - 2)) } else { (k, k + 1, (k + 1 < n).then_some(k + 1)) };
+        let far = if far_face == k - 1 {
+            if far_face == 0 { q[0] } else { 0.5 * (q[far_face - 1] + q[far_face]) }
+        } else if far_face == n {
+            q[n - 1]
+        } else {
+            0.5 * (q[far_face - 1] + q[far_face])
+        };
+        // Does the far face flow into u (same direction), away from u (u is a divide), or not at all?
+        let into_u = far * d > 0.0;
+        let away = far * d < 0.0;
+        let face = match scheme {
+            FluxScheme::FirstOrderFace => Face::first(d, u, d),
+            FluxScheme::SecondOrderUpwind if away => Face::first(d, u, d),
+            FluxScheme::SecondOrderUpwind => match beyond {
+                Some(b) if into_u => Face { discharge: d, up: u as u32, upup: b as u32, q: q[u].abs(), q2: q[b].abs(), c1: 1.5, fixed: 0.0 },
+                _ => Face::first(d, u, q[u]),
+            },
+        };
+        faces.push(face);
+    }
+    faces.push(if q[n - 1] > 0.0 { Face::first(q[n - 1], n - 1, q[n - 1]) } else { Face::stagnant(q[n - 1], 0.0) });
+    faces
 }
 
 /// The continuum channel model on a fixed grid.
@@ -148,7 +253,6 @@ pub struct ChannelSolver {
     sign: f64,
     solid_fraction: f64,
     min_area: f64,
-    head_sediment_flux: f64,
     evolve: bool,
     existence_factor: f64,
     max_change: f64,
@@ -166,6 +270,11 @@ pub struct ChannelSolver {
     psi: Vec<f64>,
     ice_pressure: Vec<f64>,
     melt: Vec<f64>,
+    melt_shape: Vec<f64>,
+    head_discharge: f64,
+    head_sediment_flux: f64,
+    flux_scheme: FluxScheme,
+    schedule: Option<MeltSchedule>,
     discharge: Vec<f64>,
     faces: Vec<Face>,
     order: Vec<u32>,
@@ -184,6 +293,7 @@ pub struct ChannelSolver {
     work_unlimited: Vec<f64>,
     work_cap: Vec<f64>,
     work_creep: Vec<f64>,
+    work_flux: Vec<f64>,
 }
 
 /// Result of one sweep of the implicit Exner update.
@@ -194,9 +304,20 @@ struct SweepResult {
 }
 
 impl ChannelSolver {
-    /// Sets up the grid, the fixed fields (H, b, ψ, P_i, ṁ, Q) and the initial state.
+    /// Sets up the grid, the fields (H, b, ψ, P_i, ṁ, Q) and the initial state, reading
+    /// any `forcing.hydrograph` and `profile` files relative to the current directory.
     /// `params` must have passed [`ContinuumChannelParams::check`].
+    ///
+    /// # Panics
+    /// If a file the parameters name cannot be read or is malformed; use
+    /// [`ChannelSolver::with_inputs`] with [`Inputs::load`] to get the error instead.
     pub fn new(params: &ContinuumChannelParams, closure: Box<dyn SedimentClosure>) -> Self {
+        let inputs = Inputs::load(params, Path::new(".")).unwrap_or_else(|e| panic!("continuum-channel: {e}"));
+        Self::with_inputs(params, closure, inputs)
+    }
+
+    /// As [`ChannelSolver::new`], with the file inputs already read.
+    pub fn with_inputs(params: &ContinuumChannelParams, closure: Box<dyn SedimentClosure>, inputs: Inputs) -> Self {
         let n = params.nodes;
         let length = params.length;
         let ds = length / (n - 1) as f64;
@@ -225,27 +346,40 @@ impl ChannelSolver {
             let si = if i == n - 1 { length } else { i as f64 * ds };
             s.push(si);
             volume.push(if i == 0 || i == n - 1 { 0.5 * ds } else { ds });
-            let (h, dh) = params.ice.thickness_and_slope(si, length);
-            thickness.push(h);
-            bed.push(params.bed.head_elevation + bed_slope * si);
-            // Eq 4: ψ = −ρ_i g ∂(b + H)/∂s − (ρ_w − ρ_i) g ∂b/∂s.
-            psi.push(-rho_i * g * (bed_slope + dh) - (rho_w - rho_i) * g * bed_slope);
-            ice_pressure.push(rho_i * g * h);
+            match &inputs.profile {
+                Some(pr) => {
+                    let (b, h) = pr.at(si);
+                    thickness.push(h);
+                    bed.push(b);
+                    psi.push(0.0); // below, from the node values
+                }
+                None => {
+                    let (h, dh) = params.ice.thickness_and_slope(si, length);
+                    thickness.push(h);
+                    bed.push(params.bed.head_elevation + bed_slope * si);
+                    // Eq 4: ψ = −ρ_i g ∂(b + H)/∂s − (ρ_w − ρ_i) g ∂b/∂s.
+                    psi.push(-rho_i * g * (bed_slope + dh) - (rho_w - rho_i) * g * bed_slope);
+                }
+            }
+            ice_pressure.push(rho_i * g * thickness[i]);
             melt.push(params.melt.head + (params.melt.terminus - params.melt.head) * si / length);
         }
-        // Eq 6 by the trapezoid rule.
-        let mut discharge = Vec::with_capacity(n);
-        discharge.push(params.head_discharge);
-        for i in 1..n {
-            let q = discharge[i - 1] + 0.5 * (melt[i - 1] + melt[i]) * ds;
-            discharge.push(q);
+        if inputs.profile.is_some() {
+            // Eq 4 with the slopes of the interpolated profile by central differences
+            // (one-sided at the ends).
+            for (i, p) in psi.iter_mut().enumerate() {
+                let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+                let d = s[b] - s[a];
+                let dz = (bed[b] + thickness[b] - bed[a] - thickness[a]) / d;
+                let db = (bed[b] - bed[a]) / d;
+                *p = -rho_i * g * dz - (rho_w - rho_i) * g * db;
+            }
         }
-        let mut faces = Vec::with_capacity(n + 1);
-        faces.push(Face { discharge: discharge[0] });
-        for i in 1..n {
-            faces.push(Face { discharge: 0.5 * (discharge[i - 1] + discharge[i]) });
-        }
-        faces.push(Face { discharge: discharge[n - 1] });
+        let melt_shape = melt.clone();
+        let schedule = if params.forcing.is_constant() { None } else { inputs.schedule };
+        let mut discharge = vec![0.0; n];
+        fill_discharge(&mut discharge, &melt, params.head_discharge, ds);
+        let faces = build_faces(&discharge, params.numerics.flux_scheme, params.head_sediment_flux);
         let order = flow_order(&faces);
         let sign = match params.pressure_gradient {
             PressureGradient::Derived => 1.0,
@@ -269,7 +403,6 @@ impl ChannelSolver {
             sign,
             solid_fraction: 1.0 - params.porosity,
             min_area: params.min_area,
-            head_sediment_flux: params.head_sediment_flux,
             evolve: params.evolve_area,
             existence_factor: params.existence_factor,
             max_change: num.max_relative_change,
@@ -286,6 +419,11 @@ impl ChannelSolver {
             psi,
             ice_pressure,
             melt,
+            melt_shape,
+            head_discharge: params.head_discharge,
+            head_sediment_flux: params.head_sediment_flux,
+            flux_scheme: params.numerics.flux_scheme,
+            schedule,
             discharge,
             faces,
             order,
@@ -301,9 +439,11 @@ impl ChannelSolver {
             work_unlimited: vec![0.0; n],
             work_cap: vec![0.0; n],
             work_creep: vec![0.0; n],
+            work_flux: vec![0.0; n + 1],
         };
         // The initial state: limit S to its bounds without booking anything (it is the
         // initial condition).
+        solver.set_forcing_time(0.0);
         solver.apply_limits();
         solver.state.initial_volume = solver.channel_volume();
         solver.refresh_fluxes();
@@ -426,20 +566,47 @@ impl ChannelSolver {
     pub fn channel_length(&self) -> f64 {
         (0..self.s.len()).filter(|&i| self.channel_exists(i)).map(|i| self.volume[i]).sum()
     }
-    /// Upstream end (m) of the channel reach that is connected to the terminus: the
-    /// smallest s such that a channel exists at every node of [s, L]; L when none exists
+    /// Upstream end (m) of the channel reach that is connected to the terminus: where S
+    /// crosses existence_factor × S_min upstream of the last node of the unbroken reach
+    /// [s_i, L] on which a channel exists, found by linear interpolation of S between that
+    /// node and the one above it (second order where S is smooth; a node value would be
+    /// first order); the head (0) when the channel runs the whole length, L when none exists
     /// at the terminus.
     pub fn channel_start(&self) -> f64 {
         let n = self.s.len();
-        let mut start = self.s[n - 1];
-        for i in (0..n).rev() {
-            if self.channel_exists(i) {
-                start = self.s[i];
-            } else {
-                break;
+        let level = self.existence_factor * self.min_area;
+        let a = &self.state.area;
+        if a[n - 1] < level {
+            return self.s[n - 1];
+        }
+        let mut i = n - 1;
+        while i > 0 && a[i - 1] >= level {
+            i -= 1;
+        }
+        if i == 0 {
+            return self.s[0];
+        }
+        // a[i − 1] < level ≤ a[i]. Where S rises monotonically over i − 1, i, i + 1, s(S)
+        // is interpolated by the quadratic through the three nodes (inverse quadratic
+        // interpolation, third order, so that the crossing converges with the scheme rather
+        // than with where it falls inside a cell); otherwise linearly.
+        let s = &self.s;
+        let linear = s[i - 1] + (level - a[i - 1]) / (a[i] - a[i - 1]) * (s[i] - s[i - 1]);
+        if i + 1 < n && a[i + 1] > a[i] {
+            let (y0, y1, y2) = (a[i - 1], a[i], a[i + 1]);
+            let y = level;
+            let v = s[i - 1] * (y - y1) * (y - y2) / ((y0 - y1) * (y0 - y2))
+                + s[i] * (y - y0) * (y - y2) / ((y1 - y0) * (y1 - y2))
+                + s[i + 1] * (y - y0) * (y - y1) / ((y2 - y0) * (y2 - y1));
+            if v.is_finite() && v >= s[i - 1] && v <= s[i] {
+                return v;
             }
         }
-        start
+        linear
+    }
+    /// P_c at s (m), linearly interpolated between the nodes, Pa.
+    pub fn effective_pressure_at(&self, s: f64) -> f64 {
+        interpolate(&self.s, &self.effective_pressure, s)
     }
     /// Largest bound violation over the nodes, relative (0 when S_min ≤ S ≤ max(S_min, S_max)).
     pub fn bound_violation(&self) -> f64 {
@@ -473,11 +640,44 @@ impl ChannelSolver {
             return Err(SolverError::Mismatch { expected: self.state.nodes, got: state.nodes });
         }
         self.state = state;
+        let t = self.state.time;
+        self.set_forcing_time(t);
         // The same backward sweep that ended the step that wrote the state: P_c and the
         // bounds come out bit for bit, and nothing is clipped.
         self.apply_limits();
         self.refresh_fluxes();
         Ok(())
+    }
+
+    // ---------------------------------------------------------------- forcing
+
+    /// Whether the melt input changes in time.
+    pub fn forcing_varies(&self) -> bool {
+        self.schedule.is_some()
+    }
+
+    /// Sets ṁ, Q (Eq 6) and the faces to the forcing at time t (s); nothing for a constant
+    /// forcing.
+    fn set_forcing_time(&mut self, t: f64) {
+        let Some(sched) = &self.schedule else { return };
+        let f = sched.factor(t);
+        let q0 = sched.head_discharge(self.head_discharge, t);
+        match &sched.field {
+            Some(field) => {
+                field.sample(&self.s, t, &mut self.melt);
+                for m in self.melt.iter_mut() {
+                    *m *= f;
+                }
+            }
+            None => {
+                for (m, &m0) in self.melt.iter_mut().zip(&self.melt_shape) {
+                    *m = m0 * f;
+                }
+            }
+        }
+        fill_discharge(&mut self.discharge, &self.melt, q0, self.ds);
+        self.faces = build_faces(&self.discharge, self.flux_scheme, self.head_sediment_flux);
+        self.order = flow_order(&self.faces);
     }
 
     // ---------------------------------------------------------------- Eq 5 and bounds
@@ -548,7 +748,8 @@ impl ChannelSolver {
         for i in (0..n - 1).rev() {
             let base = pc[i + 1] - half * g_next;
             let mut x = area[i];
-            let mut p = base - half * grad(i, x);
+            let mut g_i = grad(i, x);
+            let mut p = base - half * g_i;
             let mut cap = self.closure.max_area_at(p);
             let mut y = x;
             if x > cap.max(lo) {
@@ -566,12 +767,13 @@ impl ChannelSolver {
                 removed += self.volume[i] * (x - y);
                 x = y;
                 area[i] = x;
-                p = base - half * grad(i, x);
+                g_i = grad(i, x);
+                p = base - half * g_i;
                 cap = self.closure.max_area_at(p);
             }
             pc[i] = p;
             caps[i] = cap;
-            g_next = grad(i, x);
+            g_next = g_i;
         }
         removed
     }
@@ -673,36 +875,41 @@ impl ChannelSolver {
     /// root the node would have without its upper bound (what the limiter may let it rise
     /// to when the bound moves up). Nodes are visited in flow order, so each node's
     /// upstream neighbours are final when it is solved.
-    fn sweep(&self, dt: f64, caps: &[f64], creep: &[f64], out: &mut [f64], unlimited: &mut [f64]) -> SweepResult {
+    fn sweep(&self, dt: f64, caps: &[f64], creep: &[f64], out: &mut [f64], unlimited: &mut [f64], flux: &mut [f64]) -> SweepResult {
         let n = out.len();
         let mut res = SweepResult::default();
         let law = &self.bedload;
         let phi_s = self.solid_fraction;
         let creeps = self.closure.creeps();
+        let faces = &self.faces;
+        for (k, f) in faces.iter().enumerate() {
+            if f.up == NONE {
+                flux[k] = f.fixed;
+            }
+        }
         for &iu in &self.order {
             let i = iu as usize;
-            let left = self.faces[i].discharge; // face i: between node i−1 and i (head face for i = 0)
-            let right = self.faces[i + 1].discharge; // face i+1: between node i and i+1 (terminus face for i = n−1)
-            // Inflow of sediment, m³/s, and the discharges of the outgoing faces.
+            // Faces i (upstream side, the head face for i = 0) and i + 1 (downstream side,
+            // the terminus face for i = n − 1). Incoming faces are final (their upstream
+            // nodes come earlier in flow order); outgoing ones depend on S_i through
+            // F = max(0, c1 Q_s(q, S_i) − c0).
             let mut inflow = 0.0;
-            let mut out_q = [0.0f64; 2];
+            let mut outs = [(0.0f64, 0.0f64, 0.0f64, 0usize); 2];
             let mut n_out = 0;
-            if left > 0.0 {
-                inflow += if i == 0 { self.head_sediment_flux } else { law.flux(left, out[i - 1]) };
-            } else if left < 0.0 {
-                out_q[n_out] = -left;
-                n_out += 1;
-            }
-            if right > 0.0 {
-                out_q[n_out] = right;
-                n_out += 1;
-            } else if right < 0.0 && i + 1 < n {
-                inflow += law.flux(-right, out[i + 1]);
+            for k in [i, i + 1] {
+                let f = &faces[k];
+                if f.up == iu {
+                    let c0 = if f.upup == NONE { 0.0 } else { (f.c1 - 1.0) * law.flux(f.q2, out[f.upup as usize]) };
+                    outs[n_out] = (f.q, f.c1, c0, k);
+                    n_out += 1;
+                } else {
+                    inflow += flux[k];
+                }
             }
             let w = phi_s * self.volume[i];
             let s_old = self.old[i];
             let c = if creeps { creep[i] } else { 0.0 };
-            // g(S) = α S + β − Σ_out Q_s(q, S), increasing in S.
+            // g(S) = α S + β − Σ_out F(S), increasing in S.
             // Creep acts on the channel above the floor, −c (S − S_min): there is nothing to
             // close in a channel that does not exist. Closing (c ≥ 0) is implicit, opening
             // (overpressure, c < 0) explicit and bounded by the step control and the guard.
@@ -716,17 +923,20 @@ impl ChannelSolver {
             let outflow = |x: f64| -> (f64, f64) {
                 let mut q = 0.0;
                 let mut d = 0.0;
-                for &qq in &out_q[..n_out] {
+                for &(qq, c1, c0, _) in &outs[..n_out] {
                     let (a, b) = law.flux_and_slope(qq, x);
-                    q += a;
-                    d += b;
+                    let v = c1 * a - c0;
+                    if v > 0.0 {
+                        q += v;
+                        d += c1 * b;
+                    }
                 }
                 (q, d)
             };
             let g = |x: f64| alpha * x + beta - outflow(x).0;
             // Root of g on [a, b] given g(a) < 0 < g(b). At and beyond the threshold area
             // there is no transport and g is linear.
-            let thr = out_q[..n_out].iter().map(|&q| law.threshold_area(q)).fold(0.0f64, f64::max);
+            let thr = outs[..n_out].iter().map(|o| law.threshold_area(o.0)).fold(0.0f64, f64::max);
             let root = |a: f64, b: f64| -> (f64, u32) {
                 if thr < b {
                     let t = thr.max(a);
@@ -767,24 +977,37 @@ impl ChannelSolver {
             }
             let c_term = if c >= 0.0 { w * c * (x - lo) } else { w * c * (s_old - lo) };
             res.budget.creep_inflow += c_term * dt;
-            // Boundary faces.
-            if i == 0 {
-                if left > 0.0 {
-                    res.budget.imported += self.head_sediment_flux * dt;
-                } else if left < 0.0 {
-                    res.budget.imported -= law.flux(-left, x) * dt;
-                }
-            }
-            if i == n - 1 && right > 0.0 {
-                res.budget.exported += law.flux(right, x) * dt;
+            // The outgoing face fluxes, now final.
+            for &(qq, c1, c0, k) in &outs[..n_out] {
+                flux[k] = (c1 * law.flux(qq, x) - c0).max(0.0);
             }
         }
+        // Boundary faces: the head face carries bedload in (fixed) or out (node 0's), the
+        // terminus face carries node n − 1's out (nothing comes in there).
+        res.budget.imported += if faces[0].up == NONE { flux[0] } else { -flux[0] } * dt;
+        if faces[n].up != NONE {
+            res.budget.exported += flux[n] * dt;
+        }
         res
+    }
+
+    /// Volume-weighted relative change between the new iterate and the last one,
+    /// Σ V_i |S_i − S_i'| / Σ V_i S_i (the Picard residual).
+    fn picard_change(&self, new: &[f64]) -> f64 {
+        let (mut d, mut v) = (0.0, 0.0);
+        for ((&w, &x), &y) in self.volume.iter().zip(new).zip(&self.iterate) {
+            d += w * (x - y).abs();
+            v += w * x;
+        }
+        d / v
     }
 
     /// Tries one step of length `dt`; on success the state is advanced.
     fn try_step(&mut self, dt: f64) -> Result<bool, SolverError> {
         let n = self.state.area.len();
+        // Backward Euler: the forcing of the end of the step.
+        let t_new = self.state.time + dt;
+        self.set_forcing_time(t_new);
         self.old.copy_from_slice(&self.state.area);
         self.iterate.copy_from_slice(&self.state.area);
         let mut caps = std::mem::take(&mut self.work_cap);
@@ -792,6 +1015,7 @@ impl ChannelSolver {
         let mut pc = std::mem::take(&mut self.work_pc);
         let mut new = std::mem::take(&mut self.work_new);
         let mut unlimited = std::mem::take(&mut self.work_unlimited);
+        let mut flux = std::mem::take(&mut self.work_flux);
         caps.copy_from_slice(&self.max_area);
         creep.copy_from_slice(&self.creep);
         let mut result = SweepResult::default();
@@ -801,16 +1025,28 @@ impl ChannelSolver {
         let mut iterations = 0;
         let mut newton = 0u64;
         for k in 0..self.picard_max {
+            if k > 0 && esker_core::runner::stop_all_requested() {
+                // Abandon the step; the state is untouched and the run stops.
+                self.work_new = new;
+                self.work_unlimited = unlimited;
+                self.work_flux = flux;
+                self.work_cap = caps;
+                self.work_creep = creep;
+                self.work_pc = pc;
+                let t = self.state.time;
+                self.set_forcing_time(t);
+                return Ok(false);
+            }
             iterations = k + 1;
             // Forward: implicit Exner with the current bounds and creep rates.
-            result = self.sweep(dt, &caps, &creep, &mut new, &mut unlimited);
+            result = self.sweep(dt, &caps, &creep, &mut new, &mut unlimited, &mut flux);
             newton += result.newton_iterations;
             // Backward: P_c and the consistent limit, which also gives the next bounds.
             removed = self.limit_sweep(&mut new, Some(&unlimited), &mut pc, &mut caps);
             if self.closure.creeps() {
                 self.closure.creep_rate(&pc, &mut creep);
             }
-            residual = new.iter().zip(&self.iterate).fold(0.0, |r, (a, b)| f64::max(r, (a - b).abs() / a));
+            residual = self.picard_change(&new);
             self.iterate.copy_from_slice(&new);
             if residual <= self.picard_tol {
                 break;
@@ -828,15 +1064,26 @@ impl ChannelSolver {
         }
         let converged = residual <= self.picard_tol;
         // Accuracy control on the rate-driven part: nodes that end on a bound moved there by
-        // the (instantaneous, exact) limiter, not by integrating a rate.
-        let mut change: f64 = 0.0;
+        // the (instantaneous, exact) limiter, not by integrating a rate. The measure is the
+        // volume-weighted relative change Σ V_i |ΔS_i| / Σ V_i S_i over those nodes, a
+        // quantity that converges with the grid: a pointwise measure is set by the node a
+        // deposition front is crossing, which changes by O(1) whatever Δt, and forced steps
+        // of Δs / (front speed) (issue 17: 79 of 273 steps rejected at 10,000 nodes). A
+        // pointwise guard of 4 × `max_relative_change` remains for the explicit opening
+        // creep under overpressure.
+        let (mut moved, mut held, mut pointwise) = (0.0f64, 0.0f64, 0.0f64);
         for i in 0..n {
             let hi = caps[i].max(self.min_area);
             let bound = new[i] <= self.min_area * (1.0 + 1e-12) || new[i] >= hi * (1.0 - 1e-12);
             if !bound {
-                change = change.max((new[i] - self.old[i]).abs() / self.old[i]);
+                let d = (new[i] - self.old[i]).abs();
+                moved += self.volume[i] * d;
+                held += self.volume[i] * self.old[i];
+                pointwise = pointwise.max(d / self.old[i]);
             }
         }
+        let weighted = if held > 0.0 { moved / held } else { 0.0 };
+        let change = weighted.max(0.25 * pointwise);
         let at_min = dt <= self.dt_min * (1.0 + 1e-12);
         let accept = (converged && change <= self.max_change) || at_min;
         if accept {
@@ -867,9 +1114,12 @@ impl ChannelSolver {
             self.refresh_fluxes();
         } else {
             self.state.stats.rejected_steps += 1;
+            let t = self.state.time;
+            self.set_forcing_time(t);
         }
         self.work_new = new;
         self.work_unlimited = unlimited;
+        self.work_flux = flux;
         self.work_cap = caps;
         self.work_creep = creep;
         self.work_pc = pc;
@@ -904,6 +1154,13 @@ impl ChannelSolver {
             return Ok(taken);
         }
         while self.state.time < until && taken < max_steps {
+            // A stop asked of every run of the process (SIGTERM, Ctrl-C): return at once
+            // so that the runner sees it, rather than after a whole chunk of steps (issue 18
+            // item 9). One check per step attempt and per Picard iteration (below) keeps the
+            // reaction time to one sweep of the grid.
+            if esker_core::runner::stop_all_requested() {
+                break;
+            }
             let remaining = until - self.state.time;
             let proposed = self.state.time_step;
             // Land on `until`; avoid leaving a sliver shorter than Δt_min behind.
@@ -930,6 +1187,20 @@ impl ChannelSolver {
         }
         Ok(taken)
     }
+}
+
+/// Linear interpolation of `v` (given at increasing `x`) at `at`, clamped to the ends.
+pub(crate) fn interpolate(x: &[f64], v: &[f64], at: f64) -> f64 {
+    let n = x.len();
+    if at <= x[0] {
+        return v[0];
+    }
+    if at >= x[n - 1] {
+        return v[n - 1];
+    }
+    let k = x.partition_point(|&y| y <= at).clamp(1, n - 1);
+    let w = (at - x[k - 1]) / (x[k] - x[k - 1]);
+    v[k - 1] + w * (v[k] - v[k - 1])
 }
 
 /// Safeguarded Newton for α x + β − out(x) = 0 on [lo, hi] where the left side is
@@ -1014,7 +1285,7 @@ mod tests {
     fn flow_order_respects_dependencies() {
         // Divide at node 2 and confluence at node 5.
         let q = [1.0, -1.0, -2.0, 1.0, 2.0, 3.0, -1.0, -2.0, -1.0];
-        let faces: Vec<Face> = q.iter().map(|&d| Face { discharge: d }).collect();
+        let faces: Vec<Face> = q.iter().map(|&d| Face::stagnant(d, 0.0)).collect();
         let order = flow_order(&faces);
         let n = faces.len() - 1;
         assert_eq!(order.len(), n);

@@ -403,7 +403,13 @@ impl DemScene {
 
     /// Rebuilds the neighbour list in the kernel.
     fn rebuild(&mut self) {
-        let perm = crate::kernel::build::rebuild(&mut self.grains, &mut self.pairs, &self.world.domain, self.params.reorder);
+        let perm = crate::kernel::build::rebuild(
+            &mut self.grains,
+            &mut self.pairs,
+            &self.world.domain,
+            self.params.reorder,
+            self.params.cell_order,
+        );
         if let Some(perm) = perm {
             self.view_order_stale = true;
             self.view_motion_at = None;

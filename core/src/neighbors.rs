@@ -1,24 +1,18 @@
-//! Neighbour search: a cell grid with a Verlet skin, and the half pair list
-//! ([`NeighborList`]) that keeps each contact's tangential history across rebuilds.
+//! Neighbour search: the cell grid with its memory order ([`CellOrder`]), and the half
+//! pair list in the form checkpoints store ([`NeighborList`]).
 //!
-//! On a rebuild, grains are (optionally) sorted into cell order so that neighbours sit
-//! close in memory, candidate pairs `i < j` closer than `r_i + r_j + skin` are listed in a
-//! fixed order (by `i`, then `j`), and the tangential spring of every pair that already
-//! existed is carried over by grain identity. A per-grain incidence list (CSR) lets the
-//! pair forces be gathered onto grains in a fixed order, so the sums — and therefore the
-//! trajectories — do not depend on the number of threads.
-//!
-//! The list is rebuilt when some grain has moved more than half the skin since the last
-//! build (the classic Verlet criterion), never on a fixed schedule.
-
-use std::collections::HashMap;
+//! The builds themselves run on the DEM kernel's arrays ([`crate::kernel::build`]):
+//! grains are (optionally) sorted into cell order so that neighbours sit close in
+//! memory, candidate pairs `i < j` closer than `r_i + r_j + skin` are listed in a fixed
+//! order (by `i`, then `j`), and the tangential spring of every pair that already existed
+//! is carried over by grain identity. The list is rebuilt when some grain has moved more
+//! than half the skin since the last build (the classic Verlet criterion), never on a
+//! fixed schedule.
 
 use glam::DVec3;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Domain;
-use crate::grains::GrainSet;
 
 /// One candidate contact between grains `i < j` (current indices).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -52,6 +46,42 @@ pub struct NeighborList {
 /// The top bit of an incidence entry: the grain is the pair's `j`.
 pub const AS_J: u32 = 1 << 31;
 
+/// The order of the cells (and so of the grains, when they are reordered) in memory.
+///
+/// A grain's pairs reach about one layer of cells along the slowest axis back and
+/// forth in memory; with the longest non-periodic axis slowest that layer is the
+/// smallest, so the pairs' grains and results stay in cache (on the paper's
+/// 3.0 × 0.15 × 0.9 m channel, x slowest instead of z: 12 % faster on one thread, 22 % on
+/// two, AMD EPYC Zen 3). Both orders give the same physics; their bits differ in the
+/// last places (forces are summed in another order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum CellOrder {
+    /// The longest non-periodic axis slowest, the shortest fastest (periodic axes after
+    /// the non-periodic ones).
+    #[default]
+    LongestSlowest,
+    /// z slowest, then y, x fastest: the order of esker's earlier releases (their bits).
+    ZSlowest,
+}
+
+impl CellOrder {
+    /// Axes from slowest to fastest for a box of `size` with `periodic` axes.
+    pub fn axes(self, size: DVec3, periodic: [bool; 3]) -> [usize; 3] {
+        match self {
+            CellOrder::ZSlowest => [2, 1, 0],
+            CellOrder::LongestSlowest => {
+                let mut axes = [0usize, 1, 2];
+                // Non-periodic before periodic, then longer before shorter; ties keep
+                // z, y, x.
+                axes.sort_by(|&a, &b| {
+                    periodic[a].cmp(&periodic[b]).then(size[b].total_cmp(&size[a])).then(b.cmp(&a))
+                });
+                axes
+            }
+        }
+    }
+}
+
 /// Cell grid over the domain.
 pub(crate) struct CellGrid {
     lo: DVec3,
@@ -63,7 +93,7 @@ pub(crate) struct CellGrid {
 }
 
 impl CellGrid {
-    pub(crate) fn new(domain: &Domain, min_cell: f64) -> Self {
+    pub(crate) fn new(domain: &Domain, min_cell: f64, order: CellOrder) -> Self {
         let size = domain.size();
         let mut dims = [1usize; 3];
         let mut cell = DVec3::ZERO;
@@ -75,14 +105,7 @@ impl CellGrid {
             dims[a] = n;
             cell[a] = size[a] / n as f64;
         }
-        let order = match std::env::var("ESKER_CELL_ORDER").as_deref() {
-            Ok("longest") => {
-                let mut axes = [0usize, 1, 2];
-                axes.sort_by(|&a, &b| size[b].partial_cmp(&size[a]).unwrap_or(std::cmp::Ordering::Equal));
-                axes
-            }
-            _ => [2, 1, 0],
-        };
+        let order = order.axes(size, domain.periodic);
         Self { lo: domain.lo, cell, dims, periodic: domain.periodic, order }
     }
 
@@ -142,144 +165,5 @@ impl NeighborList {
     /// An empty list with the given skin (m).
     pub fn new(skin: f64) -> Self {
         Self { skin, ..Default::default() }
-    }
-
-    /// Largest squared displacement of any grain since the last build, m².
-    pub fn max_drift_sq(&self, grains: &GrainSet, domain: &Domain) -> f64 {
-        if self.reference.len() != grains.len() {
-            return f64::INFINITY;
-        }
-        grains
-            .position
-            .par_iter()
-            .zip(self.reference.par_iter())
-            .with_min_len(crate::kernel::GRAIN_CHUNK)
-            .map(|(x, r)| domain.min_image(*x - *r).length_squared())
-            .reduce(|| 0.0, f64::max)
-    }
-
-    /// Whether the skin criterion asks for a rebuild.
-    pub fn needs_rebuild(&self, grains: &GrainSet, domain: &Domain) -> bool {
-        let half = 0.5 * self.skin;
-        self.max_drift_sq(grains, domain) > half * half
-    }
-
-    /// Rebuilds the list; when `reorder` is set, first sorts grains into cell order
-    /// (permuting every per-grain array). Tangential histories are carried over by
-    /// grain identity.
-    pub fn rebuild(&mut self, grains: &mut GrainSet, domain: &Domain, reorder: bool) {
-        let n = grains.len();
-        let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
-        let cutoff = 2.0 * r_max + self.skin;
-        let grid = CellGrid::new(domain, cutoff);
-
-        // Old histories keyed by grain identity (lower id first, history as seen from it).
-        let mut old: HashMap<(u32, u32), DVec3> = HashMap::with_capacity(self.pairs.len());
-        for (p, h) in self.pairs.iter().zip(&self.history) {
-            if *h != DVec3::ZERO {
-                let (a, b) = (grains.id[p.i as usize], grains.id[p.j as usize]);
-                if a < b {
-                    old.insert((a, b), *h);
-                } else {
-                    old.insert((b, a), -*h);
-                }
-            }
-        }
-
-        let cell_of: Vec<usize> = grains.position.par_iter().map(|x| grid.index(grid.coord(*x))).collect();
-        if reorder {
-            let mut perm: Vec<u32> = (0..n as u32).collect();
-            perm.sort_by_key(|&k| (cell_of[k as usize], grains.id[k as usize]));
-            if perm.iter().enumerate().any(|(k, &p)| k as u32 != p) {
-                grains.permute(&perm);
-            }
-        }
-        let cell_of: Vec<usize> = if reorder {
-            grains.position.par_iter().map(|x| grid.index(grid.coord(*x))).collect()
-        } else {
-            cell_of
-        };
-
-        // Grains per cell (counting sort; indices stay ascending within a cell).
-        let ncell = grid.count();
-        let mut start = vec![0u32; ncell + 1];
-        for &c in &cell_of {
-            start[c + 1] += 1;
-        }
-        for c in 0..ncell {
-            start[c + 1] += start[c];
-        }
-        let mut fill = start.clone();
-        let mut members = vec![0u32; n];
-        for (k, &c) in cell_of.iter().enumerate() {
-            members[fill[c] as usize] = k as u32;
-            fill[c] += 1;
-        }
-
-        let pos = &grains.position;
-        let rad = &grains.radius;
-        let skin = self.skin;
-        let per_grain: Vec<Vec<u32>> = (0..n)
-            .into_par_iter()
-            .with_min_len(256)
-            .map_init(Vec::new, |stencil, i| {
-                let c = grid.coord(pos[i]);
-                grid.stencil(c, stencil);
-                let mut js = Vec::new();
-                for &cell in stencil.iter() {
-                    for &j in &members[start[cell] as usize..start[cell + 1] as usize] {
-                        if (j as usize) <= i {
-                            continue;
-                        }
-                        let d = domain.min_image(pos[j as usize] - pos[i]);
-                        let reach = rad[i] + rad[j as usize] + skin;
-                        if d.length_squared() < reach * reach {
-                            js.push(j);
-                        }
-                    }
-                }
-                js.sort_unstable();
-                js
-            })
-            .collect();
-
-        self.pairs.clear();
-        for (i, js) in per_grain.iter().enumerate() {
-            self.pairs.extend(js.iter().map(|&j| Pair { i: i as u32, j }));
-        }
-        self.history = self
-            .pairs
-            .iter()
-            .map(|p| {
-                let (a, b) = (grains.id[p.i as usize], grains.id[p.j as usize]);
-                if a < b {
-                    old.get(&(a, b)).copied().unwrap_or(DVec3::ZERO)
-                } else {
-                    -old.get(&(b, a)).copied().unwrap_or(DVec3::ZERO)
-                }
-            })
-            .collect();
-
-        // Incidence (CSR) in pair order.
-        let mut counts = vec![0u32; n + 1];
-        for p in &self.pairs {
-            counts[p.i as usize + 1] += 1;
-            counts[p.j as usize + 1] += 1;
-        }
-        for k in 0..n {
-            counts[k + 1] += counts[k];
-        }
-        let mut fill = counts.clone();
-        let mut incidence = vec![0u32; 2 * self.pairs.len()];
-        for (k, p) in self.pairs.iter().enumerate() {
-            incidence[fill[p.i as usize] as usize] = k as u32;
-            fill[p.i as usize] += 1;
-            incidence[fill[p.j as usize] as usize] = k as u32 | AS_J;
-            fill[p.j as usize] += 1;
-        }
-        self.offsets = counts;
-        self.incidence = incidence;
-        self.reference = grains.position.clone();
-        self.builds += 1;
     }
 }

@@ -279,11 +279,23 @@ pub struct IntegrationParameters {
     /// Largest overlap, as a fraction of the smaller radius, before the run is stopped as
     /// unstable.
     pub max_overlap: f64,
+    /// Order of the cells in memory when grains are reordered (see
+    /// [`crate::neighbors::CellOrder`]): `LongestSlowest` (default, fastest) or
+    /// `ZSlowest` (the order of esker before the DEM kernel, to reproduce its bits).
+    pub cell_order: crate::neighbors::CellOrder,
 }
 
 impl Default for IntegrationParameters {
     fn default() -> Self {
-        Self { safety_factor: 0.07, time_step: None, skin: 0.2, reorder: true, rotation: true, max_overlap: 0.5 }
+        Self {
+            safety_factor: 0.07,
+            time_step: None,
+            skin: 0.2,
+            reorder: true,
+            rotation: true,
+            max_overlap: 0.5,
+            cell_order: crate::neighbors::CellOrder::default(),
+        }
     }
 }
 

@@ -13,17 +13,23 @@ use rayon::prelude::*;
 
 use super::{HotGrains, HotPairs, Vec3s};
 use crate::geometry::Domain;
-use crate::neighbors::CellGrid;
+use crate::neighbors::{CellGrid, CellOrder};
 
 /// Rebuilds `pairs` for `grains`; when `reorder` is set, first sorts the grains into
-/// cell order. Returns the permutation applied (new index `k` holds old grain `perm[k]`)
+/// cell order (`order`). Returns the permutation applied (new index `k` holds old grain `perm[k]`)
 /// when the grains were reordered.
-pub fn rebuild(grains: &mut HotGrains, pairs: &mut HotPairs, domain: &Domain, reorder: bool) -> Option<Vec<u32>> {
+pub fn rebuild(
+    grains: &mut HotGrains,
+    pairs: &mut HotPairs,
+    domain: &Domain,
+    reorder: bool,
+    order: CellOrder,
+) -> Option<Vec<u32>> {
     let n = grains.len();
     let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
     let skin = pairs.skin;
     let cutoff = 2.0 * r_max + skin;
-    let grid = CellGrid::new(domain, cutoff);
+    let grid = CellGrid::new(domain, cutoff, order);
 
     // Old springs keyed by grain identity (lower id first, spring as seen from it).
     let mut old: HashMap<(u32, u32), DVec3> = HashMap::with_capacity(pairs.len());

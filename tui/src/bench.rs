@@ -32,8 +32,9 @@ fn scene(grains: usize) -> Result<DemScene> {
     for i in 0..grains.min(all.len()) {
         g2.push(all.position[i], all.radius[i], 2600.0);
     }
-    let lo = DVec3::splat(-0.5 * spacing);
-    let hi = DVec3::new(nx as f64, ny as f64, nz as f64) * spacing + lo;
+    // Walls half a spacing outside the outermost lattice sites.
+    let lo = g2.position.iter().fold(DVec3::splat(f64::INFINITY), |a, &x| a.min(x)) - DVec3::splat(0.5 * spacing);
+    let hi = g2.position.iter().fold(DVec3::splat(f64::NEG_INFINITY), |a, &x| a.max(x)) + DVec3::splat(0.5 * spacing);
     let domain = esker_core::geometry::Domain { lo: lo - DVec3::splat(0.05), hi: hi + DVec3::splat(0.05), periodic: [false; 3] };
     let mut world = World { grains: g2, domain, ..Default::default() };
     let size = hi - lo;

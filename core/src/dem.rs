@@ -531,7 +531,9 @@ impl DemScene {
         }
         let t1 = self.clock();
 
-        // 3. Grain-wall contacts, then the modules' hooks (ice-wall load, Eq 12, ...).
+        // 3. The law sees this step's grains; then the grain-wall contacts and the
+        //    modules' hooks (ice-wall load, Eq 12, ...).
+        self.contact.begin_step(&self.grains.arrays());
         let mut wall_overlap = 0.0f64;
         if self.world.walls.walls.is_empty() {
             self.wall_contacts.clear();

@@ -586,6 +586,18 @@ impl AbiMirror {
     }
 }
 
+/// The mirror made by `begin_step` when it holds these grains, else a copy made now
+/// in `local` (a caller that did not call `begin_step`).
+fn guard_or_copy<'a>(mirror: &'a AbiMirror, grains: &GrainArrays<'_>, local: &'a mut Option<AbiMirror>) -> &'a AbiMirror {
+    if mirror.radius.len() == grains.len() {
+        mirror
+    } else {
+        let mut m = AbiMirror::default();
+        m.fill(grains);
+        local.insert(m)
+    }
+}
+
 /// A contact law in a plugin library.
 pub struct DynamicContactLaw {
     factory: Arc<FactoryCore>,
@@ -660,16 +672,8 @@ impl ContactLaw for DynamicContactLaw {
             return 0.0;
         }
         let guard = self.mirror.read().unwrap_or_else(|e| e.into_inner());
-        let local;
-        let mirror = if guard.radius.len() == ctx.grains.len() {
-            &*guard
-        } else {
-            // `begin_step` was not called for these grains: copy them for this block.
-            let mut m = AbiMirror::default();
-            m.fill(&ctx.grains);
-            local = m;
-            &local
-        };
+        let mut local = None;
+        let mirror = guard_or_copy(&guard, &ctx.grains, &mut local);
         let pairs: Vec<abi::PairC> = b.i.iter().zip(b.j).map(|(&i, &j)| abi::PairC { i, j }).collect();
         let mut history: Vec<DVec3> = (0..n).map(|k| DVec3::new(b.history[0][k], b.history[1][k], b.history[2][k])).collect();
         let mut out = vec![abi::PairForceC::default(); n];
@@ -714,15 +718,8 @@ impl ContactLaw for DynamicContactLaw {
             return;
         }
         let guard = self.mirror.read().unwrap_or_else(|e| e.into_inner());
-        let local;
-        let mirror = if guard.radius.len() == ctx.grains.len() {
-            &*guard
-        } else {
-            let mut m = AbiMirror::default();
-            m.fill(&ctx.grains);
-            local = m;
-            &local
-        };
+        let mut local = None;
+        let mirror = guard_or_copy(&guard, &ctx.grains, &mut local);
         let grains = mirror.arrays();
         let domain = domain_c(ctx.domain);
         let mut converted: Vec<abi::WallContactC> = Vec::new();

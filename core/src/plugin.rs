@@ -244,8 +244,9 @@ pub trait ContactLaw: Send + Sync {
     fn name(&self) -> &str;
     /// Largest contact stiffness among the grains, N/m (for Δt, Eq 13).
     fn max_stiffness(&self, grains: &GrainSet) -> f64;
-    /// Called once per step before the first [`ContactLaw::pair_block`] with the step's
-    /// grain state (a law that needs another layout copies it here). Default: nothing.
+    /// Called once per step, before [`ContactLaw::wall_forces`] and the first
+    /// [`ContactLaw::pair_block`], with the step's grain state (a law that needs another
+    /// layout copies it here). Default: nothing.
     fn begin_step(&self, _grains: &GrainArrays<'_>) {}
     /// Forces of a block of pairs; returns the largest overlap of the block as a fraction
     /// of the smaller radius, max(0, δ_n / min(r_i, r_j)), so the core can stop a run

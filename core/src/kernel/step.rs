@@ -115,7 +115,6 @@ pub fn run(
         radius: ro(&g.radius),
         mass: ro(&g.mass),
     };
-    law.begin_step(&arrays);
     let (pi, pj, row, reach): (&[u32], &[u32], Vec<u32>, Vec<u32>) = {
         // SAFETY: the index arrays are not written during the step.
         let u = |v: &Vec<u32>| unsafe { std::slice::from_raw_parts(v.as_ptr(), v.len()) };

@@ -12,6 +12,9 @@ use std::path::{Path, PathBuf};
 
 /// Builds the model a scenario describes.
 pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError> {
+    // Admission before anything is allocated: a scene larger than the machine is refused
+    // with the numbers instead of running until the allocator aborts.
+    crate::admission::admit(loaded).map_err(|e| ModelError::Setup(e.to_string()))?;
     let s = &loaded.scenario;
     let ctx = BuildContext {
         scenario_dir: loaded.dir(),
@@ -93,6 +96,9 @@ pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError
         (None, Some(d)) => d,
         (None, None) => return Err(ModelError::Setup("a scene with grains needs a domain".into())),
     };
+    if crate::runner::stop_all_requested() {
+        return Err(ModelError::Stopped(format!("building the scene ({} grains made)", grains.len())));
+    }
     let world = World { grains, domain, ..Default::default() };
     Ok(Box::new(DemScene::new(world, contact, boundaries, fluids, s.integration.clone())))
 }
@@ -139,8 +145,14 @@ pub fn run_key(loaded: &LoadedScenario) -> Result<u64, ModelError> {
     key_of(loaded, &kept)
 }
 
+/// Both keys leave out the checkpoint settings (wall-clock and simulated-time intervals,
+/// in the text or as `--set`): they change when a run saves its state, never the state,
+/// so a run checkpointed more often resumes and is adopted as the default one. A text
+/// without them hashes as before, so the keys of shipped packings stay.
 fn key_of(loaded: &LoadedScenario, overrides: &[String]) -> Result<u64, ModelError> {
-    let mut text = format!("esker-prepared-v3|{}|{}|", env!("CARGO_PKG_VERSION"), loaded.text);
+    let overrides: Vec<String> = overrides.iter().filter(|o| !crate::scenario::is_checkpoint_setting(o)).cloned().collect();
+    let mut text =
+        format!("esker-prepared-v3|{}|{}|", env!("CARGO_PKG_VERSION"), crate::scenario::without_checkpoint_settings(&loaded.text));
     text.push_str(&overrides.join("\u{1f}"));
     let dir = loaded.dir();
     // A rebuilt plugin library changes the physics: its bytes are part of the key.
@@ -187,8 +199,14 @@ fn write_cache_entry(file: &Path, bytes: &[u8]) -> Result<(), ModelError> {
         std::fs::create_dir_all(d).map_err(|source| ModelError::Io { path: d.to_path_buf(), source })?;
     }
     let tmp = file.with_extension("esk.tmp");
-    std::fs::write(&tmp, bytes).map_err(|source| ModelError::Io { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, file).map_err(|source| ModelError::Io { path: file.to_path_buf(), source })
+    // A failed write (a full disk) leaves no half-written temporary file behind.
+    let written = std::fs::write(&tmp, bytes)
+        .map_err(|source| ModelError::Io { path: tmp.clone(), source })
+        .and_then(|()| std::fs::rename(&tmp, file).map_err(|source| ModelError::Io { path: file.to_path_buf(), source }));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// The folder of shipped packings next to a preparation scenario: `packings/`. A shipped
@@ -311,6 +329,24 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
             )),
         }
     }
+    // One process prepares an entry at a time: another that needs it waits, then reads
+    // what the first cached (fifty scenarios on a scheduler sharing one preparation run
+    // it once, and never write its checkpoints over each other).
+    if let Some(d) = file.parent() {
+        std::fs::create_dir_all(d).map_err(|source| ModelError::Io { path: d.to_path_buf(), source })?;
+    }
+    let _lock = crate::lock::Lock::acquire_waiting(&file.with_extension("lock"), &format!("the preparation of `{}`", loaded.scenario.name), |pid| {
+        crate::log::message(&format!(
+            "esker: `{}` is being prepared by another esker (pid {}); waiting for it to finish ...",
+            loaded.scenario.name,
+            pid.map_or("unknown".to_string(), |p| p.to_string())
+        ))
+    })?;
+    if let Ok(bytes) = std::fs::read(&file) {
+        if let Ok(w) = decode_checkpoint("dem", &bytes).and_then(crate::dem::world_from_checkpoint) {
+            return Ok(w);
+        }
+    }
     // An interrupted preparation left a checkpoint next to the cache entry: go on from it.
     let partial = file.with_extension("partial");
     let resume = partial.join("restart.json").exists();
@@ -339,10 +375,11 @@ pub fn prepared_world(path: &Path, registry: &crate::plugin::Registry) -> Result
         } else {
             String::new()
         };
-        return Err(ModelError::Setup(match &out.status {
-            crate::runner::RunStatus::Failed(m) => format!("preparation `{}` failed: {m}", loaded.scenario.name),
-            s => format!("preparation `{}` did not complete: {s:?}{kept}", loaded.scenario.name),
-        }));
+        return Err(match &out.status {
+            crate::runner::RunStatus::Failed(m) => ModelError::Setup(format!("preparation `{}` failed: {m}", loaded.scenario.name)),
+            crate::runner::RunStatus::Stopped => ModelError::Stopped(format!("preparing `{}`{kept}", loaded.scenario.name)),
+            s => ModelError::Setup(format!("preparation `{}` did not complete: {s:?}{kept}", loaded.scenario.name)),
+        });
     }
     let bytes = ex.model().checkpoint()?;
     write_cache_entry(&file, &bytes)?;

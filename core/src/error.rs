@@ -70,6 +70,15 @@ pub enum ScenarioError {
         /// What is wrong and what is allowed.
         message: String,
     },
+    /// The scenario file is larger than a scenario can be ([`crate::scenario::MAX_SCENARIO_BYTES`]),
+    /// or it is not a file of text (e.g. `/dev/zero`): refused before it is read whole.
+    #[error("cannot read scenario {path}: {message}")]
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// Why it is refused.
+        message: String,
+    },
     /// A `--set path=value` override could not be applied.
     #[error("--set {assignment}: {message}")]
     Override {
@@ -155,6 +164,10 @@ pub enum ModelError {
         #[source]
         source: std::io::Error,
     },
+    /// A stop was asked for ([`crate::runner::stop_all`]: SIGTERM, Ctrl-C) while the scene
+    /// was being built, before any step ran; the message says in which phase.
+    #[error("stopped while {0}; nothing was run")]
+    Stopped(String),
     /// A finished run cannot be adopted as a preparation's state
     /// ([`crate::build::adopt_run`]); the message names the file and field.
     #[error("{0}")]

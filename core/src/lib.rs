@@ -19,6 +19,8 @@
 //! - [`build`]: scenario → model, building only what the scene declares.
 //! - [`dynamic`]: contact laws from plugin libraries loaded at run time (C ABI of
 //!   `esker-plugin-abi`), listed in a scenario's `plugins`.
+//! - [`admission`]: what a scene will need (grains, memory) checked against the machine
+//!   before any work; [`lock`]: one writer per output folder.
 //! - [`runner`]: the [`runner::Executor`] with observers, steady-state stops,
 //!   expectations and checkpoints; [`output`]: CSV, VTK and summary writers.
 //!
@@ -26,12 +28,15 @@
 //! fixed-size chunks in a fixed order, so a scene gives the same bits with any number of
 //! threads.
 
+pub mod admission;
 pub mod build;
 pub mod dem;
 pub mod dynamic;
 pub mod error;
+pub mod finite;
 pub mod fluid;
 pub mod geometry;
+pub mod lock;
 pub mod log;
 pub mod grains;
 pub mod model;

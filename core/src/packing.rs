@@ -12,7 +12,7 @@ use crate::scenario::{GrainSource, LatticeSpec, RandomSpec};
 pub fn generate(source: &GrainSource, seed: u64) -> Result<GrainSet, ModelError> {
     let mut rng = Rng::new(seed);
     match source {
-        GrainSource::Lattice(l) => Ok(lattice(l, &mut rng)),
+        GrainSource::Lattice(l) => lattice(l, &mut rng),
         GrainSource::Random(r) => random(r, &mut rng),
         GrainSource::Explicit(e) => {
             let mut g = GrainSet::new();
@@ -31,11 +31,24 @@ pub fn generate(source: &GrainSource, seed: u64) -> Result<GrainSet, ModelError>
     }
 }
 
-fn lattice(l: &LatticeSpec, rng: &mut Rng) -> GrainSet {
+/// Placement attempts between two looks at the stop flag: far below
+/// a millisecond of work, so a stop (SIGTERM from a scheduler) acts at once.
+const STOP_CHECK_EVERY: usize = 4096;
+
+fn stopped(what: &str, done: usize, total: usize) -> ModelError {
+    ModelError::Stopped(format!("{what} ({done} of {total} grains placed)"))
+}
+
+fn lattice(l: &LatticeSpec, rng: &mut Rng) -> Result<GrainSet, ModelError> {
     let mut g = GrainSet::new();
     let (nx, ny, nz) = l.counts;
+    let total = nx.saturating_mul(ny).saturating_mul(nz);
     for k in 0..nz {
         for j in 0..ny {
+            // One look per row (an atomic load): negligible beside a row of grains.
+            if crate::runner::stop_all_requested() {
+                return Err(stopped("building the grain lattice", g.len(), total));
+            }
             for i in 0..nx {
                 let r = rng.range(l.radius.0, l.radius.1);
                 let gap = 0.5 * l.spacing - r;
@@ -45,14 +58,18 @@ fn lattice(l: &LatticeSpec, rng: &mut Rng) -> GrainSet {
             }
         }
     }
-    g
+    Ok(g)
 }
 
 fn random(spec: &RandomSpec, rng: &mut Rng) -> Result<GrainSet, ModelError> {
     let mut g = GrainSet::new();
     let r_max = spec.radius.1;
-    let cell = 2.0 * r_max;
     let size = spec.hi - spec.lo;
+    // Cells of at least a diameter (the overlap test looks one cell around), and no more
+    // cells than grains: a few grains in a large region would otherwise allocate a grid
+    // of (size / diameter)³ cells. Which grains a candidate is tested against does not
+    // change what is accepted, so the packing is the same for any cell size.
+    let cell = (2.0 * r_max).max((size.x * size.y * size.z / spec.count.max(1) as f64).cbrt());
     let dims = [
         ((size.x / cell).ceil() as usize).max(1),
         ((size.y / cell).ceil() as usize).max(1),
@@ -70,6 +87,9 @@ fn random(spec: &RandomSpec, rng: &mut Rng) -> Result<GrainSet, ModelError> {
     let mut attempts = 0;
     while g.len() < spec.count {
         attempts += 1;
+        if attempts % STOP_CHECK_EVERY == 0 && crate::runner::stop_all_requested() {
+            return Err(stopped("placing grains at random", g.len(), spec.count));
+        }
         if attempts > max_attempts {
             return Err(ModelError::Setup(format!(
                 "could only place {} of {} grains without overlap in the region; enlarge the region, lower `count` or allow some overlap",

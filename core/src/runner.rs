@@ -258,10 +258,14 @@ fn read_checkpoint(dir: &Path, key: u64, scenario: &str) -> Result<(RunProgress,
 }
 
 /// Writes `bytes` to `path` through a temporary file, so a crash never leaves half a file.
-fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+/// A failed write (a full disk) removes its temporary file and leaves `path` as it was.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
+    let written = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// Writes `dir/restart.esk` (the model) and then `dir/restart.json` (the run), each
@@ -509,6 +513,13 @@ impl Executor {
         }
         let wall = |started: &Instant| wall_before + started.elapsed().as_secs_f64();
         let mut last_checkpoint = Instant::now();
+        // Periodic checkpoints by simulated time too (`output.checkpoint_count` over the
+        // planned duration), so a short run killed outright has something to resume.
+        let sim_every = match self.scenario.output.checkpoint_count {
+            0 => None,
+            n => Some(info.total_duration / n as f64).filter(|e| *e > 0.0),
+        };
+        let mut last_checkpoint_t = resume.as_ref().map_or(self.model.time(), |p| p.time);
         let mut status = RunStatus::Completed;
         let interval = self.scenario.output.interval;
         let fields_interval = self.scenario.output.fields_interval;
@@ -599,7 +610,9 @@ impl Executor {
                     }
                     // A periodic checkpoint, right after a sample.
                     if let Some(spec) = &self.checkpoints {
-                        if spec.interval_s.is_some_and(|i| last_checkpoint.elapsed().as_secs_f64() >= i) {
+                        let by_wall = spec.interval_s.is_some_and(|i| last_checkpoint.elapsed().as_secs_f64() >= i);
+                        let by_sim = sim_every.is_some_and(|e| t - last_checkpoint_t >= e * (1.0 - 1e-9));
+                        if by_wall || by_sim {
                             let p = RunProgress {
                                 format: PROGRESS_FORMAT.into(),
                                 scenario: self.scenario.name.clone(),
@@ -623,6 +636,7 @@ impl Executor {
                             }
                             hist = p.hist;
                             last_checkpoint = Instant::now();
+                            last_checkpoint_t = t;
                         }
                     }
                 }
@@ -730,7 +744,7 @@ impl Executor {
             if !matches!(status, RunStatus::Failed(_)) {
                 match self.model.checkpoint() {
                     Ok(bytes) => {
-                        if let Err(e) = std::fs::write(dir.join("restart.esk"), bytes) {
+                        if let Err(e) = write_atomic(&dir.join("restart.esk"), &bytes) {
                             crate::log::message(&format!("warning: cannot write restart.esk: {e}"));
                         }
                     }

@@ -330,11 +330,16 @@ pub struct OutputSpec {
     /// run --resume` (or the next use of the preparation) continues an interrupted run.
     /// None: only the final restart file.
     pub checkpoint_interval: Option<f64>,
+    /// Periodic checkpoints by simulated time as well: this many over the planned
+    /// duration (the sum of the stages), each right after a sample, so a run of any
+    /// length that is killed outright has something to resume. 0: by wall time only.
+    /// Neither setting changes the trajectory, so neither is part of the run's key.
+    pub checkpoint_count: u32,
 }
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        Self { interval: 0.01, fields_interval: None, fields: true, checkpoint_interval: Some(600.0) }
+        Self { interval: 0.01, fields_interval: None, fields: true, checkpoint_interval: Some(600.0), checkpoint_count: 20 }
     }
 }
 
@@ -543,8 +548,53 @@ impl LoadedScenario {
 /// Reads, parses and validates a scenario file, then applies `--set` overrides
 /// (`path=value`, e.g. `modules.ice-wall.normal_stress=5e3` or `stages[1].duration=2`).
 pub fn load(path: &Path, registry: &Registry, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { path: path.to_path_buf(), source })?;
+    let text = read_text(path)?;
     load_str(&text, path, registry, overrides)
+}
+
+/// The largest scenario (or sweep or study) file esker reads, bytes: 64 MiB, far above
+/// any scenario (the shipped ones are a few kB; a list of a hundred thousand `Explicit`
+/// grains is about 10 MB) and far below what would exhaust a machine.
+pub const MAX_SCENARIO_BYTES: u64 = 64 << 20;
+
+/// Reads a scenario (or sweep or study) file as text, at most [`MAX_SCENARIO_BYTES`]:
+/// a larger file, or one that never ends (`/dev/zero`, a pipe that keeps writing), is
+/// refused after reading that much, not read until memory runs out. Text that is not
+/// UTF-8 is refused with the line:column of the first bad byte.
+pub fn read_text(path: &Path) -> Result<String, ScenarioError> {
+    use std::io::Read;
+    let io = |source| ScenarioError::Io { path: path.to_path_buf(), source };
+    let file = std::fs::File::open(path).map_err(io)?;
+    if let Ok(meta) = file.metadata() {
+        if meta.is_dir() {
+            return Err(ScenarioError::Unreadable { path: path.to_path_buf(), message: "it is a folder, not a scenario file".into() });
+        }
+        if meta.is_file() && meta.len() > MAX_SCENARIO_BYTES {
+            return Err(too_large(path, meta.len()));
+        }
+    }
+    let mut bytes = Vec::new();
+    file.take(MAX_SCENARIO_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 > MAX_SCENARIO_BYTES {
+        return Err(too_large(path, bytes.len() as u64));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        let good = e.utf8_error().valid_up_to();
+        let text = String::from_utf8_lossy(&e.as_bytes()[..good]).into_owned();
+        let (line, col) = line_col(&text, good);
+        ScenarioError::Unreadable { path: path.to_path_buf(), message: format!("{line}:{col}: not UTF-8 text (byte {good})") }
+    })
+}
+
+fn too_large(path: &Path, len: u64) -> ScenarioError {
+    ScenarioError::Unreadable {
+        path: path.to_path_buf(),
+        message: format!(
+            "more than {} MiB{} (the limit of a scenario file); is it a scenario?",
+            MAX_SCENARIO_BYTES >> 20,
+            if len > MAX_SCENARIO_BYTES + 1 { format!(" ({:.1} MiB)", len as f64 / (1u64 << 20) as f64) } else { String::new() }
+        ),
+    }
 }
 
 /// Like [`load`] from text already read; `path` names it in messages.
@@ -610,7 +660,7 @@ pub fn parse_ron_text<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -
             line_col: Some((e.position.line, e.position.col)),
             field: None,
         },
-        message: e.code.to_string(),
+        message: tidy_ron_message(e.code.to_string()),
     })?;
     let result: Result<T, serde_path_to_error::Error<ron::Error>> = serde_path_to_error::deserialize(&mut de);
     match result {
@@ -623,7 +673,7 @@ pub fn parse_ron_text<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -
                         line_col: Some((sp.position.line, sp.position.col)),
                         field: None,
                     },
-                    message: format!("{} (trailing characters after the scenario)", sp.code),
+                    message: tidy_ron_message(format!("{} (trailing characters after the scenario)", sp.code)),
                 }
             })?;
             Ok(s)
@@ -644,7 +694,13 @@ pub fn parse_ron_text<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -
     }
 }
 
+/// ron 0.8 writes "Unexpected field named `x`in `Y`": the missing space is put back.
+fn tidy_ron_message(message: String) -> String {
+    message.replace("`in `", "` in `")
+}
+
 fn classify(location: SourceLocation, message: String) -> ScenarioError {
+    let message = tidy_ron_message(message);
     if let Some(rest) = message.find(UNKNOWN_PLUGIN).map(|k| &message[k + UNKNOWN_PLUGIN.len()..]) {
         if let Some((name, tail)) = rest.split_once('`') {
             let known = tail.trim_start_matches("; registered plugins: ").trim_end_matches('"').to_string();
@@ -662,9 +718,7 @@ fn apply_overrides(scenario: &Scenario, overrides: &[String]) -> Result<Scenario
     for assignment in overrides {
         let fail = |message: String| ScenarioError::Override { assignment: assignment.clone(), message };
         let (path, value) = assignment.split_once('=').ok_or_else(|| fail("expected `path=value`".into()))?;
-        let value: serde_json::Value = serde_json::from_str(value.trim())
-            .or_else(|_| ron::from_str::<f64>(value.trim()).map(serde_json::Value::from))
-            .unwrap_or_else(|_| serde_json::Value::String(value.trim().to_string()));
+        let value = override_value(value.trim()).map_err(|m| fail(format!("field `{}`: {m}", path.trim())))?;
         let slot = locate_json(&mut tree, path.trim()).map_err(fail)?;
         *slot = value;
     }
@@ -674,6 +728,23 @@ fn apply_overrides(scenario: &Scenario, overrides: &[String]) -> Result<Scenario
         let message = e.into_inner().to_string();
         ScenarioError::Override { assignment: overrides.join(" "), message: format!("field `{field}`: {message}") }
     })
+}
+
+/// The value of a `--set` assignment: JSON, else a RON number, else the text as a string.
+/// A number that is not finite (`NaN`, `inf`, `1e400`, which JSON cannot hold and which
+/// would reach the scenario as `null`) is refused with that reason.
+fn override_value(text: &str) -> Result<serde_json::Value, String> {
+    let number = |t: &str| ron::from_str::<f64>(t).ok().or_else(|| t.parse::<f64>().ok());
+    match serde_json::from_str::<serde_json::Value>(text) {
+        Ok(v) => Ok(v),
+        Err(_) => match number(text) {
+            Some(x) if x.is_finite() => Ok(serde_json::Value::from(x)),
+            Some(x) => Err(format!(
+                "`{text}` is not a finite number ({x}); every number in a scenario must be finite (write a string as \"{text}\" with the quotes)"
+            )),
+            None => Ok(serde_json::Value::String(text.to_string())),
+        },
+    }
 }
 
 /// Whether a `--set` assignment changes only where a run stops: a stage's `duration` or
@@ -688,6 +759,46 @@ pub fn is_stop_rule(assignment: &str) -> bool {
         && seg[0] == "stages"
         && seg[1].starts_with('[')
         && (seg[2] == "steady" || (seg[2] == "duration" && seg.len() == 3))
+}
+
+/// Whether a `--set` assignment changes only when checkpoints are taken
+/// (`output.checkpoint_interval`, `output.checkpoint_count`): it leaves the trajectory
+/// and every output as they were, so it is not part of a run's key
+/// ([`crate::build::run_key`], [`crate::build::cache_key`]).
+pub fn is_checkpoint_setting(assignment: &str) -> bool {
+    let path = assignment.split_once('=').map_or(assignment, |(p, _)| p).trim();
+    matches!(path, "output.checkpoint_interval" | "output.checkpoint_count")
+}
+
+/// `text` without its checkpoint settings (`checkpoint_interval: ...`,
+/// `checkpoint_count: ...`, with a comma that follows): what a run's key hashes, so
+/// that these settings, which do not change the trajectory, do not change the key.
+/// A text without them is returned as it is (the keys of existing scenarios stay).
+pub fn without_checkpoint_settings(text: &str) -> String {
+    let mut out = text.to_string();
+    for key in ["checkpoint_interval", "checkpoint_count"] {
+        while let Some(at) = find_key(&out, key, 0) {
+            let bytes = out.as_bytes();
+            let colon = at + out[at..].find(':').expect("find_key saw the colon");
+            let mut depth = 0i32;
+            let mut end = colon + 1;
+            while end < bytes.len() {
+                match bytes[end] {
+                    b'(' | b'[' => depth += 1,
+                    b')' | b']' if depth == 0 => break,
+                    b')' | b']' => depth -= 1,
+                    b',' if depth == 0 => {
+                        end += 1;
+                        break;
+                    }
+                    _ => {}
+                }
+                end += 1;
+            }
+            out.replace_range(at..end, "");
+        }
+    }
+    out
 }
 
 /// Splits `a.b[2].c` into segments `a`, `b`, `[2]`, `c`.
@@ -802,6 +913,20 @@ impl LoadedScenario {
         let mut errs: Vec<(String, String)> = Vec::new();
         let mut bad = |field: &str, msg: String| errs.push((field.to_string(), msg));
 
+        // Numbers that are not finite first: NaN passes every range check below (each
+        // comparison is false) and ∞ would be reported as out of range. An expectation's
+        // bound may be ±∞ (no bound).
+        for nf in crate::finite::non_finite(s) {
+            if nf.path.starts_with("expect") && nf.value.is_infinite() {
+                continue;
+            }
+            let how = if nf.value.is_nan() {
+                "NaN is not a number".to_string()
+            } else {
+                format!("{} is not a finite number (a literal beyond ±1.8e308, such as 1e400, reads as ∞)", nf.value)
+            };
+            bad(&nf.path, format!("{how}; every number in a scenario must be finite"));
+        }
         let ip = &s.integration;
         if !(ip.safety_factor > 0.0 && ip.safety_factor < 1.0) {
             bad(
@@ -856,11 +981,31 @@ impl LoadedScenario {
             Some(GrainSource::Lattice(l)) => {
                 check_radius(&mut bad, "grains.radius", l.radius);
                 check_density(&mut bad, "grains.density", l.density);
-                if l.spacing < 2.0 * l.radius.1 {
+                if !(l.spacing >= 2.0 * l.radius.1) {
                     bad("grains.spacing", format!("spacing {} m is below the largest diameter {} m", l.spacing, 2.0 * l.radius.1));
                 }
                 if !(0.0..=1.0).contains(&l.jitter) {
                     bad("grains.jitter", format!("jitter {} must lie in [0, 1]", l.jitter));
+                }
+                let (nx, ny, nz) = l.counts;
+                if nx == 0 || ny == 0 || nz == 0 {
+                    bad("grains.counts", format!("a lattice of {nx} × {ny} × {nz} grains has no grains"));
+                }
+                if let Some(d) = &s.domain {
+                    let n = [nx, ny, nz];
+                    for a in 0..3 {
+                        let (lo, hi) = (l.lo[a], l.lo[a] + n[a] as f64 * l.spacing);
+                        if outside(lo, hi, d.lo[a], d.hi[a]) {
+                            bad(
+                                "grains.lo",
+                                format!(
+                                    "the lattice spans {} = [{lo}, {hi}] m ({} grains × spacing {} m from lo), outside the box's [{}, {}] m; move `lo`, lower `counts` or enlarge `domain`",
+                                    AXES[a], n[a], l.spacing, d.lo[a], d.hi[a]
+                                ),
+                            );
+                            break;
+                        }
+                    }
                 }
             }
             Some(GrainSource::Random(r)) => {
@@ -869,12 +1014,41 @@ impl LoadedScenario {
                 if !(0.0..1.0).contains(&r.allowed_overlap) {
                     bad("grains.allowed_overlap", format!("allowed_overlap {} must lie in [0, 1)", r.allowed_overlap));
                 }
-                if (0..3).any(|a| r.hi[a] <= r.lo[a]) {
+                if (0..3).any(|a| !(r.hi[a] > r.lo[a])) {
                     bad("grains.hi", "region upper corner must be above the lower corner".into());
+                } else if (0..3).any(|a| r.hi[a] - r.lo[a] < 2.0 * r.radius.0) {
+                    bad("grains.hi", format!("the region is narrower than the smallest grain's diameter {} m on some axis", 2.0 * r.radius.0));
+                } else if r.count == 0 {
+                    bad("grains.count", "`count: 0` places no grains".into());
+                } else {
+                    let phi = random_fraction(r);
+                    if phi > MAX_RANDOM_FRACTION {
+                        bad(
+                            "grains.count",
+                            format!(
+                                "{} grains of radius {}-{} m in the region ({:.4e} m³) fill a volume fraction of {:.3}{}; random placement without overlap jams near 0.38 and cannot place more than {MAX_RANDOM_FRACTION} of the volume: lower `count` (at most about {}), enlarge the region or use a `Lattice`",
+                                r.count,
+                                r.radius.0,
+                                r.radius.1,
+                                (0..3).map(|a| r.hi[a] - r.lo[a]).product::<f64>(),
+                                phi,
+                                if r.allowed_overlap > 0.0 { " (counting the allowed overlap)" } else { "" },
+                                (r.count as f64 * 0.38 / phi).floor()
+                            ),
+                        );
+                    }
+                }
+                if let Some(d) = &s.domain {
+                    if (0..3).any(|a| outside(r.lo[a], r.hi[a], d.lo[a], d.hi[a])) {
+                        bad("grains.lo", "the placement region reaches outside the box (`domain`); grains would start outside it".into());
+                    }
                 }
             }
             Some(GrainSource::Explicit(e)) => {
                 check_density(&mut bad, "grains.density", e.density);
+                if e.grains.is_empty() {
+                    bad("grains.grains", "the list of grains is empty".into());
+                }
                 for (k, g) in e.grains.iter().enumerate() {
                     if !(g.radius > 0.0 && g.radius.is_finite()) {
                         bad(&format!("grains.grains[{k}].radius"), format!("radius {} m must be positive", g.radius));
@@ -917,6 +1091,15 @@ impl LoadedScenario {
             bad("domain", "a scene with grains needs a `domain`".into());
         }
         for (k, m) in s.modules.iter().enumerate() {
+            if let Some(j) = s.modules[..k].iter().position(|o| o.plugin == m.plugin) {
+                bad(
+                    &format!("modules[{k}]"),
+                    format!(
+                        "module `{}` is listed twice (modules[{j}] and modules[{k}]); every module acts once per step, so a second copy would act twice (gravity listed twice doubles gravity): keep one",
+                        m.plugin
+                    ),
+                );
+            }
             if let Some(st) = &m.stages {
                 for name in st {
                     if !s.stages.iter().any(|x| &x.name == name) {
@@ -933,6 +1116,30 @@ impl LoadedScenario {
         }
         Ok(())
     }
+}
+
+const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// Whether [lo, hi] reaches outside [box_lo, box_hi] (beyond rounding).
+fn outside(lo: f64, hi: f64, box_lo: f64, box_hi: f64) -> bool {
+    let tol = 1e-9 * (box_hi - box_lo).abs().max(1e-12);
+    lo < box_lo - tol || hi > box_hi + tol
+}
+
+/// The volume fraction above which a `Random` source is refused up front: random
+/// sequential placement of equal spheres jams at about 0.38 of the volume, so no number
+/// of attempts places more (polydisperse radii gain a little; below the limit, a
+/// placement that cannot finish gives up after 200 attempts per grain).
+pub const MAX_RANDOM_FRACTION: f64 = 0.40;
+
+/// The volume fraction a `Random` source asks for: `count` grains of the mean volume of
+/// radii uniform in the range (shrunk by the allowed overlap) over the region's volume.
+pub fn random_fraction(r: &RandomSpec) -> f64 {
+    let (a, b) = r.radius;
+    let mean_r3 = if b > a { (b.powi(4) - a.powi(4)) / (4.0 * (b - a)) } else { a.powi(3) };
+    let shrink = (1.0 - 0.5 * r.allowed_overlap).powi(3);
+    let volume: f64 = (0..3).map(|k| r.hi[k] - r.lo[k]).product();
+    r.count as f64 * 4.0 / 3.0 * std::f64::consts::PI * mean_r3 * shrink / volume
 }
 
 fn check_radius(bad: &mut impl FnMut(&str, String), field: &str, r: (f64, f64)) {
@@ -962,6 +1169,11 @@ fn find_key(text: &str, key: &str, from: usize) -> Option<usize> {
         start = at + key.len();
     }
     None
+}
+
+/// The 1-based line and column of a byte position in `text`.
+pub(crate) fn line_col_of(text: &str, pos: usize) -> (usize, usize) {
+    line_col(text, pos)
 }
 
 fn line_col(text: &str, pos: usize) -> (usize, usize) {

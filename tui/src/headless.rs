@@ -16,9 +16,100 @@ pub fn registry() -> esker_core::plugin::Registry {
     esker_plugins::builtin_registry()
 }
 
-/// Loads a scenario, turning errors into one readable paragraph.
+/// Loads a scenario, turning errors into one readable paragraph, and admits it: what
+/// the run would refuse is refused now (a scene larger than the machine's memory, module
+/// combinations the scene builder refuses, expectations on observables the scene does
+/// not have), before any grain is placed or any preparation runs.
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario> {
-    scenario::load(path, &registry(), overrides).map_err(|e| anyhow!("{e}"))
+    let loaded = scenario::load(path, &registry(), overrides).map_err(|e| anyhow!("{e}"))?;
+    esker_core::admission::admit(&loaded).map_err(|e| anyhow!("{e}"))?;
+    esker_core::admission::check_build(&loaded).map_err(|e| anyhow!("{e}"))?;
+    Ok(loaded)
+}
+
+/// The files of an earlier run in an output folder that a new run would overwrite or
+/// leave stale: the CSV, the ParaView index and frames, the summary, the restart files.
+fn earlier_outputs(out: &Path) -> Vec<PathBuf> {
+    let mut found: Vec<PathBuf> = [
+        "observables.csv",
+        "observables.before-resume.csv",
+        "series.pvd",
+        "summary.json",
+        "restart.esk",
+        "restart.json",
+        "restart.tmp",
+        "profiles.csv",
+    ]
+    .iter()
+    .map(|n| out.join(n))
+    .filter(|p| p.exists())
+    .collect();
+    if let Ok(entries) = std::fs::read_dir(out.join("snapshots")) {
+        let mut frames: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                // Frames are `<what>_<5 digits>.vt?` (grains_00003.vtu, fluid_00003.vti).
+                let stem = name.rsplit_once('.').map_or("", |(s, _)| s);
+                let ext = name.rsplit_once('.').map_or("", |(_, e)| e);
+                ext.starts_with("vt") && stem.rsplit_once('_').is_some_and(|(_, d)| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+            })
+            .collect();
+        frames.sort();
+        found.extend(frames);
+    }
+    found
+}
+
+/// One line on the run whose results are in `out` (from its summary.json), for messages.
+fn describe_run(out: &Path) -> String {
+    let summary = std::fs::read_to_string(out.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    match summary {
+        Some(v) => format!(
+            "a run of `{}` ({} at t = {} s)",
+            v["scenario"].as_str().unwrap_or("?"),
+            v["status"].as_str().unwrap_or("?"),
+            v["time"].as_f64().map_or("?".to_string(), |t| format!("{t:.4}"))
+        ),
+        None if out.join("restart.json").exists() => "an interrupted run".into(),
+        None => "another run's files".into(),
+    }
+}
+
+/// Removes an earlier run's outputs from `out` (see [`earlier_outputs`]); returns how
+/// many files went.
+fn clear_outputs(out: &Path) -> Result<usize> {
+    let files = earlier_outputs(out);
+    for f in &files {
+        std::fs::remove_file(f).with_context(|| format!("cannot remove {} of the earlier run", f.display()))?;
+    }
+    Ok(files.len())
+}
+
+/// Takes the output folder's lock (one writer per folder; see `esker_core::lock`),
+/// creating the folder: a folder that cannot be written is refused here, before any
+/// scene is built or preparation run.
+fn lock_out(out: &Path) -> Result<esker_core::lock::Lock> {
+    let lock = esker_core::lock::Lock::folder(out).map_err(|e| match e {
+        esker_core::lock::LockError::Io { path, source } => {
+            anyhow!("cannot write into the output folder {} ({}: {source})", out.display(), path.display())
+        }
+        busy => anyhow!("{busy}"),
+    })?;
+    if let Some(pid) = lock.took_over {
+        eprintln!(
+            "esker: {} was locked by pid {pid}, which no longer runs (killed?); taking the folder over",
+            out.display()
+        );
+    }
+    Ok(lock)
+}
+
+/// Whether an error is a stop asked for while the scene was being built.
+fn is_stop(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| matches!(c.downcast_ref::<esker_core::error::ModelError>(), Some(esker_core::error::ModelError::Stopped(_))))
 }
 
 /// A thread pool with `threads` workers (all cores by default).
@@ -133,25 +224,24 @@ impl Observer for Progress {
     }
 }
 
-/// Runs a loaded scenario headless; returns the outcome.
+/// Runs a loaded scenario headless into `out`, replacing what an earlier run left there
+/// (sweeps, studies and `esker test` regenerate their own folders); returns the outcome.
+/// The folder is locked for the run: a second writer is refused.
 pub fn execute(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, progress: bool) -> Result<RunOutcome> {
-    execute_with(loaded, out, threads, progress, false)
+    let _lock = lock_out(out)?;
+    clear_outputs(out)?;
+    execute_locked(loaded, out, threads, progress, false)
 }
 
-/// [`execute`], continuing the interrupted run in `out` when `resume` is set. Runs save a
-/// resumable checkpoint in `out` every `output.checkpoint_interval` of wall time and when
-/// stopped (`restart.esk` + `restart.json`).
-pub fn execute_with(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, progress: bool, resume: bool) -> Result<RunOutcome> {
+/// Runs into `out`, whose lock the caller holds, continuing the interrupted run there
+/// when `resume` is set. Runs save a resumable checkpoint in `out` every
+/// `output.checkpoint_interval` of wall time, `output.checkpoint_count` times over the
+/// simulated time, and when stopped (`restart.esk` + `restart.json`).
+fn execute_locked(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, progress: bool, resume: bool) -> Result<RunOutcome> {
     let pool = pool(threads)?;
-    if !resume && out.join("restart.json").exists() {
-        eprintln!(
-            "esker: {} holds an interrupted run; starting it over (`esker run --resume` continues it)",
-            out.display()
-        );
-    }
     let key = esker_core::build::run_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
     let scenario_key = esker_core::build::cache_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
-    let model = pool.install(|| build_model(loaded)).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
+    let model = pool.install(|| build_model(loaded)).map_err(|e| anyhow::Error::new(e).context(loaded.path.display().to_string()))?;
     let spec = esker_core::runner::CheckpointSpec {
         dir: out.to_path_buf(),
         interval_s: loaded.scenario.output.checkpoint_interval,
@@ -182,18 +272,57 @@ fn report_expectations(name: &str, o: &RunOutcome) -> (usize, usize) {
     (pass, fail)
 }
 
-/// `esker run`.
+/// `esker run` (into a folder without another run's results; see [`run_with`]).
 pub fn run(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overrides: &[String], quiet: bool, resume: bool) -> CmdResult {
+    run_with(path, out, threads, overrides, quiet, resume, false)
+}
+
+/// `esker run [--resume] [--force]`. The output folder is locked for the run (a second
+/// run into it is refused, naming the first's pid); a folder that holds an earlier run's
+/// results is refused unless `resume` continues that run or `force` replaces it (its CSV,
+/// summary, restart files and frames are removed first, so no stale frame stays).
+#[allow(clippy::too_many_arguments)]
+pub fn run_with(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overrides: &[String], quiet: bool, resume: bool, force: bool) -> CmdResult {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    if name.ends_with(".sweep.ron") {
+        return Err(anyhow!("{} is a sweep file, not a scenario: run it with `esker sweep {}`", path.display(), path.display()));
+    }
+    if name.ends_with(".study.ron") {
+        return Err(anyhow!("{} is a study file, not a scenario: run it with `esker study accuracy {}`", path.display(), path.display()));
+    }
     let loaded = load(path, overrides)?;
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&loaded.scenario.name));
     if resume && !out.join("restart.json").exists() {
         return Err(anyhow!(
-            "nothing to resume in {}: no restart.json (the run finished, or never reached a checkpoint; runs save one every output.checkpoint_interval and when stopped)",
+            "nothing to resume in {}: no restart.json (the run finished, or never reached a checkpoint; runs save one every output.checkpoint_interval, output.checkpoint_count times over the run and when stopped)",
             out.display()
         ));
     }
+    let _lock = lock_out(&out)?;
+    if !resume {
+        let earlier = earlier_outputs(&out);
+        if !earlier.is_empty() && !force {
+            return Err(anyhow!(
+                "{} holds the results of {}; nothing was changed. `--resume` continues a stopped run, `--force` replaces it, or write elsewhere with another --out",
+                out.display(),
+                describe_run(&out)
+            ));
+        }
+        if !earlier.is_empty() {
+            let what = describe_run(&out);
+            let n = clear_outputs(&out)?;
+            eprintln!("esker: --force: removed {n} files of {what} from {}", out.display());
+        }
+    }
     eprintln!("esker: {} `{}` → {}", if resume { "resuming" } else { "running" }, loaded.scenario.name, out.display());
-    let o = execute_with(&loaded, &out, threads, !quiet, resume)?;
+    let o = match execute_locked(&loaded, &out, threads, !quiet, resume) {
+        Ok(o) => o,
+        Err(e) if is_stop(&e) => {
+            eprintln!("esker: {e:#}; nothing to resume");
+            return Ok(1);
+        }
+        Err(e) => return Err(e),
+    };
     let rate = if o.particle_steps > 0 {
         format!(", {:.3e} particle-steps/s", o.particle_steps as f64 / o.wall_time_s.max(1e-9))
     } else {
@@ -221,17 +350,107 @@ pub fn run(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overrides:
             Ok(1)
         }
         RunStatus::Failed(m) => {
-            eprintln!("error: the run of {} failed: {m}\nOutputs written so far are in {}.", path.display(), out.display());
+            let written = std::fs::read_dir(&out)
+                .map(|d| d.filter_map(|e| e.ok()).any(|e| e.file_name() != esker_core::lock::LOCK_FILE))
+                .unwrap_or(false);
+            if written {
+                eprintln!("error: the run of {} failed: {m}\nOutputs written so far are in {}.", path.display(), out.display());
+            } else {
+                eprintln!("error: the run of {} failed: {m}\nNothing was written.", path.display());
+            }
             Ok(1)
         }
     }
 }
 
-/// `esker validate`.
-pub fn validate(paths: &[PathBuf]) -> CmdResult {
+/// `--set` text of a study value: integers without an exponent (as `esker study` writes them).
+fn study_value_text(v: f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e15 {
+        format!("{}", v as i64)
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// Loads every run of a sweep file as `esker sweep` would, with `overrides` added to each.
+fn validate_sweep(p: &Path, overrides: &[String]) -> Result<String> {
+    let text = scenario::read_text(p).map_err(|e| anyhow!("{e}"))?;
+    let spec: crate::sweep::SweepSpec = scenario::parse_ron_text(&text, p).map_err(|e| anyhow!("{e}"))?;
+    if spec.values.is_empty() {
+        return Err(anyhow!("{}: the sweep lists no values (field `values`)", p.display()));
+    }
+    let file = p.parent().unwrap_or(Path::new(".")).join(&spec.scenario);
+    for &v in &spec.values {
+        let mut sets = spec.overrides.clone();
+        sets.push(format!("{}={v:e}", spec.parameter));
+        sets.extend(overrides.iter().cloned());
+        load(&file, &sets).with_context(|| format!("{}: the run {} = {v:e}", p.display(), spec.parameter))?;
+    }
+    Ok(format!("sweep `{}`: {} runs of {} over `{}`", spec.name, spec.values.len(), file.display(), spec.parameter))
+}
+
+/// Loads every run of a study file as `esker study accuracy` would.
+fn validate_study(p: &Path, overrides: &[String]) -> Result<String> {
+    let text = scenario::read_text(p).map_err(|e| anyhow!("{e}"))?;
+    let spec: crate::study::StudySpec = scenario::parse_ron_text(&text, p).map_err(|e| anyhow!("{e}"))?;
+    if spec.knobs.is_empty() {
+        return Err(anyhow!("{}: the study lists no knobs (field `knobs`)", p.display()));
+    }
+    let dir = p.parent().unwrap_or(Path::new("."));
+    let mut runs = 0;
+    for (k, knob) in spec.knobs.iter().enumerate() {
+        let ctx = || format!("{}: knobs[{k}] (`{}`)", p.display(), knob.label);
+        if knob.values.is_empty() {
+            return Err(anyhow!("{}: lists no values", ctx()));
+        }
+        let mut sets = knob.overrides.clone();
+        sets.extend(overrides.iter().cloned());
+        if !knob.scenarios.is_empty() {
+            if knob.scenarios.len() != knob.values.len() {
+                return Err(anyhow!("{}: `scenarios` needs one file per value", ctx()));
+            }
+            for s in &knob.scenarios {
+                load(&dir.join(s), &sets).with_context(ctx)?;
+                runs += 1;
+            }
+        } else {
+            for &v in &knob.values {
+                let mut one = sets.clone();
+                one.insert(knob.overrides.len(), format!("{}={}", knob.parameter, study_value_text(v)));
+                load(&dir.join(&knob.scenario), &one).with_context(|| format!("{}, value {v}", ctx()))?;
+                runs += 1;
+            }
+        }
+    }
+    Ok(format!("study `{}`: {} knobs, {runs} runs", spec.name, spec.knobs.len()))
+}
+
+/// `esker validate [--set PATH=VALUE]... FILE...`: scenario, sweep (`*.sweep.ron`) and
+/// study (`*.study.ron`) files, each checked as the command that runs it would (every run
+/// of a sweep or study), with the overrides applied to every scenario. Refuses what the
+/// run would refuse before it does any work.
+pub fn validate(paths: &[PathBuf], overrides: &[String]) -> CmdResult {
     let mut bad = 0;
     for p in paths {
-        match load(p, &[]) {
+        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let special = if name.ends_with(".sweep.ron") {
+            Some(validate_sweep(p, overrides))
+        } else if name.ends_with(".study.ron") {
+            Some(validate_study(p, overrides))
+        } else {
+            None
+        };
+        if let Some(r) = special {
+            match r {
+                Ok(what) => println!("ok: {} — {what}", p.display()),
+                Err(e) => {
+                    bad += 1;
+                    println!("error: {e:#}");
+                }
+            }
+            continue;
+        }
+        match load(p, overrides) {
             Ok(l) => {
                 let s = &l.scenario;
                 let mods: Vec<_> = s.modules.iter().map(|m| m.plugin.as_str()).collect();

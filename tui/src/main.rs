@@ -43,9 +43,14 @@ enum Command {
         quiet: bool,
         /// Continue the interrupted run in the output folder from its checkpoint
         /// (`restart.esk` + `restart.json`, saved every `output.checkpoint_interval` of wall
-        /// time and when a run is stopped); same scenario file and --set options.
+        /// time, `output.checkpoint_count` times over the run and when a run is stopped);
+        /// same scenario file and --set options.
         #[arg(long)]
         resume: bool,
+        /// Replace the results of an earlier run in the output folder (without it, a
+        /// folder holding another run's results is refused).
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
     },
     /// Open the terminal UI on a scenario file (runs it at once) or a folder of them
     /// (default: scenarios/). Falls back to `esker run` when stdout is not a terminal.
@@ -62,11 +67,17 @@ enum Command {
         #[arg(long = "set", value_name = "PATH=VALUE")]
         overrides: Vec<String>,
     },
-    /// Check scenario files without running them.
+    /// Check scenario, sweep (*.sweep.ron) and study (*.study.ron) files without running
+    /// them: everything `esker run` would refuse (sizes beyond the machine's memory,
+    /// impossible placements, unknown observables...) is refused here.
     Validate {
-        /// Scenario files.
+        /// Scenario, sweep or study files.
         #[arg(required = true)]
         scenarios: Vec<PathBuf>,
+        /// Override a scenario value (repeatable), as for `esker run`; applied to every
+        /// run of a sweep or study.
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        overrides: Vec<String>,
     },
     /// Draw observables of a run against time (RUN_DIR/observables.csv) as PNG figures,
     /// one per observable: OUT/NAME.png (OUT: the run folder).
@@ -238,10 +249,10 @@ fn main() {
     let cli = Cli::parse();
     install_signal_handlers();
     let result = match cli.command {
-        Some(Command::Run { scenario, out, threads, overrides, quiet, resume }) => {
-            headless::run(&scenario, out, threads, &overrides, quiet, resume)
+        Some(Command::Run { scenario, out, threads, overrides, quiet, resume, force }) => {
+            headless::run_with(&scenario, out, threads, &overrides, quiet, resume, force)
         }
-        Some(Command::Validate { scenarios }) => headless::validate(&scenarios),
+        Some(Command::Validate { scenarios, overrides }) => headless::validate(&scenarios, &overrides),
         Some(Command::Plugins { load }) => headless::plugins(&load),
         Some(Command::Plot { run, observables, out }) => headless::plot(&run, &observables, out.as_deref()),
         Some(Command::Prepare { scenario, ship, adopt, threads }) => headless::prepare(&scenario, ship, adopt.as_deref(), threads),

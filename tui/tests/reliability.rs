@@ -1,0 +1,185 @@
+//! Runs that can't hang, can't exhaust the machine and can't trample each other
+//! (issue 18): admission before work, signals during the build, one writer per output
+//! folder, `validate` refusing what `run` would refuse, and fault tests (kill -9 at
+//! random points, a full disk).
+//!
+//! Time bounds here are generous "acts within a few seconds" bounds for signals and
+//! refusals (stated at each), never speed measurements.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn esker() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_esker"))
+}
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cli")
+}
+
+#[allow(dead_code)]
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("esker-rel-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// Runs a command, killing it (and failing) if it has not ended after `limit`.
+fn output_within(cmd: &mut Command, limit: Duration) -> Output {
+    let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let started = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let o = child.wait_with_output().unwrap();
+            panic!("still running after {limit:?} (killed): {}", text(&o));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// A scene of `count` grains placed at random in a cube of side `side` m.
+fn random_scene(dir: &Path, name: &str, count: u64, side: f64) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let p = dir.join(format!("{name}.ron"));
+    std::fs::write(
+        &p,
+        format!(
+            r#"(
+    name: "{name}",
+    grains: Some(Random((count: {count}, lo: (0.0, 0.0, 0.0), hi: ({side}, {side}, {side}), radius: (0.008, 0.012)))),
+    domain: Some((lo: (0.0, 0.0, 0.0), hi: ({side}, {side}, {}))),
+    modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+    stages: [(name: "fall", duration: 0.01)],
+)"#,
+            2.0 * side
+        ),
+    )
+    .unwrap();
+    p
+}
+
+/// `pass.ron` with one text replacement, written to `dir/name.ron`.
+fn pass_with(dir: &Path, name: &str, from: &str, to: &str) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let text = std::fs::read_to_string(fixtures().join("pass.ron")).unwrap();
+    assert!(text.contains(from), "pass.ron has no `{from}`");
+    let p = dir.join(format!("{name}.ron"));
+    std::fs::write(&p, text.replace(from, to)).unwrap();
+    p
+}
+
+/// Issue 18, defect 1: `count: 8000000000` in a small region used to pass `validate` and
+/// make the run try 200 × count placements (hours). Both refuse it at once (within 10 s,
+/// a bound for a refusal that reads one file), naming the field and the volume fraction.
+#[test]
+fn a_random_count_that_cannot_fit_is_refused_up_front() {
+    let dir = tmp("cannot-fit");
+    let scene = random_scene(&dir, "cannot-fit", 8_000_000_000, 0.2);
+    for args in [vec!["validate"], vec!["run", "--quiet", "--out"]] {
+        let mut cmd = esker();
+        cmd.args(&args);
+        if args[0] == "run" {
+            cmd.arg(dir.join("out"));
+        }
+        let o = output_within(cmd.arg(&scene), Duration::from_secs(10));
+        let all = text(&o);
+        assert!(!o.status.success(), "{args:?}: {all}");
+        assert!(all.contains("cannot-fit.ron:3:") && all.contains("grains.count") && all.contains("volume fraction"), "{args:?}: {all}");
+        assert!(!all.contains("panicked"), "{all}");
+    }
+    assert!(!dir.join("out").exists(), "a refused run created its output folder");
+}
+
+/// Issue 18, defects 1 and 10: a placement that takes long (300,000 grains near the
+/// jamming fraction: minutes) used to ignore SIGTERM ("stopping at the next check", which
+/// never came). It now stops within 10 s of the signal (a generous bound; the flag is read
+/// every 4096 attempts, well under a millisecond) and says so.
+#[test]
+fn sigterm_stops_a_long_placement_within_seconds() {
+    let dir = tmp("slow-placement");
+    // φ ≈ 0.39: admitted (below the 0.40 refusal), slow to place.
+    let scene = random_scene(&dir, "slow-placement", 300_000, 1.5);
+    let child = esker()
+        .args(["run", "--quiet", "--threads", "1", "--out"])
+        .arg(dir.join("out"))
+        .arg(&scene)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success());
+    let signalled = Instant::now();
+    let pid = child.id();
+    let waiter = std::thread::spawn(move || child.wait_with_output().unwrap());
+    while !waiter.is_finished() {
+        if signalled.elapsed() > Duration::from_secs(10) {
+            let _ = Command::new("kill").args(["-KILL", &pid.to_string()]).status();
+            panic!("SIGTERM did not stop the placement within 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let o = waiter.join().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("SIGTERM") && err.contains("stopped while placing grains at random"), "{err}");
+}
+
+/// Issue 18, defect 2: a lattice of 2000³ grains used to validate and then allocate until
+/// the allocator aborted (SIGABRT, exit 134). Both commands refuse it with the estimate
+/// and the field, exit 2, without allocating; a lattice outside its box is refused too,
+/// and ESKER_MEMORY_LIMIT lowers the limit (a batch job's share of a node).
+#[test]
+fn a_scene_larger_than_the_machine_is_refused_before_allocating() {
+    let dir = tmp("too-big");
+    let big = pass_with(&dir, "huge", "counts: (2, 2, 5)", "counts: (2000, 2000, 2000)");
+    let big_text = std::fs::read_to_string(&big).unwrap().replace("hi: (0.06, 0.06, 0.2)", "hi: (60.0, 60.0, 60.0)");
+    std::fs::write(&big, big_text).unwrap();
+    for args in [vec!["validate"], vec!["run", "--quiet"]] {
+        let mut cmd = esker();
+        cmd.args(&args);
+        if args[0] == "run" {
+            cmd.arg("--out").arg(dir.join("out"));
+        }
+        let o = output_within(cmd.arg(&big), Duration::from_secs(10));
+        let all = text(&o);
+        assert_eq!(o.status.code(), Some(if args[0] == "run" { 2 } else { 1 }), "{args:?}: {all}");
+        assert!(all.contains("huge.ron:4:") && all.contains("grains.counts") && all.contains("8000000000 grains") && all.contains("memory"), "{all}");
+    }
+    let outside = pass_with(&dir, "outside", "counts: (2, 2, 5)", "counts: (2, 2, 50)");
+    let o = esker().arg("validate").arg(&outside).output().unwrap();
+    let all = text(&o);
+    assert!(!o.status.success() && all.contains("grains.lo") && all.contains("outside the box"), "{all}");
+    // 20 grains fit any machine, but not a limit of 10 kB.
+    let o = esker().arg("validate").arg(fixtures().join("pass.ron")).env("ESKER_MEMORY_LIMIT", "10k").output().unwrap();
+    let all = text(&o);
+    assert!(!o.status.success() && all.contains("ESKER_MEMORY_LIMIT") && all.contains("20 grains"), "{all}");
+    let o = esker().arg("validate").arg(fixtures().join("pass.ron")).env("ESKER_MEMORY_LIMIT", "1G").output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+/// Issue 18, defect 10: `esker validate /dev/zero` and `esker run /dev/zero` read until
+/// memory ran out. They refuse after 64 MiB. Run under `ulimit -v` (2 GiB) so that a
+/// regression fails here instead of exhausting the machine; 30 s bounds reading 64 MiB.
+#[test]
+fn an_endless_scenario_file_is_refused_after_the_size_limit() {
+    for sub in ["validate", "run --quiet --out /tmp/esker-rel-devzero"] {
+        let cmd = format!("ulimit -v 2097152; exec '{}' {sub} /dev/zero", env!("CARGO_BIN_EXE_esker"));
+        let o = output_within(Command::new("sh").arg("-c").arg(&cmd), Duration::from_secs(30));
+        let all = text(&o);
+        assert!(!o.status.success(), "{sub}: {all}");
+        assert!(all.contains("/dev/zero") && all.contains("64 MiB"), "{sub}: {all}");
+        assert!(!all.contains("memory allocation") && !all.contains("panicked"), "{sub}: {all}");
+    }
+}

@@ -577,3 +577,37 @@ impl crate::runner::Observer for PrepProgress {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 18, defect 11: a failed cache write (here: a full disk, the temporary file
+    /// being /dev/full) used to leave its `*.esk.tmp` behind. It is removed, and the entry
+    /// is not created; the run's own atomic writes behave the same.
+    #[test]
+    fn a_failed_write_leaves_no_temporary_file() {
+        if !Path::new("/dev/full").exists() {
+            eprintln!("skipped: no /dev/full");
+            return;
+        }
+        let dir = std::env::temp_dir().join(format!("esker-full-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("prep-0123456789abcdef.esk");
+        let tmp = file.with_extension("esk.tmp");
+        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        let e = write_cache_entry(&file, &[7u8; 4096]).unwrap_err();
+        assert!(e.to_string().contains("esk.tmp"), "{e}");
+        assert!(std::fs::symlink_metadata(&tmp).is_err(), "the temporary file stayed");
+        assert!(!file.exists());
+
+        let esk = dir.join("restart.esk");
+        std::fs::write(&esk, b"the last good checkpoint").unwrap();
+        std::os::unix::fs::symlink("/dev/full", dir.join("restart.tmp")).unwrap();
+        assert!(crate::runner::write_atomic(&esk, &[1u8; 4096]).is_err());
+        assert!(std::fs::symlink_metadata(dir.join("restart.tmp")).is_err(), "the temporary file stayed");
+        assert_eq!(std::fs::read(&esk).unwrap(), b"the last good checkpoint", "a failed write touched the file");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

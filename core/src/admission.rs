@@ -59,14 +59,24 @@ pub struct Estimate {
 fn grains_of(loaded: &LoadedScenario, depth: usize) -> Result<(u64, String, Option<(f64, f64)>), ScenarioError> {
     let s = &loaded.scenario;
     let dir = loaded.dir();
+    let field = match &s.grains {
+        Some(GrainSource::Tiled(_)) => "grains.tile",
+        _ => "grains.scenario",
+    };
+    let here = |message: String| ScenarioError::Invalid {
+        location: SourceLocation { file: loaded.path.clone(), line_col: loaded.locate(field), field: Some(field.into()) },
+        message,
+    };
     let prep = |file: &str| -> Result<LoadedScenario, ScenarioError> {
         if depth > 8 {
-            return Err(ScenarioError::Invalid {
-                location: SourceLocation { file: loaded.path.clone(), line_col: None, field: Some("grains".into()) },
-                message: "preparations nest more than 8 deep (does one prepare itself?)".into(),
-            });
+            return Err(here("preparations nest more than 8 deep (does one prepare itself?)".into()));
         }
-        crate::scenario::load(&dir.join(file), &loaded.registry, &[])
+        // A preparation that cannot be read is named where this file names it; one that
+        // does not parse is named by its own position.
+        crate::scenario::load(&dir.join(file), &loaded.registry, &[]).map_err(|e| match e {
+            ScenarioError::Io { .. } | ScenarioError::Unreadable { .. } => here(format!("the preparation: {e}")),
+            other => other,
+        })
     };
     Ok(match &s.grains {
         None => (0, "grains".into(), None),
@@ -88,12 +98,12 @@ fn grains_of(loaded: &LoadedScenario, depth: usize) -> Result<(u64, String, Opti
         Some(GrainSource::Prepared(p)) => {
             let l = prep(&p.scenario)?;
             let (n, _, r) = grains_of(&l, depth + 1)?;
-            (n, "grains.scenario".into(), r)
+            (n, field.into(), r)
         }
         Some(GrainSource::Tiled(t)) => {
             let l = prep(&t.tile)?;
             let (n, _, r) = grains_of(&l, depth + 1)?;
-            (n.saturating_mul(t.columns as u64).saturating_mul(t.rows as u64), "grains.columns".into(), r)
+            (n.saturating_mul(t.columns as u64).saturating_mul(t.rows as u64), field.into(), r)
         }
     })
 }

@@ -270,13 +270,23 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
 
 /// Writes `dir/restart.esk` (the model) and then `dir/restart.json` (the run), each
 /// atomically; a reader that finds the JSON finds the model state it belongs to.
+///
+/// Both files are written beside the old pair first (`restart.esk.new`,
+/// `restart.json.new`) and renamed over it only when both are whole: a write that fails
+/// (a full disk) removes the new files and leaves the last checkpoint as it was.
 fn save_checkpoint(dir: &Path, model: &dyn Model, p: &RunProgress) -> io::Result<()> {
     std::fs::create_dir_all(dir)?;
     let bytes = model.checkpoint().map_err(|e| io::Error::other(e.to_string()))?;
-    let _ = std::fs::remove_file(dir.join("restart.json"));
-    write_atomic(&dir.join("restart.esk"), &bytes)?;
     let text = serde_json::to_string(p).map_err(io::Error::other)?;
-    write_atomic(&dir.join("restart.json"), text.as_bytes())
+    let (esk_new, json_new) = (dir.join("restart.esk.new"), dir.join("restart.json.new"));
+    if let Err(e) = std::fs::write(&esk_new, &bytes).and_then(|()| std::fs::write(&json_new, text.as_bytes())) {
+        let _ = std::fs::remove_file(&esk_new);
+        let _ = std::fs::remove_file(&json_new);
+        return Err(e);
+    }
+    let _ = std::fs::remove_file(dir.join("restart.json"));
+    std::fs::rename(&esk_new, dir.join("restart.esk"))?;
+    std::fs::rename(&json_new, dir.join("restart.json"))
 }
 
 /// Commands from another thread: pause, single step, stop.
@@ -320,6 +330,11 @@ pub struct Executor {
     checkpoints: Option<CheckpointSpec>,
     /// Steps per `advance` call between control checks.
     pub chunk_steps: u64,
+    /// How many of the first observers are the run's own file writers (CSV, ParaView
+    /// index), whose failure (a full disk) ends the run instead of losing rows.
+    file_writers: usize,
+    /// The first failure of one of those writers.
+    writer_error: Option<String>,
 }
 
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -397,7 +412,7 @@ impl Executor {
     /// An executor for `model` following `scenario`; `out_dir` (if any) receives
     /// `observables.csv`, `series.pvd`, `snapshots/`, `summary.json` and `restart.esk`.
     pub fn new(model: Box<dyn Model>, scenario: Scenario, out_dir: Option<PathBuf>) -> Self {
-        Self { model, scenario, out_dir, observers: Vec::new(), control: Arc::new(Control::default()), checkpoints: None, chunk_steps: 200 }
+        Self { model, scenario, out_dir, observers: Vec::new(), control: Arc::new(Control::default()), checkpoints: None, chunk_steps: 200, file_writers: 0, writer_error: None }
     }
 
     /// Saves resumable checkpoints (see [`CheckpointSpec`]); with `resume`, continues the
@@ -424,11 +439,23 @@ impl Executor {
     }
 
     fn each(&mut self, mut f: impl FnMut(&mut dyn Observer) -> io::Result<()>) {
-        for o in self.observers.iter_mut() {
+        for (k, o) in self.observers.iter_mut().enumerate() {
             if let Err(e) = f(&mut **o) {
-                crate::log::message(&format!("warning: an output writer failed: {e}"));
+                if k < self.file_writers {
+                    self.writer_error.get_or_insert_with(|| e.to_string());
+                } else {
+                    crate::log::message(&format!("warning: an output writer failed: {e}"));
+                }
             }
         }
+    }
+
+    /// The run's file writers' first failure, as the reason the run ends.
+    fn take_writer_error(&mut self) -> Option<RunStatus> {
+        self.writer_error.take().map(|e| {
+            let dir = self.out_dir.as_ref().map(|d| d.display().to_string()).unwrap_or_default();
+            RunStatus::Failed(format!("cannot write the outputs in {dir}: {e}"))
+        })
     }
 
     /// Runs every stage and returns how it went. Errors inside the run end it with
@@ -481,6 +508,7 @@ impl Executor {
             let dir = d.clone();
             self.observers.insert(0, Box::new(crate::output::CsvWriter::new(&dir)));
             self.observers.insert(1, Box::new(crate::output::PvdWriter::new(&dir)));
+            self.file_writers = 2;
         }
         let names = self.model.observable_names();
         let info = RunInfo {
@@ -493,6 +521,9 @@ impl Executor {
             resumed_at: resume.as_ref().map(|p| p.time),
         };
         self.each(|o| o.on_start(&info));
+        if let Some(failed) = self.take_writer_error() {
+            return RunOutcome { status: failed, ..self.fail_early(started, String::new()) };
+        }
 
         let mut hist = History { names: Some(names.iter().map(|n| n.name.clone()).collect()), times: Vec::new(), stage: Vec::new(), values: Vec::new() };
         let mut values = Vec::with_capacity(names.len());
@@ -573,11 +604,19 @@ impl Executor {
                         progress,
                         time_step: self.model.time_step(),
                     };
-                    for o in self.observers.iter_mut() {
+                    for (k, o) in self.observers.iter_mut().enumerate() {
                         if let Err(e) = o.on_sample(&sample) {
-                            crate::log::message(&format!("warning: an output writer failed: {e}"));
+                            if k < self.file_writers {
+                                self.writer_error.get_or_insert_with(|| e.to_string());
+                            } else {
+                                crate::log::message(&format!("warning: an output writer failed: {e}"));
+                            }
                         }
                         o.on_model(&*self.model);
+                    }
+                    if let Some(failed) = self.take_writer_error() {
+                        status = failed;
+                        break 'stages;
                     }
                     hist.times.push(t);
                     hist.stage.push(si);
@@ -597,6 +636,10 @@ impl Executor {
                             while next_field <= t + 1e-12 {
                                 next_field += fi;
                             }
+                        }
+                        if let Some(failed) = self.take_writer_error() {
+                            status = failed;
+                            break 'stages;
                         }
                     }
                     if t >= end - 1e-12 * end.abs().max(1.0) {
@@ -714,6 +757,9 @@ impl Executor {
                     }
                     hist = p.hist;
                 }
+                // A failed run keeps its last periodic checkpoint: a failure to write (a
+                // full disk) can be resumed from it once the cause is fixed.
+                (RunStatus::Failed(_), _) => {}
                 _ => {
                     let _ = std::fs::remove_file(spec.dir.join("restart.json"));
                 }
@@ -990,7 +1036,7 @@ pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome, key: Option<u64
         doc["particle_steps_per_s"] = json_num(o.particle_steps as f64 / o.wall_time_s.max(1e-9));
     }
     let text = serde_json::to_string_pretty(&doc).map_err(io::Error::other)?;
-    std::fs::write(dir.join("summary.json"), text)
+    write_atomic(&dir.join("summary.json"), text.as_bytes())
 }
 
 #[cfg(test)]

@@ -782,6 +782,7 @@ pub fn without_checkpoint_settings(text: &str) -> String {
             let colon = at + out[at..].find(':').expect("find_key saw the colon");
             let mut depth = 0i32;
             let mut end = colon + 1;
+            let mut comma = false;
             while end < bytes.len() {
                 match bytes[end] {
                     b'(' | b'[' => depth += 1,
@@ -789,13 +790,32 @@ pub fn without_checkpoint_settings(text: &str) -> String {
                     b')' | b']' => depth -= 1,
                     b',' if depth == 0 => {
                         end += 1;
+                        comma = true;
                         break;
                     }
                     _ => {}
                 }
                 end += 1;
             }
-            out.replace_range(at..end, "");
+            let mut start = at;
+            if comma {
+                // `a, checkpoint_interval: x, b` → `a, b`
+                while end < bytes.len() && bytes[end].is_ascii_whitespace() {
+                    end += 1;
+                }
+            } else {
+                // `a, checkpoint_interval: x)` → `a)`
+                while end > 0 && bytes[end - 1].is_ascii_whitespace() {
+                    end -= 1;
+                }
+                while start > 0 && bytes[start - 1].is_ascii_whitespace() {
+                    start -= 1;
+                }
+                if start > 0 && bytes[start - 1] == b',' {
+                    start -= 1;
+                }
+            }
+            out.replace_range(start..end, "");
         }
     }
     out
@@ -903,8 +923,20 @@ impl LoadedScenario {
         last.map(|p| line_col(text, p))
     }
 
+    /// Where a field is, or else where the nearest enclosing field that the text writes
+    /// is (a parameter left at its default is named by its module's entry).
     fn location(&self, field: &str) -> SourceLocation {
-        SourceLocation { file: self.path.clone(), line_col: self.locate(field), field: Some(field.to_string()) }
+        let mut path = field.to_string();
+        let line_col = loop {
+            if let Some(lc) = self.locate(&path) {
+                break Some(lc);
+            }
+            match path.rfind(['.', '[']) {
+                Some(k) if k > 0 => path.truncate(k),
+                _ => break None,
+            }
+        };
+        SourceLocation { file: self.path.clone(), line_col, field: Some(field.to_string()) }
     }
 
     /// Refuses unphysical or inconsistent values before the run starts.

@@ -38,6 +38,8 @@ fn earlier_outputs(out: &Path) -> Vec<PathBuf> {
         "restart.esk",
         "restart.json",
         "restart.tmp",
+        "restart.esk.new",
+        "restart.json.new",
         "profiles.csv",
     ]
     .iter()
@@ -354,7 +356,12 @@ pub fn run_with(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overr
                 .map(|d| d.filter_map(|e| e.ok()).any(|e| e.file_name() != esker_core::lock::LOCK_FILE))
                 .unwrap_or(false);
             if written {
-                eprintln!("error: the run of {} failed: {m}\nOutputs written so far are in {}.", path.display(), out.display());
+                let resume = if out.join("restart.json").exists() {
+                    " Its last checkpoint is kept: once the cause is fixed (e.g. space freed on a full disk), `esker run --resume` with the same options continues from it."
+                } else {
+                    ""
+                };
+                eprintln!("error: the run of {} failed: {m}\nOutputs written so far are in {}.{resume}", path.display(), out.display());
             } else {
                 eprintln!("error: the run of {} failed: {m}\nNothing was written.", path.display());
             }

@@ -307,3 +307,175 @@ fn an_unwritable_output_folder_is_refused_before_any_preparation() {
     assert!(all.contains("cannot write into the output folder") && all.contains("a-file/out"), "{all}");
     assert!(!all.contains("preparing") && !all.contains("Outputs written so far"), "{all}");
 }
+
+/// Issue 18, defect 5: `esker validate scenarios/*.ron` exited 1 on the shipped sweep
+/// files, and `validate` took no `--set`. Sweep and study files are checked as `esker
+/// sweep` / `esker study` would (every run), `--set` applies to every scenario, and a
+/// sweep given to `esker run` is pointed to `esker sweep`.
+#[test]
+fn validate_understands_sweep_and_study_files_and_takes_set() {
+    let scen = repo().join("scenarios");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&scen)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "ron"))
+        .collect();
+    files.sort();
+    assert!(files.iter().any(|f| f.to_string_lossy().ends_with(".sweep.ron")));
+    files.push(scen.join("studies/quick.study.ron"));
+    let o = output_within(esker().arg("validate").args(&files), Duration::from_secs(60));
+    let out = text(&o);
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("sweep `wet-sweep-quick`: 3 runs") && out.contains("study `accuracy-quick`"), "{out}");
+    // --set reaches a scenario and every run of a sweep.
+    let o = esker().args(["validate", "--set", "stages[0].duration=-1"]).arg(fixtures().join("pass.ron")).output().unwrap();
+    assert!(!o.status.success() && text(&o).contains("stages[0].duration"), "{}", text(&o));
+    let o = esker().args(["validate", "--set", "stages[0].duration=0.5"]).arg(fixtures().join("pass.ron")).output().unwrap();
+    assert!(o.status.success() && text(&o).contains("fall (0.5 s)"), "{}", text(&o));
+    let sweep = scen.join("wet-sweep-quick.sweep.ron");
+    let o = esker().args(["validate", "--set", "modules.ice-wall.normal_stress=-5"]).arg(&sweep).output().unwrap();
+    let all = text(&o);
+    assert!(!o.status.success() && all.contains("wet-sweep-quick.sweep.ron") && all.contains("normal_stress"), "{all}");
+    let o = esker().args(["run", "--quiet"]).arg(&sweep).output().unwrap();
+    let all = text(&o);
+    assert!(!o.status.success() && all.contains("is a sweep file") && all.contains("esker sweep"), "{all}");
+}
+
+/// Issue 18, defect 7: with the default 600 s of wall time between checkpoints, a short
+/// run killed outright left nothing to resume. Checkpoints now come by simulated time too
+/// (`output.checkpoint_count`, 20 per run): a kill -9 of a one-second run is resumed, with
+/// another checkpoint interval (not part of the key), to the uninterrupted run's bits.
+#[test]
+fn a_short_run_killed_outright_can_be_resumed() {
+    let scene = fixtures().join("pass.ron");
+    let set = ["--set", "stages[0].duration=1.0", "--set", "output.interval=0.001"];
+    let whole = tmp("short-whole");
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).args(set).arg("--out").arg(&whole).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let cut = tmp("short-cut");
+    let mut child = esker()
+        .args(["run", "--quiet", "--threads", "1"])
+        .args(set)
+        .arg("--out")
+        .arg(&cut)
+        .arg(&scene)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    while !cut.join("restart.json").exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended without leaving a checkpoint");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let o = esker()
+        .args(["run", "--quiet", "--resume", "--threads", "2", "--set", "output.checkpoint_interval=10"])
+        .args(set)
+        .arg("--out")
+        .arg(&cut)
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(std::fs::read(whole.join("observables.csv")).unwrap(), std::fs::read(cut.join("observables.csv")).unwrap());
+    assert_eq!(std::fs::read(whole.join("restart.esk")).unwrap(), std::fs::read(cut.join("restart.esk")).unwrap());
+}
+
+/// Issue 18, fault test: a quick run killed with SIGKILL at 20 random points (a fixed
+/// seed; delays of 30-300 ms, so kills land in stepping, sampling, frame and checkpoint
+/// writes alike), resumed after each: it ends with the uninterrupted run's CSV, frames
+/// index and final state, bit for bit.
+#[test]
+fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
+    let scene = fixtures().join("pass.ron");
+    let set = ["--set", "stages[0].duration=4.0", "--set", "output.interval=0.001", "--set", "output.fields_interval=0.1"];
+    let whole = tmp("kill20-whole");
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).args(set).arg("--out").arg(&whole).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let cut = tmp("kill20-cut");
+    let mut seed: u64 = 0x18_0018;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    let (mut kills, mut resumes) = (0, 0);
+    for _ in 0..20 {
+        let resume = cut.join("restart.json").exists();
+        let mut cmd = esker();
+        cmd.args(["run", "--quiet", "--threads", "1"]).args(set);
+        if resume {
+            cmd.arg("--resume");
+            resumes += 1;
+        } else {
+            // Killed before its first checkpoint: start over, replacing what it wrote.
+            cmd.arg("--force");
+        }
+        let mut child = cmd.arg("--out").arg(&cut).arg(&scene).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        std::thread::sleep(Duration::from_millis(30 + next() % 271));
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        kills += 1;
+    }
+    assert!(kills >= 15, "only {kills} kills landed");
+    let o = esker().args(["run", "--quiet", "--threads", "2", "--resume"]).args(set).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "after {kills} kills and {resumes} resumes: {}", text(&o));
+    println!("kill -9: {kills} kills, {resumes} resumes from a checkpoint, final resume identical");
+    for f in ["observables.csv", "restart.esk", "series.pvd"] {
+        assert_eq!(std::fs::read(whole.join(f)).unwrap(), std::fs::read(cut.join(f)).unwrap(), "{f} differs after {kills} kills");
+    }
+}
+
+/// Issue 18, fault test: a full disk mid-run (a 400 kB tmpfs as --out): the run fails
+/// with a clear error, its last checkpoint stays valid, and after space is freed (the
+/// tmpfs grown) `--resume` completes with the uninterrupted run's bits. Needs `mount`
+/// (root); prints "skipped" and passes where mounting is not permitted.
+#[test]
+fn a_full_disk_fails_clearly_and_resumes_after_space_is_freed() {
+    let mnt = tmp("disk-full");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mounted = Command::new("mount").args(["-t", "tmpfs", "-o", "size=400k", "tmpfs"]).arg(&mnt).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+    if !mounted {
+        println!("skipped: cannot mount a tmpfs here (needs root); the full-disk test did not run");
+        eprintln!("skipped: cannot mount a tmpfs here (needs root); the full-disk test did not run");
+        return;
+    }
+    struct Unmount(PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let _guard = Unmount(mnt.clone());
+    let scene = fixtures().join("pass.ron");
+    let set = ["--set", "stages[0].duration=3.0", "--set", "output.interval=0.001", "--set", "output.fields_interval=0.05"];
+    let whole = tmp("disk-full-whole");
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).args(set).arg("--out").arg(&whole).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let out = mnt.join("run");
+    let o = esker().args(["run", "--quiet", "--threads", "1"]).args(set).arg("--out").arg(&out).arg(&scene).output().unwrap();
+    let all = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{all}");
+    assert!(all.contains("No space left on device") && all.contains("--resume"), "{all}");
+    assert!(!all.contains("panicked"), "{all}");
+    let progress: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("restart.json")).unwrap()).unwrap();
+    assert!(progress["time"].as_f64().unwrap() > 0.0, "{progress}");
+    let leftovers: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".tmp") || n.ends_with(".new"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    assert!(Command::new("mount").args(["-o", "remount,size=64m"]).arg(&mnt).status().unwrap().success());
+    let o = esker().args(["run", "--quiet", "--threads", "1", "--resume"]).args(set).arg("--out").arg(&out).arg(&scene).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    for f in ["observables.csv", "restart.esk"] {
+        assert_eq!(std::fs::read(whole.join(f)).unwrap(), std::fs::read(out.join(f)).unwrap(), "{f} differs");
+    }
+    println!("disk full: failed with ENOSPC at t = {} s, resumed to identical bits", progress["time"]);
+}

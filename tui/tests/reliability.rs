@@ -479,3 +479,52 @@ fn a_full_disk_fails_clearly_and_resumes_after_space_is_freed() {
     }
     println!("disk full: failed with ENOSPC at t = {} s, resumed to identical bits", progress["time"]);
 }
+
+/// Issue 18 ("can't trample each other"): two runs that need the same preparation at
+/// once (fifty scenarios on a scheduler sharing one) used to prepare it twice, writing
+/// the same checkpoint folder. The second waits for the first and reads its cache entry:
+/// the preparation runs once and both runs complete.
+#[test]
+fn two_runs_sharing_a_preparation_prepare_it_once() {
+    let dir = tmp("shared-prep");
+    std::fs::create_dir_all(&dir).unwrap();
+    let prep = std::fs::read_to_string(fixtures().join("pass.ron"))
+        .unwrap()
+        .replace("duration: 0.01", "duration: 3.0")
+        .replace("\"cli-pass\"", "\"shared-prep\"");
+    std::fs::write(dir.join("shared-prep.ron"), prep).unwrap();
+    std::fs::write(
+        dir.join("user.ron"),
+        r#"(
+    name: "user",
+    grains: Some(Prepared((scenario: "shared-prep.ron"))),
+    modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+    stages: [(name: "fall", duration: 0.01)],
+)"#,
+    )
+    .unwrap();
+    let spawn = |k: usize| {
+        esker()
+            .args(["run", "--quiet", "--threads", "1", "--out"])
+            .arg(dir.join(format!("out{k}")))
+            .arg(dir.join("user.ron"))
+            .env("ESKER_CACHE_DIR", dir.join("cache"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let first = spawn(1);
+    let started = Instant::now();
+    while !std::fs::read_dir(dir.join("cache")).is_ok_and(|d| d.filter_map(|e| e.ok()).any(|e| e.path().extension().is_some_and(|x| x == "lock"))) {
+        assert!(started.elapsed() < Duration::from_secs(30), "the first run did not start preparing");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let second = spawn(2);
+    let (a, b) = (first.wait_with_output().unwrap(), second.wait_with_output().unwrap());
+    let (ea, eb) = (String::from_utf8_lossy(&a.stderr), String::from_utf8_lossy(&b.stderr));
+    assert!(a.status.success() && b.status.success(), "{ea}\n---\n{eb}");
+    let preparing = |e: &str| e.contains("preparing `shared-prep`");
+    assert!(preparing(&ea) && !preparing(&eb), "the preparation ran twice or not at all:\n{ea}\n---\n{eb}");
+    assert!(eb.contains("is being prepared by another esker"), "{eb}");
+}

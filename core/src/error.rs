@@ -166,7 +166,7 @@ pub enum ModelError {
     },
     /// A stop was asked for ([`crate::runner::stop_all`]: SIGTERM, Ctrl-C) while the scene
     /// was being built, before any step ran; the message says in which phase.
-    #[error("stopped while {0}; nothing was run")]
+    #[error("stopped while {0}")]
     Stopped(String),
     /// A finished run cannot be adopted as a preparation's state
     /// ([`crate::build::adopt_run`]); the message names the file and field.

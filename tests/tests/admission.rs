@@ -243,6 +243,7 @@ fn fuzzed_scenarios_never_panic_or_hang_and_every_refusal_names_a_position() {
     let mut g = Gen(0x5eed_0018);
     let (mut accepted, mut refused, mut panics) = (0usize, 0usize, 0usize);
     let mut unplaced = Vec::new();
+    let mut slowest = Duration::ZERO;
     let started = Instant::now();
     let quiet = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
@@ -257,6 +258,7 @@ fn fuzzed_scenarios_never_panic_or_hang_and_every_refusal_names_a_position() {
             })
         }));
         let took = t0.elapsed();
+        slowest = slowest.max(took);
         assert!(took < Duration::from_secs(5), "case {case} ({}) took {took:?}:\n{mutated}", path.display());
         match r {
             Err(_) => {
@@ -277,8 +279,9 @@ fn fuzzed_scenarios_never_panic_or_hang_and_every_refusal_names_a_position() {
     }
     std::panic::set_hook(quiet);
     println!(
-        "fuzz: {cases} mutated scenarios in {:.1} s: {accepted} accepted, {refused} refused, {panics} panics, {} refusals without a position",
+        "fuzz: {cases} mutated scenarios in {:.1} s (slowest {:.0} ms): {accepted} accepted, {refused} refused, {panics} panics, {} refusals without a position",
         started.elapsed().as_secs_f64(),
+        slowest.as_secs_f64() * 1e3,
         unplaced.len() - panics
     );
     assert!(unplaced.is_empty(), "{} of {cases} cases:\n{}", unplaced.len(), unplaced[..unplaced.len().min(8)].join("\n---\n"));

@@ -320,7 +320,7 @@ pub fn run_with(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overr
     let o = match execute_locked(&loaded, &out, threads, !quiet, resume) {
         Ok(o) => o,
         Err(e) if is_stop(&e) => {
-            eprintln!("esker: {e:#}; nothing to resume");
+            eprintln!("esker: {e:#}; the run itself did not start (nothing to resume: run it again)");
             return Ok(1);
         }
         Err(e) => return Err(e),

@@ -88,7 +88,7 @@ impl Lock {
             let took_over = read_pid(&mut file).filter(|&p| p != me);
             file.set_len(0).map_err(io)?;
             file.rewind().map_err(io)?;
-            write!(file, "pid {me}\n").and_then(|()| file.flush()).map_err(io)?;
+            writeln!(file, "pid {me}").and_then(|()| file.flush()).map_err(io)?;
             return Ok(Lock { file, path: path.to_path_buf(), took_over });
         }
     }

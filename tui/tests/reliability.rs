@@ -382,10 +382,11 @@ fn a_short_run_killed_outright_can_be_resumed() {
     assert_eq!(std::fs::read(whole.join("restart.esk")).unwrap(), std::fs::read(cut.join("restart.esk")).unwrap());
 }
 
-/// Issue 18, fault test: a quick run killed with SIGKILL at 20 random points (a fixed
-/// seed; delays of 30-300 ms, so kills land in stepping, sampling, frame and checkpoint
-/// writes alike), resumed after each: it ends with the uninterrupted run's CSV, frames
-/// index and final state, bit for bit.
+/// Issue 18, fault test: a quick run killed with SIGKILL at 20 random points, resumed
+/// after each: it ends with the uninterrupted run's CSV, frames index and final state,
+/// bit for bit. The points are random in progress, not in wall time (a fixed seed; each
+/// kill lands 1-150 samples past the previous one), so kills fall in stepping, sampling,
+/// frame and checkpoint writes alike however fast the machine is.
 #[test]
 fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
     let scene = fixtures().join("pass.ron");
@@ -394,6 +395,8 @@ fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
     let o = esker().args(["run", "--quiet", "--threads", "1"]).args(set).arg("--out").arg(&whole).arg(&scene).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let cut = tmp("kill20-cut");
+    let csv = cut.join("observables.csv");
+    let rows = || std::fs::read_to_string(&csv).map(|s| s.lines().count()).unwrap_or(0);
     let mut seed: u64 = 0x18_0018;
     let mut next = || {
         seed ^= seed << 13;
@@ -402,6 +405,7 @@ fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
         seed
     };
     let (mut kills, mut resumes) = (0, 0);
+    let started = Instant::now();
     for _ in 0..20 {
         let resume = cut.join("restart.json").exists();
         let mut cmd = esker();
@@ -413,17 +417,29 @@ fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
             // Killed before its first checkpoint: start over, replacing what it wrote.
             cmd.arg("--force");
         }
+        let target = rows() + 1 + (next() % 150) as usize;
         let mut child = cmd.arg("--out").arg(&cut).arg(&scene).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
-        std::thread::sleep(Duration::from_millis(30 + next() % 271));
-        if child.try_wait().unwrap().is_some() {
+        let mut ended = false;
+        while rows() < target {
+            if child.try_wait().unwrap().is_some() {
+                ended = true;
+                break;
+            }
+            assert!(started.elapsed() < Duration::from_secs(120), "no progress");
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        if ended {
             break;
         }
         child.kill().unwrap();
         child.wait().unwrap();
         kills += 1;
     }
-    assert!(kills >= 15, "only {kills} kills landed");
-    let o = esker().args(["run", "--quiet", "--threads", "2", "--resume"]).args(set).arg("--out").arg(&cut).arg(&scene).output().unwrap();
+    assert_eq!(kills, 20, "the run ended after {kills} kills");
+    let mut last = esker();
+    last.args(["run", "--quiet", "--threads", "2"]).args(set);
+    last.arg(if cut.join("restart.json").exists() { "--resume" } else { "--force" });
+    let o = last.arg("--out").arg(&cut).arg(&scene).output().unwrap();
     assert!(o.status.success(), "after {kills} kills and {resumes} resumes: {}", text(&o));
     println!("kill -9: {kills} kills, {resumes} resumes from a checkpoint, final resume identical");
     for f in ["observables.csv", "restart.esk", "series.pvd"] {

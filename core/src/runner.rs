@@ -152,6 +152,11 @@ pub trait Observer: Send {
 
 static STOP_ALL: AtomicBool = AtomicBool::new(false);
 
+/// Grain-steps between two looks at the control in a grain scene: about a third of a
+/// second at the paper packing's 1.3e7 particle-steps/s on 2 cores (58,000 grains: 68
+/// steps; up to 200 steps for small scenes).
+const STOP_CHECK_PARTICLE_STEPS: u64 = 4_000_000;
+
 /// Asks every run of this process to stop at its next check, as [`Control::stop`] does
 /// for one: outputs, `summary.json` and `restart.esk` are written. For signal handlers
 /// (Ctrl-C, SIGTERM, a dropped SSH session's SIGHUP); a preparation that is stopped is
@@ -557,6 +562,13 @@ impl Executor {
         let write_fields = self.scenario.output.fields && self.out_dir.is_some();
         let mut elapsed_planned = 0.0;
         let stages = self.scenario.stages.clone();
+        // Steps between looks at the control: `chunk_steps`, fewer in a large grain scene
+        // so that a stop acts within about a second at any size (stepping is the same
+        // whatever the chunks, a DEM scene's `advance` being a loop of single steps).
+        let chunk = match info.grains as u64 {
+            0 => self.chunk_steps,
+            n => self.chunk_steps.min((STOP_CHECK_PARTICLE_STEPS / n).max(1)),
+        };
         // The state of the stage being run, for checkpoints.
         let mut stop_target: Option<(usize, f64, u64, f64, f64)> = None;
 
@@ -710,7 +722,7 @@ impl Executor {
                             continue;
                         }
                     }
-                    match self.model.advance(target, self.chunk_steps) {
+                    match self.model.advance(target, chunk) {
                         Ok(r) => {
                             steps += r.steps;
                             particle_steps += r.particle_steps;

@@ -10,6 +10,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+/// Held by the tests that load the machine (the large scene, the kill and full-disk runs,
+/// the long placement), so that they do not run at once and bend each other's time bounds.
+static HEAVY: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn heavy() -> std::sync::MutexGuard<'static, ()> {
+    HEAVY.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn esker() -> Command {
     Command::new(env!("CARGO_BIN_EXE_esker"))
 }
@@ -107,6 +115,7 @@ fn a_random_count_that_cannot_fit_is_refused_up_front() {
 /// every 4096 attempts, well under a millisecond) and says so.
 #[test]
 fn sigterm_stops_a_long_placement_within_seconds() {
+    let _heavy = heavy();
     let dir = tmp("slow-placement");
     // φ ≈ 0.39: admitted (below the 0.40 refusal), slow to place.
     let scene = random_scene(&dir, "slow-placement", 300_000, 1.5);
@@ -389,6 +398,7 @@ fn a_short_run_killed_outright_can_be_resumed() {
 /// frame and checkpoint writes alike however fast the machine is.
 #[test]
 fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
+    let _heavy = heavy();
     let scene = fixtures().join("pass.ron");
     let set = ["--set", "stages[0].duration=4.0", "--set", "output.interval=0.001", "--set", "output.fields_interval=0.1"];
     let whole = tmp("kill20-whole");
@@ -453,6 +463,7 @@ fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
 /// (root); prints "skipped" and passes where mounting is not permitted.
 #[test]
 fn a_full_disk_fails_clearly_and_resumes_after_space_is_freed() {
+    let _heavy = heavy();
     let mnt = tmp("disk-full");
     std::fs::create_dir_all(&mnt).unwrap();
     let mounted = Command::new("mount").args(["-t", "tmpfs", "-o", "size=400k", "tmpfs"]).arg(&mnt).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
@@ -543,4 +554,57 @@ fn two_runs_sharing_a_preparation_prepare_it_once() {
     let preparing = |e: &str| e.contains("preparing `shared-prep`");
     assert!(preparing(&ea) && !preparing(&eb), "the preparation ran twice or not at all:\n{ea}\n---\n{eb}");
     assert!(eb.contains("is being prepared by another esker"), "{eb}");
+}
+
+/// Issue 18 ("a stop must act within about a second at any size"): the run looked at
+/// the stop flag every 200 steps, which is 1e8 grain-steps in a scene of 500,000 grains
+/// (the stop took 7.5 s on one thread of the development machine). It now looks every
+/// 4e6 grain-steps at most: SIGTERM while stepping such a scene stops it, final restart
+/// file written, within 6 s (1.9 s measured here, 3 s with the rest of the suite running;
+/// the heavy tests of this file take turns).
+#[test]
+fn sigterm_stops_a_large_scene_within_seconds_while_stepping() {
+    let _heavy = heavy();
+    let dir = tmp("large-stop");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("large.ron"),
+        r#"(
+    name: "large-stop",
+    grains: Some(Lattice((lo: (0.0, 0.0, 0.0), counts: (50, 50, 200), spacing: 0.0252, radius: (0.008, 0.012), jitter: 0.5))),
+    domain: Some((lo: (0.0, 0.0, 0.0), hi: (1.26, 1.26, 5.2))),
+    modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+    stages: [(name: "fall", duration: 100.0)],
+    output: (interval: 10.0, fields: false),
+)"#,
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let child = esker()
+        .args(["run", "--quiet", "--threads", "1", "--out"])
+        .arg(&out)
+        .arg(dir.join("large.ron"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The first sample (t = 0) is written once the scene is built; then it steps.
+    wait_for_rows(&out.join("observables.csv"), 2);
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success());
+    let signalled = Instant::now();
+    let pid = child.id();
+    let waiter = std::thread::spawn(move || child.wait_with_output().unwrap());
+    while !waiter.is_finished() {
+        if signalled.elapsed() > Duration::from_secs(30) {
+            let _ = Command::new("kill").args(["-KILL", &pid.to_string()]).status();
+            panic!("SIGTERM did not stop the run within 30 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let took = signalled.elapsed();
+    let o = waiter.join().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(took < Duration::from_secs(6), "the stop took {took:?}");
+    println!("large scene: stopped {took:?} after SIGTERM");
 }

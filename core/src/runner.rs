@@ -152,6 +152,11 @@ pub trait Observer: Send {
 
 static STOP_ALL: AtomicBool = AtomicBool::new(false);
 
+/// Grain-steps between two looks at the control in a grain scene: about a third of a
+/// second at the paper packing's 1.3e7 particle-steps/s on 2 cores (58,000 grains: 68
+/// steps; up to 200 steps for small scenes).
+const STOP_CHECK_PARTICLE_STEPS: u64 = 4_000_000;
+
 /// Asks every run of this process to stop at its next check, as [`Control::stop`] does
 /// for one: outputs, `summary.json` and `restart.esk` are written. For signal handlers
 /// (Ctrl-C, SIGTERM, a dropped SSH session's SIGHUP); a preparation that is stopped is
@@ -258,21 +263,35 @@ fn read_checkpoint(dir: &Path, key: u64, scenario: &str) -> Result<(RunProgress,
 }
 
 /// Writes `bytes` to `path` through a temporary file, so a crash never leaves half a file.
-fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+/// A failed write (a full disk) removes its temporary file and leaves `path` as it was.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
+    let written = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// Writes `dir/restart.esk` (the model) and then `dir/restart.json` (the run), each
 /// atomically; a reader that finds the JSON finds the model state it belongs to.
+///
+/// Both files are written beside the old pair first (`restart.esk.new`,
+/// `restart.json.new`) and renamed over it only when both are whole: a write that fails
+/// (a full disk) removes the new files and leaves the last checkpoint as it was.
 fn save_checkpoint(dir: &Path, model: &dyn Model, p: &RunProgress) -> io::Result<()> {
     std::fs::create_dir_all(dir)?;
     let bytes = model.checkpoint().map_err(|e| io::Error::other(e.to_string()))?;
-    let _ = std::fs::remove_file(dir.join("restart.json"));
-    write_atomic(&dir.join("restart.esk"), &bytes)?;
     let text = serde_json::to_string(p).map_err(io::Error::other)?;
-    write_atomic(&dir.join("restart.json"), text.as_bytes())
+    let (esk_new, json_new) = (dir.join("restart.esk.new"), dir.join("restart.json.new"));
+    if let Err(e) = std::fs::write(&esk_new, &bytes).and_then(|()| std::fs::write(&json_new, text.as_bytes())) {
+        let _ = std::fs::remove_file(&esk_new);
+        let _ = std::fs::remove_file(&json_new);
+        return Err(e);
+    }
+    let _ = std::fs::remove_file(dir.join("restart.json"));
+    std::fs::rename(&esk_new, dir.join("restart.esk"))?;
+    std::fs::rename(&json_new, dir.join("restart.json"))
 }
 
 /// Commands from another thread: pause, single step, stop.
@@ -316,6 +335,11 @@ pub struct Executor {
     checkpoints: Option<CheckpointSpec>,
     /// Steps per `advance` call between control checks.
     pub chunk_steps: u64,
+    /// How many of the first observers are the run's own file writers (CSV, ParaView
+    /// index), whose failure (a full disk) ends the run instead of losing rows.
+    file_writers: usize,
+    /// The first failure of one of those writers.
+    writer_error: Option<String>,
 }
 
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -393,7 +417,7 @@ impl Executor {
     /// An executor for `model` following `scenario`; `out_dir` (if any) receives
     /// `observables.csv`, `series.pvd`, `snapshots/`, `summary.json` and `restart.esk`.
     pub fn new(model: Box<dyn Model>, scenario: Scenario, out_dir: Option<PathBuf>) -> Self {
-        Self { model, scenario, out_dir, observers: Vec::new(), control: Arc::new(Control::default()), checkpoints: None, chunk_steps: 200 }
+        Self { model, scenario, out_dir, observers: Vec::new(), control: Arc::new(Control::default()), checkpoints: None, chunk_steps: 200, file_writers: 0, writer_error: None }
     }
 
     /// Saves resumable checkpoints (see [`CheckpointSpec`]); with `resume`, continues the
@@ -420,11 +444,23 @@ impl Executor {
     }
 
     fn each(&mut self, mut f: impl FnMut(&mut dyn Observer) -> io::Result<()>) {
-        for o in self.observers.iter_mut() {
+        for (k, o) in self.observers.iter_mut().enumerate() {
             if let Err(e) = f(&mut **o) {
-                crate::log::message(&format!("warning: an output writer failed: {e}"));
+                if k < self.file_writers {
+                    self.writer_error.get_or_insert_with(|| e.to_string());
+                } else {
+                    crate::log::message(&format!("warning: an output writer failed: {e}"));
+                }
             }
         }
+    }
+
+    /// The run's file writers' first failure, as the reason the run ends.
+    fn take_writer_error(&mut self) -> Option<RunStatus> {
+        self.writer_error.take().map(|e| {
+            let dir = self.out_dir.as_ref().map(|d| d.display().to_string()).unwrap_or_default();
+            RunStatus::Failed(format!("cannot write the outputs in {dir}: {e}"))
+        })
     }
 
     /// Runs every stage and returns how it went. Errors inside the run end it with
@@ -477,6 +513,7 @@ impl Executor {
             let dir = d.clone();
             self.observers.insert(0, Box::new(crate::output::CsvWriter::new(&dir)));
             self.observers.insert(1, Box::new(crate::output::PvdWriter::new(&dir)));
+            self.file_writers = 2;
         }
         let names = self.model.observable_names();
         let info = RunInfo {
@@ -489,6 +526,9 @@ impl Executor {
             resumed_at: resume.as_ref().map(|p| p.time),
         };
         self.each(|o| o.on_start(&info));
+        if let Some(failed) = self.take_writer_error() {
+            return RunOutcome { status: failed, ..self.fail_early(started, String::new()) };
+        }
 
         let mut hist = History { names: Some(names.iter().map(|n| n.name.clone()).collect()), times: Vec::new(), stage: Vec::new(), values: Vec::new() };
         let mut values = Vec::with_capacity(names.len());
@@ -509,12 +549,26 @@ impl Executor {
         }
         let wall = |started: &Instant| wall_before + started.elapsed().as_secs_f64();
         let mut last_checkpoint = Instant::now();
+        // Periodic checkpoints by simulated time too (`output.checkpoint_count` over the
+        // planned duration), so a short run killed outright has something to resume.
+        let sim_every = match self.scenario.output.checkpoint_count {
+            0 => None,
+            n => Some(info.total_duration / n as f64).filter(|e| *e > 0.0),
+        };
+        let mut last_checkpoint_t = resume.as_ref().map_or(self.model.time(), |p| p.time);
         let mut status = RunStatus::Completed;
         let interval = self.scenario.output.interval;
         let fields_interval = self.scenario.output.fields_interval;
         let write_fields = self.scenario.output.fields && self.out_dir.is_some();
         let mut elapsed_planned = 0.0;
         let stages = self.scenario.stages.clone();
+        // Steps between looks at the control: `chunk_steps`, fewer in a large grain scene
+        // so that a stop acts within about a second at any size (stepping is the same
+        // whatever the chunks, a DEM scene's `advance` being a loop of single steps).
+        let chunk = match info.grains as u64 {
+            0 => self.chunk_steps,
+            n => self.chunk_steps.min((STOP_CHECK_PARTICLE_STEPS / n).max(1)),
+        };
         // The state of the stage being run, for checkpoints.
         let mut stop_target: Option<(usize, f64, u64, f64, f64)> = None;
 
@@ -562,11 +616,19 @@ impl Executor {
                         progress,
                         time_step: self.model.time_step(),
                     };
-                    for o in self.observers.iter_mut() {
+                    for (k, o) in self.observers.iter_mut().enumerate() {
                         if let Err(e) = o.on_sample(&sample) {
-                            crate::log::message(&format!("warning: an output writer failed: {e}"));
+                            if k < self.file_writers {
+                                self.writer_error.get_or_insert_with(|| e.to_string());
+                            } else {
+                                crate::log::message(&format!("warning: an output writer failed: {e}"));
+                            }
                         }
                         o.on_model(&*self.model);
+                    }
+                    if let Some(failed) = self.take_writer_error() {
+                        status = failed;
+                        break 'stages;
                     }
                     hist.times.push(t);
                     hist.stage.push(si);
@@ -587,6 +649,10 @@ impl Executor {
                                 next_field += fi;
                             }
                         }
+                        if let Some(failed) = self.take_writer_error() {
+                            status = failed;
+                            break 'stages;
+                        }
                     }
                     if t >= end - 1e-12 * end.abs().max(1.0) {
                         break;
@@ -599,7 +665,9 @@ impl Executor {
                     }
                     // A periodic checkpoint, right after a sample.
                     if let Some(spec) = &self.checkpoints {
-                        if spec.interval_s.is_some_and(|i| last_checkpoint.elapsed().as_secs_f64() >= i) {
+                        let by_wall = spec.interval_s.is_some_and(|i| last_checkpoint.elapsed().as_secs_f64() >= i);
+                        let by_sim = sim_every.is_some_and(|e| t - last_checkpoint_t >= e * (1.0 - 1e-9));
+                        if by_wall || by_sim {
                             let p = RunProgress {
                                 format: PROGRESS_FORMAT.into(),
                                 scenario: self.scenario.name.clone(),
@@ -623,6 +691,7 @@ impl Executor {
                             }
                             hist = p.hist;
                             last_checkpoint = Instant::now();
+                            last_checkpoint_t = t;
                         }
                     }
                 }
@@ -653,7 +722,7 @@ impl Executor {
                             continue;
                         }
                     }
-                    match self.model.advance(target, self.chunk_steps) {
+                    match self.model.advance(target, chunk) {
                         Ok(r) => {
                             steps += r.steps;
                             particle_steps += r.particle_steps;
@@ -700,6 +769,9 @@ impl Executor {
                     }
                     hist = p.hist;
                 }
+                // A failed run keeps its last periodic checkpoint: a failure to write (a
+                // full disk) can be resumed from it once the cause is fixed.
+                (RunStatus::Failed(_), _) => {}
                 _ => {
                     let _ = std::fs::remove_file(spec.dir.join("restart.json"));
                 }
@@ -730,7 +802,7 @@ impl Executor {
             if !matches!(status, RunStatus::Failed(_)) {
                 match self.model.checkpoint() {
                     Ok(bytes) => {
-                        if let Err(e) = std::fs::write(dir.join("restart.esk"), bytes) {
+                        if let Err(e) = write_atomic(&dir.join("restart.esk"), &bytes) {
                             crate::log::message(&format!("warning: cannot write restart.esk: {e}"));
                         }
                     }
@@ -976,7 +1048,7 @@ pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome, key: Option<u64
         doc["particle_steps_per_s"] = json_num(o.particle_steps as f64 / o.wall_time_s.max(1e-9));
     }
     let text = serde_json::to_string_pretty(&doc).map_err(io::Error::other)?;
-    std::fs::write(dir.join("summary.json"), text)
+    write_atomic(&dir.join("summary.json"), text.as_bytes())
 }
 
 #[cfg(test)]

@@ -148,14 +148,17 @@ fn estimate_at(loaded: &LoadedScenario, depth: usize) -> Result<Estimate, Scenar
             _ => {}
         }
     }
-    // The contact grid: cells of at least a diameter, 1..=4096 per axis.
+    // The contact grid: cells of at least a diameter, 1..=4096 per axis, at most
+    // `max_contact_cells` in all.
     let contact_cells = match (&s.domain, radius) {
         (Some(d), Some((_, r_max))) if grains > 0 && r_max > 0.0 => (0..3).fold(1u64, |acc, a| {
             let n = ((d.hi[a] - d.lo[a]) / (2.0 * r_max)).floor();
             acc.saturating_mul(if n.is_finite() { n.clamp(1.0, 4096.0) as u64 } else { 1 })
         }),
         _ => 0,
-    };
+    }
+    // The grid never has more cells than the kernel allows for this many grains.
+    .min(crate::neighbors::max_contact_cells(grains as usize) as u64);
     let bytes = grains
         .saturating_mul(BYTES_PER_GRAIN)
         .saturating_add(contact_cells.saturating_mul(BYTES_PER_CONTACT_CELL))

@@ -776,6 +776,15 @@ impl Model for DemScene {
         for d in self.world.grains.displacement.iter_mut() {
             *d = DVec3::ZERO;
         }
+        // The first neighbour build (which sorts the grains into cell order) comes before
+        // the modules start, so that they see the grains in the order the steps use (a
+        // fluid's first porosity is then summed in the same order as the next ones).
+        if self.pairs.row.len() != self.world.grains.len() + 1 {
+            self.load_view();
+            self.check_state()?;
+            self.rebuild();
+            self.sync_view();
+        }
         for b in self.boundaries.iter_mut().filter(|b| b.active) {
             b.module.begin_stage(&mut self.world)?;
         }

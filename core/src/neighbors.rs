@@ -82,6 +82,12 @@ impl CellOrder {
     }
 }
 
+/// The most cells the contact grid of `grains` grains has: 16 per grain, at least 2^20
+/// (a sparse scene in a huge box gets wider cells, not a grid beyond memory).
+pub fn max_contact_cells(grains: usize) -> usize {
+    grains.saturating_mul(16).max(1 << 20)
+}
+
 /// Cell grid over the domain.
 pub(crate) struct CellGrid {
     lo: DVec3,
@@ -93,10 +99,18 @@ pub(crate) struct CellGrid {
 }
 
 impl CellGrid {
-    pub(crate) fn new(domain: &Domain, min_cell: f64, order: CellOrder) -> Self {
+    /// A grid of cells at least `min_cell` wide, and no more than
+    /// [`CellGrid::max_cells`] of them for `grains` grains (a sparse scene in a huge box
+    /// gets wider cells instead of a grid that does not fit in memory).
+    pub(crate) fn new(domain: &Domain, min_cell: f64, order: CellOrder, grains: usize) -> Self {
         let size = domain.size();
         let mut dims = [1usize; 3];
         let mut cell = DVec3::ZERO;
+        let mut min_cell = min_cell;
+        let count = |c: f64| (0..3).map(|a| ((size[a] / c).floor() as f64).clamp(1.0, 4096.0)).product::<f64>();
+        while count(min_cell) > Self::max_cells(grains) as f64 {
+            min_cell *= 1.25;
+        }
         for a in 0..3 {
             let n = ((size[a] / min_cell).floor() as usize).clamp(1, 4096);
             // A periodic axis needs at least three cells so that the 27-cell stencil does
@@ -107,6 +121,11 @@ impl CellGrid {
         }
         let order = order.axes(size, domain.periodic);
         Self { lo: domain.lo, cell, dims, periodic: domain.periodic, order }
+    }
+
+    /// The most cells a grid for `grains` grains may have ([`max_contact_cells`]).
+    pub(crate) fn max_cells(grains: usize) -> usize {
+        max_contact_cells(grains)
     }
 
     #[inline]

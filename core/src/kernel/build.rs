@@ -29,7 +29,7 @@ pub fn rebuild(
     let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
     let skin = pairs.skin;
     let cutoff = 2.0 * r_max + skin;
-    let grid = CellGrid::new(domain, cutoff, order);
+    let grid = CellGrid::new(domain, cutoff, order, n);
 
     // Old springs keyed by grain identity (lower id first, spring as seen from it).
     let mut old: HashMap<(u32, u32), DVec3> = HashMap::with_capacity(pairs.len());

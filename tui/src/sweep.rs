@@ -435,16 +435,53 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
 mod tests {
     use super::*;
 
+    /// The textbook ordinary-least-squares standard errors, written independently of
+    /// `linear_fit` in the raw-sum form: with D = nΣx² − (Σx)² and s² = SSR/(n − 2),
+    /// σ_a² = n s²/D and σ_b² = s² Σx²/D.
+    fn textbook(points: &[(f64, f64)]) -> (f64, f64, f64, f64) {
+        let n = points.len() as f64;
+        let (sx, sy) = points.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+        let sxx: f64 = points.iter().map(|p| p.0 * p.0).sum();
+        let sxy: f64 = points.iter().map(|p| p.0 * p.1).sum();
+        let d = n * sxx - sx * sx;
+        let a = (n * sxy - sx * sy) / d;
+        let b = (sy * sxx - sx * sxy) / d;
+        let ssr: f64 = points.iter().map(|p| (p.1 - a * p.0 - b).powi(2)).sum();
+        let s2 = ssr / (n - 2.0);
+        (a, b, (n * s2 / d).sqrt(), (s2 * sxx / d).sqrt())
+    }
+
+    fn close(x: f64, y: f64, rel: f64) -> bool {
+        (x - y).abs() <= rel * y.abs()
+    }
+
     #[test]
     fn linear_fit_recovers_a_line_and_its_uncertainty() {
         let pts: Vec<(f64, f64)> = (0..6).map(|k| (k as f64, 4.6 - 0.118 * k as f64)).collect();
         let f = linear_fit(&pts).unwrap();
         assert!((f.a + 0.118).abs() < 1e-12 && (f.b - 4.6).abs() < 1e-12);
         assert!(f.a_std < 1e-12 && f.b_std < 1e-12);
-        // Noise gives a positive deviation of the right size: residuals ±0.1 alternate.
+        // Residuals ±0.1 alternating on x = 0..5. By hand: Sxx = 17.5, Σ(x − x̄)e = −0.3,
+        // SSR = 0.06 − 0.3²/17.5, s² = SSR/(6 − 2); σ_a = sqrt(s²/Sxx) = 0.027994,
+        // σ_b = sqrt(s² (1/6 + 2.5²/17.5)) = 0.084757. Dividing by n or n − 1 instead of
+        // n − 2 changes σ by 18 % or 11 %.
         let noisy: Vec<(f64, f64)> = pts.iter().enumerate().map(|(k, p)| (p.0, p.1 + if k % 2 == 0 { 0.1 } else { -0.1 })).collect();
         let g = linear_fit(&noisy).unwrap();
-        assert!(g.a_std > 0.01 && g.a_std < 0.1, "{g:?}");
+        let s2: f64 = (0.06 - 0.09 / 17.5) / 4.0;
+        let (sa, sb) = ((s2 / 17.5).sqrt(), (s2 * (1.0 / 6.0 + 6.25 / 17.5)).sqrt());
+        assert!((sa - 0.027994).abs() < 1e-6 && (sb - 0.084757).abs() < 1e-6, "hand values {sa} {sb}");
+        assert!(close(g.a, -0.118 - 0.3 / 17.5, 1e-12), "{g:?}");
+        assert!(close(g.a_std, sa, 1e-4) && close(g.b_std, sb, 1e-4), "{g:?} vs σ_a = {sa}, σ_b = {sb}");
+        // Unevenly spaced points, values off the axis origin: the same against the
+        // raw-sum textbook form.
+        let uneven: Vec<(f64, f64)> = [(-40.0, 3.71), (-31.0, 3.02), (-22.5, 2.64), (-12.0, 1.98), (-9.0, 1.41), (-2.0, 1.12), (3.5, 0.61)].to_vec();
+        let h = linear_fit(&uneven).unwrap();
+        let (a, b, sa, sb) = textbook(&uneven);
+        assert!(close(h.a, a, 1e-10) && close(h.b, b, 1e-10), "{h:?} vs a = {a}, b = {b}");
+        assert!(close(h.a_std, sa, 1e-4) && close(h.b_std, sb, 1e-4), "{h:?} vs σ_a = {sa}, σ_b = {sb}");
+        // Two points fit exactly and have no uncertainty estimate.
+        let two = linear_fit(&[(0.0, 1.0), (1.0, 3.0)]).unwrap();
+        assert!(close(two.a, 2.0, 1e-12) && two.a_std.is_nan() && two.b_std.is_nan(), "{two:?}");
     }
 
     #[test]

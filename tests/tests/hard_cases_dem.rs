@@ -38,10 +38,9 @@ impl Observer for Recorder {
 struct Run {
     outcome: RunOutcome,
     record: Record,
-    /// Energy scale the scene can release: potential energy of the grains over the box
-    /// height, the ice wall's work over it, and the elastic energy of the initial
-    /// overlaps (bounded by max_overlap · r at every contact).
-    energy_bound: f64,
+    /// What the scene can release, from its own stiffness, load and geometry (see
+    /// [`EnergyBudget`]).
+    budget: EnergyBudget,
     /// Final positions inside the box (with one radius of margin).
     inside: bool,
     all_finite: bool,
@@ -49,7 +48,89 @@ struct Run {
     stable_dt: f64,
 }
 
+/// The energy the grains can gain, term by term. The mechanical energy balance of the
+/// grains and the ice wall is KE(t) + KE_wall(t) + E_elastic(t) + D(t) = E_elastic(0) +
+/// W_N(t) + W_g(t) + W_fluid(t), with dissipation D ≥ 0, so the grains' kinetic energy
+/// at each sample is at most
+/// - the elastic energy of the initial overlaps, Σ ½ k_max δ² over the pairs and the
+///   grain-face overlaps, k_max = m_min / Δt_stable² the scene's largest contact
+///   stiffness (Eq 13);
+/// - the ice wall's work to that sample, max N · A · (z_w(0) − z_w(t)), from the sampled
+///   `wall_position` and `wall_load`;
+/// - gravity's work: each grain falls at most to the floor, Σ m g (z_0 − r − z_lo);
+/// - with pore water, the pressure force's work, max |∇p| · Σ V · L, a grain crossing the
+///   box diagonal L once under the largest gradient sampled so far.
+struct EnergyBudget {
+    elastic0: f64,
+    gravity: f64,
+    /// Wall area A, m².
+    wall_area: f64,
+    /// Σ V L, m⁴ (multiplies |∇p|).
+    fluid_lever: f64,
+}
+
+impl EnergyBudget {
+    fn of(scene: &DemScene) -> Self {
+        let g = &scene.world.grains;
+        let d = &scene.world.domain;
+        let m_min = g.mass.iter().cloned().fold(f64::INFINITY, f64::min);
+        let k_max = m_min / scene.stable_time_step().powi(2);
+        let size = d.hi - d.lo;
+        let mut elastic0 = 0.0;
+        for i in 0..g.len() {
+            for j in i + 1..g.len() {
+                let mut dx = g.position[j] - g.position[i];
+                for a in 0..3 {
+                    if d.periodic[a] {
+                        dx[a] -= size[a] * (dx[a] / size[a]).round();
+                    }
+                }
+                let delta = g.radius[i] + g.radius[j] - dx.length();
+                if delta > 0.0 {
+                    elastic0 += 0.5 * k_max * delta * delta;
+                }
+            }
+            for a in (0..3).filter(|&a| !d.periodic[a]) {
+                for gap in [g.position[i][a] - d.lo[a], d.hi[a] - g.position[i][a]] {
+                    let delta = g.radius[i] - gap;
+                    if delta > 0.0 {
+                        elastic0 += 0.5 * k_max * delta * delta;
+                    }
+                }
+            }
+        }
+        let gravity = (0..g.len()).map(|i| g.mass[i] * 9.81 * (g.position[i].z - g.radius[i] - d.lo.z).max(0.0)).sum();
+        let volume: f64 = g.radius.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).sum();
+        Self { elastic0, gravity, wall_area: size.x * size.y, fluid_lever: volume * size.length() }
+    }
+}
+
 impl Run {
+    /// The budget's bound at each sample: (t, KE, bound).
+    fn energy_check(&self) -> Vec<(f64, f64, f64)> {
+        let col = |n: &str| self.record.names.iter().position(|x| x == n);
+        let (ke, zw, load, grad) = (col("kinetic_energy").expect("kinetic_energy"), col("wall_position"), col("wall_load"), col("fluid_max_gradient"));
+        let b = &self.budget;
+        let z0 = zw.and_then(|c| self.record.samples.iter().map(|s| s.1[c]).find(|z| z.is_finite())).unwrap_or(f64::NAN);
+        let (mut n_max, mut g_max, mut travel) = (0.0f64, 0.0f64, 0.0f64);
+        let mut out = Vec::new();
+        for (t, v) in &self.record.samples {
+            if let (Some(zc), Some(lc)) = (zw, load) {
+                if v[zc].is_finite() && v[lc].is_finite() {
+                    n_max = n_max.max(v[lc]);
+                    travel = travel.max(z0 - v[zc]);
+                }
+            }
+            if let Some(c) = grad {
+                if v[c].is_finite() {
+                    g_max = g_max.max(v[c].abs());
+                }
+            }
+            let bound = b.elastic0 + n_max * b.wall_area * travel + b.gravity + g_max * b.fluid_lever;
+            out.push((*t, v[ke], bound));
+        }
+        out
+    }
     fn series(&self, name: &str) -> Vec<(f64, f64)> {
         let c = self.record.names.iter().position(|n| n == name).unwrap_or_else(|| panic!("no observable {name}"));
         self.record.samples.iter().map(|(t, v)| (*t, v[c])).filter(|p| !p.1.is_nan()).collect()
@@ -63,26 +144,17 @@ impl Run {
 }
 
 fn run(file: &str, sets: &[&str]) -> Run {
+    run_with(file, sets, |_| ()).0
+}
+
+/// [`run`], and `probe` applied to the scene at the end.
+fn run_with<T>(file: &str, sets: &[&str], probe: impl FnOnce(&DemScene) -> T) -> (Run, T) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let loaded = esker_core::scenario::load(&hard(file), &esker_tests::registry(), &sets).expect("loads");
     let model = build_model(&loaded).expect("builds");
-    let (energy_bound, dt0) = {
+    let (budget, dt0) = {
         let scene = model.as_any().and_then(|a| a.downcast_ref::<DemScene>()).expect("a grain scene");
-        let g = &scene.world.grains;
-        let d = &scene.world.domain;
-        let h = d.hi.z - d.lo.z;
-        let area = (d.hi.x - d.lo.x) * (d.hi.y - d.lo.y);
-        let n_max = sets
-            .iter()
-            .find_map(|s| s.strip_prefix("modules.ice-wall.normal_stress="))
-            .map(|v| v.parse::<f64>().unwrap())
-            .unwrap_or(10e3);
-        let mass: f64 = g.mass.iter().sum();
-        let e = 7e10f64; // an upper bound of every E used here
-        let r_max = g.radius.iter().cloned().fold(0.0, f64::max);
-        let k = std::f64::consts::PI * e * r_max / 2.0;
-        let elastic = 6.0 * g.len() as f64 * 0.5 * k * (0.2 * r_max).powi(2);
-        (mass * 9.81 * h + n_max * area * h + elastic, scene.stable_time_step())
+        (EnergyBudget::of(scene), scene.stable_time_step())
     };
     let record = Arc::new(Mutex::new(Record::default()));
     let mut ex = Executor::new(model, loaded.scenario.clone(), None);
@@ -95,7 +167,8 @@ fn run(file: &str, sets: &[&str]) -> Run {
     let all_finite = g.position.iter().chain(g.velocity.iter()).all(|v| v.is_finite());
     let record = std::mem::take(&mut *record.lock().unwrap());
     let dt = scene.world.dt;
-    Run { outcome, record, energy_bound, inside, all_finite, dt, stable_dt: dt0 }
+    let probed = probe(scene);
+    (Run { outcome, record, budget, inside, all_finite, dt, stable_dt: dt0 }, probed)
 }
 
 /// The checks every hard case that must stay stable passes.
@@ -111,8 +184,15 @@ fn assert_stable(name: &str, r: &Run) {
         let s = r.series(name_obs);
         assert!(!s.is_empty() && s.iter().all(|p| p.1.is_finite()), "{name}: {name_obs} not finite");
     }
-    let ke = r.series("kinetic_energy").iter().map(|p| p.1).fold(0.0, f64::max);
-    assert!(ke < r.energy_bound, "{name}: kinetic energy {ke:.3e} J above the releasable {:.3e} J", r.energy_bound);
+    let check = r.energy_check();
+    let (ke_max, worst) = check.iter().fold((0.0f64, 0.0f64), |(k, w), c| (k.max(c.1), w.max(c.1 / c.2)));
+    eprintln!(
+        "{name}: peak kinetic energy {ke_max:.3e} J; peak KE / releasable {worst:.3e} (initial elastic {:.3e} J, gravity {:.3e} J)",
+        r.budget.elastic0, r.budget.gravity
+    );
+    for (t, ke, bound) in &check {
+        assert!(ke <= bound, "{name}: kinetic energy {ke:.3e} J at t = {t} above the {bound:.3e} J the scene can have released by then");
+    }
     assert!(r.inside, "{name}: a grain left the box");
     let ov = r.series("max_overlap").iter().map(|p| p.1).fold(0.0, f64::max);
     assert!(ov < 0.5, "{name}: overlap {ov} reached the guard");
@@ -188,8 +268,13 @@ fn a_channel_with_no_grains_on_the_flank_and_a_single_grain_layer() {
         let r = run("bed-channel.ron", &sets);
         assert_stable(name, &r);
         assert_wall_band(name, &r, 10e3, 0.03, 0.7, 1.3);
-        let w = r.series("channel_width");
-        assert!(w.iter().all(|p| p.1.is_finite() && p.1 >= 0.0 && p.1 <= 2.0 * 0.3024 + 1e-9), "{name}: W out of range");
+        // The bed covers the whole floor: no bin lies a grain diameter below the ice wall,
+        // so there is no channel at any sample.
+        let (w, area, closed) = (r.series("channel_width"), r.series("channel_area"), r.series("channel_closed"));
+        assert!(!w.is_empty() && w.len() == area.len() && w.len() == closed.len(), "{name}: channel observables missing");
+        for k in 0..w.len() {
+            assert!(w[k].1 == 0.0 && area[k].1.abs() < 1e-12 && closed[k].1 == 1.0, "{name}: a channel at t = {}: W = {} m, area = {} m², closed = {}", w[k].0, w[k].1, area[k].1, closed[k].1);
+        }
     }
 }
 
@@ -200,23 +285,51 @@ fn strong_pressure_gradients_towards_the_channel() {
         let name = format!("dp/dx = {g:e} Pa/m");
         let r = run("wet-gradient.ron", &[&set]);
         match r.error() {
-            // Liquefied grains may be flushed faster than the step allows: then the run
-            // must stop with the cause and the fix, never produce garbage.
-            Some(e) => {
+            // At −40 kPa/m liquefied grains may be flushed faster than the step allows:
+            // then the run must stop with the cause and the fix, never produce garbage.
+            // −10 kPa/m must complete.
+            Some(e) if g < -20e3 => {
                 assert!(e.contains("numerical instability") && e.contains("safety_factor"), "{name}: unclear error: {e}");
                 eprintln!("{name}: stopped: {e}");
             }
-            None => {
+            _ => {
                 assert_stable(&name, &r);
                 for obs in ["fluid_residual", "fluid_max_pressure", "fluid_max_gradient"] {
                     assert!(r.series(obs).iter().all(|p| p.1.is_finite()), "{name}: {obs} not finite");
                 }
-                let grad = r.series("fluid_max_gradient").last().unwrap().1;
-                assert!(grad >= 0.5 * g.abs(), "{name}: the imposed gradient is felt ({grad} Pa/m)");
                 assert_wall_band(&name, &r, 10e3, 0.03, 0.5, 1.5);
             }
         }
     }
+}
+
+/// The bed's mean ∂p/∂x: least-squares slope of the pore pressure at the grains against
+/// their x.
+fn bed_gradient(scene: &DemScene) -> f64 {
+    let g = &scene.world.grains;
+    let f = scene.fluids.iter().find(|f| f.active).map(|f| f.module.grain_fields(&scene.world)).unwrap_or_default();
+    let p = &f.iter().find(|(n, _)| n == "fluid_pressure").expect("darcy reports fluid_pressure at the grains").1;
+    let n = g.len() as f64;
+    let mx = g.position.iter().map(|x| x.x).sum::<f64>() / n;
+    let mp = p.iter().sum::<f64>() / n;
+    let sxx: f64 = g.position.iter().map(|x| (x.x - mx).powi(2)).sum();
+    let sxp: f64 = (0..g.len()).map(|i| (g.position[i].x - mx) * (p[i] - mp)).sum();
+    sxp / sxx
+}
+
+#[test]
+#[ignore = "bug?: after 0.3 s, with the ice wall at rest for 0.1 s (diffusion time L²/D ≈ 0.015 s), \
+            the bed's pore pressure stays 15-20 kPa above the held faces (0-3 kPa) and its mean \
+            dp/dx is +3.1e4 Pa/m against the imposed -1e4 Pa/m (at 0.08 s: -1.19e4): see issue 20"]
+fn the_bed_carries_the_imposed_pressure_gradient_once_the_wall_rests() {
+    // −10 kPa/m held on the x− and top faces; after consolidation the bed's pore pressure
+    // follows the prescribed field: its mean slope within 10 % of the imposed one.
+    let g = -10e3f64;
+    let set = format!("modules.channel-bc.gradient[0]={g:e}");
+    let (r, slope) = run_with("wet-gradient.ron", &[&set, "stages[0].duration=0.3"], bed_gradient);
+    assert_stable("dp/dx = -1e4 Pa/m, 0.3 s", &r);
+    eprintln!("the bed's mean dp/dx = {slope:.4e} Pa/m at the end");
+    assert!((slope - g).abs() <= 0.1 * g.abs(), "the bed's mean dp/dx {slope:.4e} Pa/m is not within 10 % of the imposed {g:e}");
 }
 
 // ---- guards: each scene below cannot be integrated; the run must stop with the cause

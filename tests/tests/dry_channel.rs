@@ -16,41 +16,90 @@ fn scenarios() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios")
 }
 
-/// Runs a scenario and returns (mean displacement of the flank grains, initial W, final W), m.
-fn run_flank(file: &str) -> (f64, f64, f64) {
+/// What a flank run did: its face's slope before and after, and the transport.
+struct Flank {
+    /// Least-squares slope angle of the sediment surface over the face, degrees, at the
+    /// start and at the end.
+    angle0: f64,
+    angle1: f64,
+    /// Flank grains (started above the foot), and how many moved more than one mean
+    /// diameter (0.02 m) towards the channel (+x).
+    grains: usize,
+    moved: usize,
+}
+
+/// Surface height (highest grain top) in 0.02 m x-bins over [x0, x1], and the
+/// least-squares slope angle of it against x, degrees (positive: falling towards +x).
+fn surface_angle(x: &[DVec3], r: &[f64], x0: f64, x1: f64) -> f64 {
+    let bin = 0.02;
+    let nb = ((x1 - x0) / bin).floor() as usize;
+    let mut top = vec![f64::NEG_INFINITY; nb];
+    for i in 0..x.len() {
+        if x[i].x >= x0 && x[i].x < x0 + nb as f64 * bin {
+            let k = ((x[i].x - x0) / bin) as usize;
+            top[k] = top[k].max(x[i].z + r[i]);
+        }
+    }
+    let pts: Vec<(f64, f64)> = (0..nb).filter(|&k| top[k].is_finite()).map(|k| (x0 + (k as f64 + 0.5) * bin, top[k])).collect();
+    let n = pts.len() as f64;
+    let (mx, mz) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxz: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - mz)).sum();
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    (-sxz / sxx).atan().to_degrees()
+}
+
+/// Runs a flank scene with a face of `angle` degrees whose foot is at `foot_x` (foot_z =
+/// 0.03 m), and measures the face over its initial extent, crest to foot.
+fn run_flank(file: &str, angle: f64, foot_x: f64) -> Flank {
     let path = scenarios().join("flank").join(file);
-    let loaded = esker_core::scenario::load(&path, &esker_tests::registry(), &[]).expect("loads");
+    let sets = [format!("grains.cut.angle={angle}"), format!("grains.cut.foot_x={foot_x}")];
+    let loaded = esker_core::scenario::load(&path, &esker_tests::registry(), &sets).expect("loads");
     let model = build_model(&loaded).expect("builds");
     let mut ex = Executor::new(model, loaded.scenario.clone(), None);
     let out = ex.run();
     assert_eq!(out.status, RunStatus::Completed);
-    let w_final = out.final_value("channel_width").unwrap();
     let scene = ex.model().as_any().and_then(|a| a.downcast_ref::<DemScene>()).expect("a DEM scene");
     let g = &scene.world.grains;
-    // The flank: grains that started above its foot (foot_z = 0.03 m in both scenes).
-    let start_z: Vec<f64> = (0..g.len()).map(|i| g.position[i].z - g.displacement[i].z).collect();
-    let flank: Vec<usize> = (0..g.len()).filter(|&i| start_z[i] > 0.03).collect();
+    let start: Vec<DVec3> = (0..g.len()).map(|i| g.position[i] - g.displacement[i]).collect();
+    let flank: Vec<usize> = (0..g.len()).filter(|&i| start[i].z > 0.03).collect();
     assert!(flank.len() > 50, "no flank in {file}");
-    // Failure is transport towards the channel: count the flank grains that moved more
-    // than one mean diameter (0.02 m) in +x.
+    let crest_z = (0..g.len()).map(|i| start[i].z + g.radius[i]).fold(0.0, f64::max);
+    // The face spans crest to foot; measure over it and one bin beyond each end.
+    let crest_x = foot_x - (crest_z - 0.03) / angle.to_radians().tan();
+    let (x0, x1) = (crest_x - 0.02, foot_x + 0.02);
+    assert!(x1 - x0 >= 0.06, "{file}: the {angle}° face spans only [{x0}, {x1}] m");
+    let angle0 = surface_angle(&start, &g.radius, x0, x1);
+    let angle1 = surface_angle(&g.position, &g.radius, x0, x1);
     let moved = flank.iter().filter(|&&i| g.displacement[i].x > 0.02).count();
-    eprintln!("{file}: {} flank grains, {moved} moved > 1 d towards the channel, final W {w_final} m", flank.len());
-    (moved as f64, flank.len() as f64, w_final)
+    eprintln!(
+        "{file}: {angle}° face over x in [{x0:.3}, {x1:.3}] m: surface slope {angle0:.1}° -> {angle1:.1}°; {moved} of {} flank grains moved > 1 d towards the channel",
+        flank.len()
+    );
+    Flank { angle0, angle1, grains: flank.len(), moved }
 }
 
 #[test]
 fn a_flank_steeper_than_the_angle_of_repose_fails_and_a_gentle_one_stands() {
-    let (steep, n_steep, w_steep) = run_flank("steep.ron");
-    let (gentle, _, _) = run_flank("gentle.ron");
-    // Both flanks carry only their own weight (a frictionless ice wall with N = 0 would
-    // change nothing; under N > 0 even a gentle flank yields at its crest, which is the N
-    // sweep's subject). Failure: the vertical face slumps, flank grains move a large
-    // fraction of a grain diameter towards the channel on average. Stability: the 12°
-    // face (below the ~20-25° repose angle of μ = 0.5 spheres) only settles elastically
-    // and by small rearrangements, far less than a diameter.
-    assert!(steep > 0.05 * n_steep, "steep flank: only {steep} of {n_steep} grains slumped, expected failure");
-    assert!(gentle == 0.0, "gentle flank: {gentle} grains slid more than a diameter, expected it to stand");
-    assert!(w_steep.is_finite());
+    // Faces cut at 45° and 15° bracket the repose angle of μ = 0.5 spheres in this model:
+    // 45° and 60° faces both relax to 27-28°, a 35° face barely moves (28.8° -> 25.8°
+    // measured), so 35° is too close to bracket it. Both carry only their own weight
+    // (under N > 0 even a gentle flank yields at its crest, which is the N sweep's subject).
+    // The surface (highest grain tops in 0.02 m bins) of the cut face is measured over it
+    // and a bin beyond each end: the steep one above the repose band, the gentle one below.
+    let steep = run_flank("steep.ron", 45.0, 0.62);
+    assert!(steep.angle0 > 35.0, "the steep face is cut at {:.1}°", steep.angle0);
+    // Failure: the steep face slumps by more than 8° to a slope in the repose band.
+    assert!(
+        steep.angle1 < steep.angle0 - 8.0 && (20.0..=32.0).contains(&steep.angle1),
+        "steep flank: its face went from {:.1}° to {:.1}° (expected a slump to 20-32°)",
+        steep.angle0,
+        steep.angle1
+    );
+    let gentle = run_flank("gentle.ron", 15.0, 0.62);
+    assert!(gentle.angle0 < 18.0, "the gentle face is cut at {:.1}°", gentle.angle0);
+    // Stability: the gentle face only settles (within 3°) and no grain slides a diameter.
+    assert!((gentle.angle1 - gentle.angle0).abs() < 3.0, "gentle flank: its face went from {:.1}° to {:.1}°", gentle.angle0, gentle.angle1);
+    assert!(gentle.moved == 0, "gentle flank: {} of {} grains slid more than a diameter, expected it to stand", gentle.moved, gentle.grains);
 }
 
 fn grain_row(g: &mut GrainSet, x0: f64, x1: f64, z: f64, r: f64) {

@@ -15,6 +15,21 @@ fn run(p: &ContinuumChannelParams, until: f64) -> ChannelSolver {
     s
 }
 
+/// The budget closes to round-off, and the Newton residuals booked in `solver_defect` are
+/// themselves round-off: budget_error includes the defect, so without this the check
+/// would only test the flux telescoping.
+fn assert_closes(name: &str, s: &ChannelSolver) {
+    let b = *s.budget();
+    let gross = b.exported.abs() + b.imported.abs() + b.flank_collapse.abs() + b.floor_fill.abs() + b.creep_inflow.abs();
+    eprintln!("{name}: budget error {:.3e} m³, solver defect {:.3e} m³, of {gross:.3e} m³", s.budget_error(), b.solver_defect);
+    assert!(s.budget_error().abs() <= 1e-11 * gross, "{name}: budget error {} m³ of {gross} m³", s.budget_error());
+    assert!(b.solver_defect.abs() <= 1e-12 * gross, "{name}: the Newton residuals add up to {} m³ of {gross} m³", b.solver_defect);
+    // The defect-free comparison: (1 − Φ)ΔV against the boundary and limiter terms alone.
+    let dv = s.solid_fraction() * (s.channel_volume() - s.initial_volume());
+    let booked = b.exported - b.imported - b.creep_inflow - b.flank_collapse + b.floor_fill;
+    assert!((dv - booked).abs() <= 2e-11 * gross, "{name}: (1−Φ)ΔV = {dv} m³ vs the booked {booked} m³");
+}
+
 /// A strongly eroding channel whose bounds never bind: what leaves the terminus (minus what
 /// enters the head) is exactly the volume eroded.
 #[test]
@@ -32,6 +47,7 @@ fn exner_update_conserves_sediment_without_limiter() {
         ..Default::default()
     };
     let s = run(&p, 2.0 * 86400.0);
+    assert_closes("no limiter", &s);
     let b = *s.budget();
     let dv = s.solid_fraction() * (s.channel_volume() - s.initial_volume());
     assert!(b.exported > 1.0, "a meaningful export: {} m³", b.exported);
@@ -63,8 +79,7 @@ fn budget_closes_with_limiter_active() {
     let s = run(&p, 2.0 * 86400.0);
     let b = *s.budget();
     assert!(b.flank_collapse > 1.0, "the flanks failed: {} m³", b.flank_collapse);
-    let gross = b.exported.abs() + b.imported.abs() + b.flank_collapse.abs() + b.floor_fill.abs() + b.creep_inflow.abs();
-    assert!(s.budget_error().abs() <= 1e-11 * gross, "budget error {} m³ of {gross} m³", s.budget_error());
+    assert_closes("limiter", &s);
 }
 
 /// Viscous creep is booked too.
@@ -80,6 +95,5 @@ fn budget_closes_with_viscous_creep() {
     let s = run(&p, 86400.0);
     let b = *s.budget();
     assert!(b.creep_inflow.abs() > 1.0, "creep moved till: {} m³", b.creep_inflow);
-    let gross = b.exported.abs() + b.imported.abs() + b.flank_collapse.abs() + b.floor_fill.abs() + b.creep_inflow.abs();
-    assert!(s.budget_error().abs() <= 1e-11 * gross, "budget error {} m³ of {gross} m³", s.budget_error());
+    assert_closes("viscous creep", &s);
 }

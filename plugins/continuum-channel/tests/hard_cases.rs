@@ -33,6 +33,11 @@ fn check_case_with(name: &str, p: ContinuumChannelParams, must_converge: bool) -
     let b = s.budget();
     let gross = 1.0 + b.exported.abs() + b.imported.abs() + b.flank_collapse.abs() + b.floor_fill.abs() + b.creep_inflow.abs();
     assert!(s.budget_error().abs() < 1e-10 * gross, "{name}: budget error {}", s.budget_error());
+    // budget_error includes the Newton residuals (solver_defect): they must be round-off
+    // themselves, else the closure above tests only the flux telescoping.
+    if must_converge {
+        assert!(b.solver_defect.abs() < 1e-12 * gross, "{name}: the Newton residuals add up to {} m³ of {gross} m³", b.solver_defect);
+    }
     if must_converge {
         assert_eq!(s.stats().unconverged_steps, 0, "{name}: unconverged steps");
     }

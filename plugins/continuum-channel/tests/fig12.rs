@@ -117,6 +117,20 @@ fn viscous_scenario_runs_and_differs() {
     assert!(v.final_value("creep_inflow").unwrap() > 0.0, "the till crept into the channel");
     assert!(dir.join("profiles.png").exists());
     std::fs::remove_dir_all(&dir).ok();
+    // Against the plastic scenario (the same forcing, the Eq 15-16 limit instead of creep).
+    let pdir = out_dir("viscous-vs-plastic");
+    let p = run("continuum-channel.ron", &pdir);
+    std::fs::remove_dir_all(&pdir).ok();
+    let f = |o: &esker_core::runner::RunOutcome, k: &str| o.final_value(k).unwrap();
+    let (lv, lp) = (f(&v, "channel_length"), f(&p, "channel_length"));
+    let (vv, vp) = (f(&v, "channel_volume"), f(&p, "channel_volume"));
+    eprintln!("after 2 days: viscous channel {lv:.1} m long, {vv:.2} m³; plastic {lp:.1} m, {vp:.2} m³");
+    assert_eq!(f(&p, "creep_inflow"), 0.0, "the plastic closure has no creep");
+    // Measured: 758 m and 165 m³ against 126 m and 74 m³. Creep closes the channel slowly
+    // where the plastic limit forbids one outright: the viscous channel reaches at least
+    // three times as far up-glacier and holds at least 1.5 times the volume.
+    assert!(lv > 3.0 * lp, "viscous channel {lv} m long against the plastic {lp} m");
+    assert!(vv > 1.5 * vp, "viscous channel volume {vv} m³ against the plastic {vp} m³");
 }
 
 #[test]

@@ -83,7 +83,9 @@ fn with_erosion_sizes_are_close_but_effective_pressures_differ() {
         assert!((v - before).abs() <= 2e-3 * v, "{name}: V went {before} → {v} m³ over the last 10 days");
     }
     let (vp, vv) = (plastic.channel_volume(), viscous.channel_volume());
-    assert!((vp - vv).abs() > 0.02 * vp, "volumes {vp} and {vv} m³");
+    // Close (measured 37.1 and 35.2 m³, 5 % apart) but not the same: within 10 %, more
+    // than 2 % apart.
+    assert!((vp - vv).abs() > 0.02 * vp && (vp - vv).abs() < 0.10 * vp, "volumes {vp} and {vv} m³: not within 2-10 % of each other");
     let mean = |s: &ChannelSolver| s.effective_pressure().iter().sum::<f64>() / s.area().len() as f64;
     let (np, nv) = (mean(&plastic), mean(&viscous));
     println!("with erosion: V plastic {vp:.2} m³, viscous {vv:.2} m³; mean P_c {np:.0} vs {nv:.0} Pa");

@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use esker_core::build::build_model;
+use esker_continuum_channel::ContinuumChannelModel;
 use esker_core::runner::{Executor, RunOutcome, RunStatus};
 
 fn scene() -> PathBuf {
@@ -17,10 +18,32 @@ fn scene() -> PathBuf {
 }
 
 fn run(name: &str, sets: &[&str]) -> RunOutcome {
+    run_with(name, sets, |_| ()).0
+}
+
+/// Node values at the end of a run: (S, S_max) at the head and at the terminus, and the
+/// channel volume at the start, m² and m³.
+struct Ends {
+    head: (f64, f64),
+    terminus: (f64, f64),
+    initial_volume: f64,
+}
+
+fn ends(m: &ContinuumChannelModel) -> Ends {
+    let s = m.solver();
+    let (a, x) = (s.area(), s.max_area());
+    let n = a.len();
+    Ends { head: (a[0], x[0]), terminus: (a[n - 1], x[n - 1]), initial_volume: s.initial_volume() }
+}
+
+/// [`run`], and `probe` applied to the continuum model at the end.
+fn run_with<T>(name: &str, sets: &[&str], probe: impl FnOnce(&ContinuumChannelModel) -> T) -> (RunOutcome, T) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let loaded = esker_core::scenario::load(&scene(), &esker_tests::registry(), &sets).unwrap_or_else(|e| panic!("{name}: {e}"));
     let model = build_model(&loaded).unwrap_or_else(|e| panic!("{name}: {e}"));
-    let out = Executor::new(model, loaded.scenario.clone(), None).run();
+    let mut ex = Executor::new(model, loaded.scenario.clone(), None);
+    let out = ex.run();
+    let probed = probe(ex.model().as_any().and_then(|a| a.downcast_ref::<ContinuumChannelModel>()).expect("a continuum model"));
     assert_eq!(out.status, RunStatus::Completed, "{name}");
     assert!((out.time - 172800.0).abs() < 1e-6, "{name}: ran to the end ({} s)", out.time);
     for (k, v) in &out.final_values {
@@ -30,7 +53,7 @@ fn run(name: &str, sets: &[&str]) -> RunOutcome {
     assert!(f("bound_violation") <= 1e-12, "{name}: S left [S_min, S_max] by {}", f("bound_violation"));
     let gross = 1.0 + f("sediment_exported").abs() + f("flank_collapse").abs() + f("floor_fill").abs();
     assert!(f("sediment_budget_error").abs() < 1e-9 * gross, "{name}: budget error {}", f("sediment_budget_error"));
-    out
+    (out, probed)
 }
 
 #[test]
@@ -45,11 +68,16 @@ fn zero_melt_and_zero_discharge_at_the_head() {
 #[test]
 fn overpressure_at_the_start() {
     // A small channel under a large melt cannot carry the water: N < 0 (P_c < 0) at once.
-    let o = run(
+    let (o, e) = run_with(
         "N < 0",
         &["modules.continuum-channel.melt.head=1e-3", "modules.continuum-channel.melt.terminus=2e-3", "modules.continuum-channel.initial_area=0.01"],
+        ends,
     );
-    assert!(o.final_value("max_area").unwrap() > 0.01, "erosion opens the channel");
+    // Erosion under the overpressure opens the channel: measured 902 m³ from 10 m³ after
+    // 2 days; at least ten times the start.
+    let v = o.final_value("channel_volume").unwrap();
+    eprintln!("N < 0: channel volume {v:.1} m³ from {:.1} m³", e.initial_volume);
+    assert!(v >= 10.0 * e.initial_volume, "erosion opens the channel: {v} m³ from {} m³", e.initial_volume);
 }
 
 #[test]
@@ -62,10 +90,19 @@ fn a_steep_bed() {
 
 #[test]
 fn s_starting_at_s_min_and_far_above_s_max() {
-    let lo = run("S(0) = S_min", &["modules.continuum-channel.initial_area=0.01"]);
-    assert!(lo.final_value("channel_start").unwrap() <= 1000.0);
-    let hi = run("S(0) = 100 m² ≫ S_max", &["modules.continuum-channel.initial_area=100"]);
-    assert!(hi.final_value("max_area").unwrap() < 100.0, "collapsed to S_max");
+    let (_, lo) = run_with("S(0) = S_min", &["modules.continuum-channel.initial_area=0.01"], ends);
+    let (_, hi) = run_with("S(0) = 100 m² ≫ S_max", &["modules.continuum-channel.initial_area=100"], ends);
+    let s_min = 0.01;
+    for (name, e) in [("S(0) = S_min", &lo), ("S(0) = 100 m²", &hi)] {
+        eprintln!("{name}: (S, S_max) at the head {:?}, at the terminus {:?} m²", e.head, e.terminus);
+        // At the head the ice is thick, P_c high: the yield strength forbids a channel
+        // (S_max < S_min), S sits on the S_min floor.
+        assert!(e.head.0 == s_min && e.head.1 < s_min, "{name}: (S, S_max) = {:?} at the head", e.head);
+    }
+    // The oversized channel collapsed onto the plastic limit at the terminus, S = S_max < 100.
+    assert!(hi.terminus.1 < 100.0 && (hi.terminus.0 - hi.terminus.1).abs() <= 1e-9 * hi.terminus.1, "collapsed to S_max: {:?}", hi.terminus);
+    // The channel that starts at S_min erodes open at the terminus but stays below S_max.
+    assert!(lo.terminus.0 > 1.5 * s_min && lo.terminus.0 <= lo.terminus.1, "S(0) = S_min: (S, S_max) = {:?} at the terminus", lo.terminus);
 }
 
 #[test]

@@ -3,8 +3,10 @@
 //! plots, pauses, resumes, stops (outputs and restart.esk written) and quits with the
 //! terminal restored (alternate screen left, echo and canonical mode back on).
 //!
-//! Needs tmux (`apt-get install -y tmux`). Without it the test prints a notice and passes,
-//! except under CI (`CI=true`), where a missing tmux fails it.
+//! Needs tmux (`apt-get install -y tmux`). Without it each test writes "skipped: tmux not
+//! found" to the terminal (past the harness's output capture, so it shows on a passing run)
+//! and passes, except under CI (`CI=true`, which `.ci/run` sets), where a missing tmux
+//! fails it.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -55,6 +57,22 @@ fn tmux_available() -> bool {
     Command::new("tmux").arg("-V").output().is_ok_and(|o| o.status.success())
 }
 
+/// Whether the test can run: true with tmux; without it, a panic under CI, elsewhere a
+/// visible skip notice and false.
+fn tmux_or_skip(test: &str) -> bool {
+    if tmux_available() {
+        return true;
+    }
+    if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
+        panic!("tmux is not installed, and CI=true: install it (`apt-get install -y tmux`) so the terminal UI is tested");
+    }
+    // Written to the stream itself, not through eprintln!, which the harness captures
+    // and shows only for a failing test.
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "{test}: skipped: tmux not found (apt-get install -y tmux)");
+    false
+}
+
 /// The status line's simulation time, `t 0.123/…`.
 fn sim_time(pane: &str) -> Option<String> {
     pane.lines().find_map(|l| l.strip_prefix("t ").map(|r| r.split('/').next().unwrap_or("").to_string()))
@@ -66,11 +84,7 @@ fn shell_quote(p: &Path) -> String {
 
 #[test]
 fn tui_runs_pauses_resumes_and_quits_in_tmux() {
-    if !tmux_available() {
-        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
-            panic!("tmux is not installed, and CI=true: install it (`apt-get install -y tmux`) so the terminal UI is tested");
-        }
-        eprintln!("NOTICE: tmux is not installed; skipping the terminal UI smoke test (apt-get install -y tmux)");
+    if !tmux_or_skip("terminal UI smoke test") {
         return;
     }
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_esker"));
@@ -130,11 +144,7 @@ fn tui_runs_pauses_resumes_and_quits_in_tmux() {
 
 #[test]
 fn a_panic_restores_the_terminal() {
-    if !tmux_available() {
-        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
-            panic!("tmux is not installed, and CI=true: install it (`apt-get install -y tmux`) so the terminal UI is tested");
-        }
-        eprintln!("NOTICE: tmux is not installed; skipping the terminal UI panic test (apt-get install -y tmux)");
+    if !tmux_or_skip("terminal UI panic test") {
         return;
     }
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_esker"));
@@ -188,11 +198,7 @@ fn not_a_terminal_falls_back_to_headless() {
 /// `restart.esk`, and the process must end instead of waiting for a key.
 #[test]
 fn a_hangup_stops_the_tui_run_and_writes_the_restart_file() {
-    if !tmux_available() {
-        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
-            panic!("tmux is not installed, and CI=true: install it (`apt-get install -y tmux`) so the terminal UI is tested");
-        }
-        eprintln!("NOTICE: tmux is not installed; skipping the terminal UI hangup test (apt-get install -y tmux)");
+    if !tmux_or_skip("terminal UI hangup test") {
         return;
     }
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_esker"));

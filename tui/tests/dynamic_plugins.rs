@@ -18,6 +18,7 @@ use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use esker_core::build::build_model;
+use esker_core::dem::{DemScene, GRAIN_CHUNK, PAIR_CHUNK};
 use esker_core::scenario::{self, StageSpec};
 
 fn repo() -> PathBuf {
@@ -109,9 +110,9 @@ fn hertz_collision_lasts_the_hertz_contact_time() {
 /// A small frictional packing: 216 grains in a dense cubic stack (overlaps of a few
 /// tens of µm) with random velocities, settling under gravity in a walled box; about 150
 /// sliding and sticking contacts at any time, with wall contacts.
-fn packing_scenario(plugin_line: &str, law: &str) -> String {
+fn packing_scenario(plugin_line: &str, law: &str, n: usize) -> String {
     let mut rng = esker_core::rng::Rng::new(3);
-    let (n, s) = (6, 0.01998);
+    let s = 0.01998;
     let mut grains = Vec::new();
     for i in 0..n {
         for j in 0..n {
@@ -144,29 +145,47 @@ fn packing_scenario(plugin_line: &str, law: &str) -> String {
     )
 }
 
-fn final_state(text: &str, dir: &Path) -> (Vec<u8>, Vec<f64>) {
-    let path = dir.join("scenario.ron");
-    let loaded = scenario::load_str(text, &path, &esker_plugins::builtin_registry(), &[]).unwrap_or_else(|e| panic!("{e}"));
-    let mut model = build_model(&loaded).unwrap_or_else(|e| panic!("{e}"));
-    model.begin_stage(&StageSpec { name: "main".into(), duration: 0.03, steady: None }, 0).unwrap();
-    model.advance(0.03, u64::MAX).unwrap();
-    let mut obs = Vec::new();
-    model.observables(&mut obs);
-    (model.checkpoint().unwrap(), obs)
+/// The checkpoint, the observables and (grains, pairs) after 0.03 s on a pool of
+/// `threads` worker threads.
+fn final_state(text: &str, dir: &Path, threads: usize) -> (Vec<u8>, Vec<f64>, (usize, usize)) {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let path = dir.join("scenario.ron");
+        let loaded = scenario::load_str(text, &path, &esker_plugins::builtin_registry(), &[]).unwrap_or_else(|e| panic!("{e}"));
+        let mut model = build_model(&loaded).unwrap_or_else(|e| panic!("{e}"));
+        model.begin_stage(&StageSpec { name: "main".into(), duration: 0.03, steady: None }, 0).unwrap();
+        model.advance(0.03, u64::MAX).unwrap();
+        let mut obs = Vec::new();
+        model.observables(&mut obs);
+        let scene = model.as_any().and_then(|a| a.downcast_ref::<DemScene>()).expect("a grain scene");
+        let sizes = (scene.world.grains.len(), scene.pair_count());
+        (model.checkpoint().unwrap(), obs, sizes)
+    })
 }
 
 #[test]
 fn dynamic_hookean_coulomb_is_bit_identical_to_the_built_in_law() {
     let dir = tmp("bit-identity");
     let plugin_line = format!("plugins: [{:?}],", lib("esker_hookean_coulomb_dynamic"));
-    let (dynamic, obs_d) = final_state(&packing_scenario(&plugin_line, "hookean-coulomb-dynamic"), &dir);
-    let (builtin, obs_b) = final_state(&packing_scenario("", "hookean-coulomb"), &dir);
+    // 12³ grains: more than three grain chunks and three pair chunks, so the chunked
+    // sums and the block calls of the plugin interface are split over several blocks.
+    let n = 12;
     let names = ["step", "time_step", "kinetic_energy", "mean_displacement", "max_displacement", "max_overlap", "contacts"];
-    eprintln!("built-in: {:?}", names.iter().zip(&obs_b).collect::<Vec<_>>());
-    assert!(obs_b[6] > 100.0, "the packing has contacts ({} at the end)", obs_b[6]);
-    assert!(obs_b[0] > 1000.0 && obs_b[3] > 5e-5, "grains moved over many steps");
-    assert_eq!(obs_d, obs_b);
-    assert!(dynamic == builtin, "the checkpoints (every grain's state, the pair list and its tangential springs) differ");
+    let mut first: Option<Vec<u8>> = None;
+    for threads in [1, 2] {
+        let (dynamic, obs_d, _) = final_state(&packing_scenario(&plugin_line, "hookean-coulomb-dynamic", n), &dir, threads);
+        let (builtin, obs_b, (grains, pairs)) = final_state(&packing_scenario("", "hookean-coulomb", n), &dir, threads);
+        eprintln!("{threads} thread(s): {grains} grains, {pairs} pairs; built-in: {:?}", names.iter().zip(&obs_b).collect::<Vec<_>>());
+        assert!(grains > 3 * GRAIN_CHUNK && pairs > 3 * PAIR_CHUNK, "{grains} grains, {pairs} pairs: fewer than three chunks");
+        assert!(obs_b[6] > 100.0, "the packing has contacts ({} at the end)", obs_b[6]);
+        assert!(obs_b[0] > 1000.0 && obs_b[3] > 5e-5, "grains moved over many steps");
+        assert_eq!(obs_d, obs_b, "{threads} thread(s)");
+        assert!(dynamic == builtin, "{threads} thread(s): the checkpoints (every grain's state, the pair list and its tangential springs) differ");
+        match &first {
+            None => first = Some(builtin),
+            Some(f) => assert!(*f == builtin, "the built-in law's checkpoint differs between 1 and {threads} threads"),
+        }
+    }
 }
 
 #[test]

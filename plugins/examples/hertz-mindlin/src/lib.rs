@@ -217,6 +217,35 @@ mod tests {
         assert!((f.force.y.abs() - 0.5 * f.normal_force).abs() < 1e-9 * f.normal_force);
     }
 
+    /// Grain j gets the reaction: the same pair seen from j (d, radii, velocities and spins
+    /// swapped) gives the opposite force, the torques exchanged and the opposite spring,
+    /// with unequal radii, sliding and spin so that every term counts.
+    #[test]
+    fn the_reaction_on_j_is_equal_and_opposite() {
+        let law = HertzMindlin::new(&HertzMindlinParams::default());
+        let (ri, rj) = (0.010, 0.007);
+        let d = DVec3::new(0.0165, 0.0012, -0.0007);
+        let (vi, vj) = (DVec3::new(0.03, -0.2, 0.1), DVec3::new(-0.05, 0.04, 0.02));
+        let (wi, wj) = (DVec3::new(1.0, -3.0, 2.0), DVec3::new(-2.0, 0.5, 4.0));
+        let (mut hi, mut hj) = (DVec3::new(1e-7, 2e-7, -3e-7), DVec3::ZERO);
+        let n = d.normalize();
+        hi -= n * hi.dot(n);
+        hj -= hi;
+        for dt in [1e-6, 1e-3] {
+            let (mut a, mut b) = (hi, hj);
+            let fi = law.pair(dt, d, ri, rj, vi, vj, wi, wj, &mut a);
+            let fj = law.pair(dt, -d, rj, ri, vj, vi, wj, wi, &mut b);
+            let scale = fi.force.length();
+            assert!(fi.normal_force > 0.0 && fi.force.dot(d) < 0.0, "pushes i away from j: {fi:?}");
+            assert!((fi.force + fj.force).length() <= 1e-12 * scale, "dt {dt}: {:?} on i, {:?} on j", fi.force, fj.force);
+            assert!((fi.normal_force - fj.normal_force).abs() <= 1e-12 * scale && fi.overlap == fj.overlap);
+            let tq = fi.torque_i.length().max(fi.torque_j.length());
+            assert!(tq > 0.0, "dt {dt}: the tangential force makes torques");
+            assert!((fi.torque_i - fj.torque_j).length() <= 1e-12 * tq && (fi.torque_j - fj.torque_i).length() <= 1e-12 * tq, "dt {dt}: torques {fi:?} vs {fj:?}");
+            assert!((a + b).length() <= 1e-12 * a.length(), "dt {dt}: springs {a} and {b}");
+        }
+    }
+
     #[test]
     fn parameters_are_checked() {
         let bad = HertzMindlinParams { poisson_ratio: 0.7, youngs_modulus: -1.0, ..Default::default() };

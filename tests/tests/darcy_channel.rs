@@ -1,7 +1,9 @@
 //! The wet channel against the dry one (paper §3, Figs 6, 10, 11). Heavy: each run is
 //! minutes of CPU (the first one also prepares and caches the dry channel), so the tests
 //! are ignored by default; run them with
-//! `cargo test --release -p esker-tests --test darcy_channel -- --ignored --test-threads 1`.
+//! `cargo test --release -p esker-tests --test darcy_channel -- --ignored --test-threads 1`
+//! (`.ci/run` does so with `ESKER_HEAVY=1`). They are the only check of the README's wet
+//! table; `quick_wet_channel_keeps_the_imposed_gradient_in_the_bed` runs by default.
 //!
 //! The wet scenario starts from the final state of the dry run at the same N, so the
 //! first sample's `channel_width` and `channel_area` are the dry steady state's.

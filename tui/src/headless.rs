@@ -274,11 +274,6 @@ fn report_expectations(name: &str, o: &RunOutcome) -> (usize, usize) {
     (pass, fail)
 }
 
-/// `esker run` (into a folder without another run's results; see [`run_with`]).
-pub fn run(path: &Path, out: Option<PathBuf>, threads: Option<usize>, overrides: &[String], quiet: bool, resume: bool) -> CmdResult {
-    run_with(path, out, threads, overrides, quiet, resume, false)
-}
-
 /// `esker run [--resume] [--force]`. The output folder is locked for the run (a second
 /// run into it is refused, naming the first's pid); a folder that holds an earlier run's
 /// results is refused unless `resume` continues that run or `force` replaces it (its CSV,

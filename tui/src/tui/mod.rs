@@ -137,8 +137,14 @@ fn run_ui(opts: &TuiOptions, target: &Path, app: &mut App) -> CmdResult {
 
 fn fallback(opts: &TuiOptions, target: &Path) -> CmdResult {
     if target.is_file() {
-        eprintln!("esker: stdout is not a terminal, so the UI cannot open; running {} headless (as `esker run`)", target.display());
-        crate::headless::run(target, opts.out.clone(), opts.threads, &opts.overrides, false, false)
+        // As in the UI, a new run of a scenario replaces the results of the last one
+        // (`esker run` refuses that without --force); the folder lock still keeps two
+        // runs apart.
+        eprintln!(
+            "esker: stdout is not a terminal, so the UI cannot open; running {} headless (as `esker run --force`: it replaces earlier results in its folder, as the UI does)",
+            target.display()
+        );
+        crate::headless::run_with(target, opts.out.clone(), opts.threads, &opts.overrides, false, false, true)
     } else {
         eprintln!(
             "esker: stdout is not a terminal, so the UI cannot open. To run a scenario without it use\n    esker run {}/settled-box-quick.ron\n(or `esker tui FILE.ron`, which falls back to that). `esker --help` lists the commands.",

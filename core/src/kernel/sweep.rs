@@ -72,7 +72,6 @@ pub struct SweepMaxima {
 /// Raw access to the arrays of the grain pass, so that parallel tasks can integrate
 /// disjoint grain ranges while other tasks compute pair rows (see [`super::step`]).
 pub(crate) struct GrainPass<'a> {
-    n: usize,
     radius: &'a [f64],
     mass: &'a [f64],
     inv_m: &'a [f64],
@@ -143,7 +142,6 @@ impl<'a> GrainPass<'a> {
         // SAFETY: as above.
         let flags = unsafe { std::slice::from_raw_parts(g.flags.as_ptr(), n) };
         GrainPass {
-            n,
             radius,
             mass,
             inv_m,
@@ -170,11 +168,6 @@ impl<'a> GrainPass<'a> {
             normal_force: unsafe { std::slice::from_raw_parts(p.normal_force.as_ptr(), p.normal_force.len()) },
             diag,
         }
-    }
-
-    /// Number of grains.
-    pub(crate) fn len(&self) -> usize {
-        self.n
     }
 
     /// Integrates grains `lo..hi`; returns the largest move (squared, in radii) and
@@ -325,28 +318,6 @@ impl<'a> GrainPass<'a> {
         }
         (max_mv, max_dr)
     }
-}
-
-/// Runs the pass over all grains (the two-pass step: every pair row is complete).
-pub fn integrate(
-    g: &mut HotGrains,
-    p: &HotPairs,
-    s: &SweepParams<'_>,
-    start: ForceStart<'_>,
-    sampled: Option<Sampled<'_>>,
-) -> SweepMaxima {
-    let pass = GrainPass::new(g, p, s, start, sampled);
-    let n = pass.len();
-    (0..n.div_ceil(GRAIN_CHUNK))
-        .into_par_iter()
-        .map(|b| {
-            let lo = b * GRAIN_CHUNK;
-            // SAFETY: blocks are disjoint; all rows are complete and no row is computed
-            // during this pass.
-            unsafe { pass.range(lo, (lo + GRAIN_CHUNK).min(n)) }
-        })
-        .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)))
-        .into()
 }
 
 impl From<(f64, f64)> for SweepMaxima {

@@ -703,6 +703,7 @@ impl DemScene {
             + p.as_j_start.capacity() * 4
             + p.as_j.capacity() * 4
             + p.result.capacity() * std::mem::size_of::<crate::plugin::PairResult>()
+            + p.sums.capacity() * std::mem::size_of::<crate::kernel::sweep::GrainSum>()
             + (p.normal_force.capacity() + p.overlap.capacity()) * 8
             + self.wall_contacts.capacity() * size_of::<WallContact>()
             + (self.sampled_force.capacity() + self.sampled_torque.capacity()) * 24
@@ -715,7 +716,7 @@ impl DemScene {
     pub fn kernel_bytes(&self) -> usize {
         let n = self.grains.len();
         let p = &self.pairs;
-        n * HotGrains::bytes_per_grain() + p.len() * HotPairs::bytes_per_pair() + (2 * n + 2) * 4
+        n * (HotGrains::bytes_per_grain() + HotPairs::bytes_per_grain()) + p.len() * HotPairs::bytes_per_pair()
     }
 
     fn core_observables() -> Vec<ObservableInfo> {

@@ -11,9 +11,11 @@
 //!   the last neighbour build, radius, 1/m, 1/I and the constraint flags;
 //! - [`HotPairs`]: the half pair list `(i, j)` in cell order, each pair's tangential
 //!   spring, the row starts of each grain's pairs as `i` and the list of its pairs as
-//!   `j`, and the per-pair result (force on `i`, torque on `i`, torque on `j`: a 72-byte
-//!   record, so the gather reads one or two cache lines per pair);
-//!   the normal force and overlap per pair only on sampled steps.
+//!   `j`, and per grain the sums (force, torque, normal-force sum: one 64-byte line) that
+//!   the fused step adds the pair results onto; the normal force and overlap per pair
+//!   only on sampled steps. The per-pair result (force on `i`, torques on `i` and `j`)
+//!   lives only in a per-thread scratch of one block's rows (the two-pass reference keeps
+//!   one per pair).
 //!
 //! [`crate::grains::GrainSet`] (in [`crate::plugin::World`]) is the view that modules,
 //! observers, writers and checkpoints see. The scene brings it up to date when someone
@@ -290,8 +292,11 @@ pub struct HotPairs {
     /// `i` is below `k`). Grains `k..reach[k]` are read by the rows of grains below `k`
     /// (the fused step integrates them only after those rows are done).
     pub reach: Vec<u32>,
-    /// Result of each pair (force on `i`, torques on `i` and `j`).
+    /// Result of each pair (force on `i`, torques on `i` and `j`): only the two-pass
+    /// step keeps them (the fused one adds each chunk's results onto the grains at once).
     pub result: Vec<PairResult>,
+    /// Per grain: the force, torque and normal-force sum the fused step's rows add up.
+    pub(crate) sums: Vec<sweep::GrainSum>,
     /// Normal force of each pair on the last sampled step, N.
     pub normal_force: Vec<f64>,
     /// Overlap of each pair on the last sampled step, m.
@@ -346,7 +351,7 @@ impl HotPairs {
         self.as_j_start = js;
         self.as_j = as_j;
         self.reach = reach;
-        self.result.resize(self.len(), PairResult::default());
+        self.result.clear();
         self.normal_force.clear();
         self.overlap.clear();
     }
@@ -398,9 +403,16 @@ impl HotPairs {
         Some((p, Vec3s::from_dvec3(&nl.reference)))
     }
 
-    /// Bytes of heap memory per pair (state, incidence and results).
+    /// Bytes of heap memory per pair in the fused step (the pair, its spring and its
+    /// entry in the as-`j` lists; its result lives only in a per-thread scratch).
     pub fn bytes_per_pair() -> usize {
-        4 + 4 + 24 + 4 + 3 * 24
+        4 + 4 + 24 + 4
+    }
+
+    /// Bytes of heap memory per grain that the pair state keeps (row and as-`j` starts,
+    /// reach, and the sums the fused step adds the results onto).
+    pub fn bytes_per_grain() -> usize {
+        3 * 4 + std::mem::size_of::<sweep::GrainSum>()
     }
 }
 
@@ -412,6 +424,12 @@ unsafe impl<T> Send for SharedMut<T> {}
 unsafe impl<T> Sync for SharedMut<T> {}
 
 impl<T> SharedMut<T> {
+    /// The pointer (a method, so closures capture the whole `Sync` wrapper).
+    #[inline]
+    pub(crate) fn ptr(self) -> *mut T {
+        self.0
+    }
+
     /// The range `lo..hi` as a slice. Safety: in bounds, and no other live reference
     /// overlaps it.
     #[inline]

@@ -1,7 +1,7 @@
 //! The block loop of [`PairLaw`] contact laws: gather the per-component grain arrays,
 //! evaluate the law pair by pair, scatter the small per-pair result.
 //!
-//! The loop is written once ([`block_body`]) and compiled three times: for AVX-512, for
+//! The loop is written once (`block_body`) and compiled three times: for AVX-512, for
 //! AVX2 and for the baseline x86-64 (or any other CPU). [`run_block`] picks the widest
 //! path the CPU at hand supports when it is first called ([`VectorPath::detect`]);
 //! [`set_vector_path`] forces one (tests compare the paths bit for bit). With a

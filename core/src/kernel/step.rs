@@ -1,13 +1,18 @@
 //! The two passes of a step over the kernel's arrays, fused or one after the other.
 //!
 //! **Fused** (the default): the grains are split into one contiguous range per thread,
-//! balanced by pair count, and each thread walks its range block by block: the block's
-//! pair rows (the pairs whose `i` lies in the block), then the block's grains. A row
-//! only reads grains at or above its `i`, which are not integrated yet, and a grain's
-//! pairs have their `i` at or below it, so its rows are complete; the results are read
-//! while they are still in cache. Only the first grains of each range that the rows of
-//! the ranges before it still read ([`super::HotPairs::reach`]) wait for a second,
-//! short parallel pass after all rows are done.
+//! balanced by pair count, and each thread walks its range in blocks of
+//! `FUSED_BLOCK` grains: the block's pair rows (the pairs whose `i` lies in the block)
+//! through the contact law into a per-thread scratch, then each result is added onto the
+//! sums of its pair's `j` (a `GrainSum` per grain, set to the wall contacts' or the
+//! modules' forces just before the first row reaches it), then the block's grains, each
+//! from its sums plus its own row out of the scratch. A row only reads grains at or
+//! above its `i`, which are not integrated yet, and a grain's pairs have their `i` at
+//! or below it, so its sums are complete. The first grains of each range that the rows
+//! of the ranges before it still read ([`super::HotPairs::reach`]) wait: what reaches
+//! them is kept in a list per range and added in pair order in a second, short parallel
+//! pass after all rows are done, before they are integrated. With one thread nothing
+//! waits, and no pair result is ever written to memory beyond the scratch.
 //!
 //! **Two-pass** (the reference): all pair rows, then all grains.
 //!
@@ -16,7 +21,7 @@
 
 use rayon::prelude::*;
 
-use super::sweep::{ForceStart, GrainPass, Sampled, SweepMaxima, SweepParams};
+use super::sweep::{ForceStart, GrainPass, GrainSum, Sampled, SweepMaxima, SweepParams};
 use super::{HotGrains, HotPairs, SharedMut, GRAIN_CHUNK, PAIR_CHUNK};
 use crate::geometry::Domain;
 use crate::plugin::{ContactLaw, GrainArrays, PairBlock, PairContext, PairResult};
@@ -48,9 +53,17 @@ unsafe impl Send for PairPass<'_> {}
 unsafe impl Sync for PairPass<'_> {}
 
 impl PairPass<'_> {
-    /// Pairs `lo..hi` through the law; returns the largest relative overlap.
+    /// Pairs `lo..hi` through the law, their results into the pair arrays; returns the
+    /// largest relative overlap.
     /// Safety: no other task computes an overlapping range at the same time.
     unsafe fn rows(&self, law: &dyn ContactLaw, lo: usize, hi: usize) -> f64 {
+        // SAFETY: the caller's contract.
+        unsafe { self.rows_into(law, lo, hi, None) }
+    }
+
+    /// As [`PairPass::rows`], the results into `scratch` (`hi - lo` entries) when given.
+    /// Safety: as [`PairPass::rows`].
+    unsafe fn rows_into(&self, law: &dyn ContactLaw, lo: usize, hi: usize, scratch: Option<&mut [PairResult]>) -> f64 {
         if lo >= hi {
             return 0.0;
         }
@@ -61,16 +74,83 @@ impl PairPass<'_> {
         let (dlo, dhi) = if self.sampled { (lo, hi) } else { (0, 0) };
         // SAFETY: as above (empty ranges when not sampled).
         let (normal_force, overlap) = unsafe { (self.normal_force.slice(dlo, dhi), self.overlap.slice(dlo, dhi)) };
-        let mut block = PairBlock {
-            i: &self.i[lo..hi],
-            j: &self.j[lo..hi],
-            history: three(&self.history),
+        let result = match scratch {
+            Some(s) => s,
             // SAFETY: as above.
-            result: unsafe { self.result.slice(lo, hi) },
-            normal_force,
-            overlap,
+            None => unsafe { self.result.slice(lo, hi) },
         };
+        let mut block =
+            PairBlock { i: &self.i[lo..hi], j: &self.j[lo..hi], history: three(&self.history), result, normal_force, overlap };
         law.pair_block(&self.ctx, &mut block)
+    }
+}
+
+/// Grains per block of the fused step: the block's rows go through the contact law in
+/// one call, their results (about 500 records, 36 KB) stay in a per-thread scratch
+/// while they are added onto the grains.
+const FUSED_BLOCK: usize = 128;
+
+/// A pair result kept for a grain whose sums other ranges' rows also reach (the fused
+/// step's second pass adds these in pair order).
+#[derive(Clone, Copy)]
+struct Deferred {
+    grain: u32,
+    f: [f64; 3],
+    t: [f64; 3],
+    nf: f64,
+}
+
+/// Adds a block's results onto the sums of the pairs' second grains `j`, in pair order
+/// (the grain pass adds the rows onto their first grains `i`). Grains below `wait` or at
+/// or above `hi` (whose sums other ranges' rows also reach) get theirs in `deferred`, and
+/// so do the rows of grains below `wait`.
+///
+/// Per grain this is the sequence of the gather (start, the pairs it is `j` of, its
+/// row, each in pair order): `x - y` is `x + (-y)` in IEEE arithmetic, so the same bits.
+///
+/// Safety: every grain in `wait..hi` that the pairs name is this task's alone, and
+/// `sums` has an entry for each.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn scatter<const DIAG: bool>(
+    sums: SharedMut<GrainSum>,
+    ii: &[u32],
+    jj: &[u32],
+    res: &[PairResult],
+    nf: &[f64],
+    wait: usize,
+    hi: usize,
+    deferred: &mut Vec<Deferred>,
+) {
+    for k in 0..jj.len() {
+        let c = jj[k] as usize;
+        let q = &res[k];
+        if c >= wait && c < hi {
+            // SAFETY: the function's contract.
+            let s = unsafe { &mut *sums.0.add(c) };
+            s.f[0] -= q.force[0];
+            s.f[1] -= q.force[1];
+            s.f[2] -= q.force[2];
+            s.t[0] += q.torque_j[0];
+            s.t[1] += q.torque_j[1];
+            s.t[2] += q.torque_j[2];
+            if DIAG {
+                s.nsum += nf[k];
+            }
+        } else {
+            let f = [-q.force[0], -q.force[1], -q.force[2]];
+            deferred.push(Deferred { grain: c as u32, f, t: q.torque_j, nf: if DIAG { nf[k] } else { 0.0 } });
+        }
+    }
+    // The rows of waiting grains (after the block's shares of `j`: per grain the order
+    // stays that of the pairs, as a grain's pairs as `j` come from lower rows).
+    for k in 0..ii.len() {
+        let a = ii[k] as usize;
+        if a >= wait {
+            break;
+        }
+        let q = &res[k];
+        deferred.push(Deferred { grain: a as u32, f: q.force, t: q.torque_i, nf: if DIAG { nf[k] } else { 0.0 } });
     }
 }
 
@@ -97,6 +177,12 @@ pub fn run(
         p.normal_force.clear();
         p.overlap.clear();
     }
+    if mode == StepMode::TwoPass {
+        p.result.resize(npairs, PairResult::default());
+    } else {
+        p.result = Vec::new();
+    }
+    let mut sums = std::mem::take(&mut p.sums);
     let ptr = |v: &mut Vec<f64>| SharedMut(v.as_mut_ptr());
     let history = [ptr(&mut p.history.x), ptr(&mut p.history.y), ptr(&mut p.history.z)];
     let result = SharedMut(p.result.as_mut_ptr());
@@ -154,6 +240,7 @@ pub fn run(
                 })
                 .reduce(|| (0.0, 0.0), max2)
                 .into();
+            p.sums = sums;
             (top, m, Some(pair_secs))
         }
         StepMode::Fused => {
@@ -171,33 +258,84 @@ pub fn run(
                 .collect();
             // The first grains of each range that earlier ranges' rows read wait.
             let waits: Vec<usize> = (0..ranges).map(|t| (reach[bounds[t]] as usize).clamp(bounds[t], bounds[t + 1])).collect();
-            let (top, m1) = (0..ranges)
+            sums.resize(n, GrainSum::default());
+            let mut grains = grains;
+            // SAFETY: `sums` has an entry per grain and outlives the pass.
+            unsafe { grains.use_sums(&mut sums) };
+            let sums_ptr = SharedMut(sums.as_mut_ptr());
+            let nf_all = {
+                // SAFETY: the rows have written these before the scatter reads them
+                // (sampled steps only; empty otherwise).
+                let p = &pairs;
+                move |lo: usize, hi: usize| unsafe { if p.sampled { &*p.normal_force.slice(lo, hi) } else { &[][..] } }
+            };
+            let per_range: Vec<(f64, (f64, f64), Vec<Deferred>)> = (0..ranges)
                 .into_par_iter()
                 .map(|t| {
                     let (lo, hi, wait) = (bounds[t], bounds[t + 1], waits[t]);
                     let mut top = 0.0f64;
                     let mut m = (0.0, 0.0);
+                    let mut deferred = Vec::new();
+                    let mut scratch = Vec::new();
+                    let mut ready = lo;
                     let mut b = lo;
                     while b < hi {
-                        let e = (b + GRAIN_CHUNK).min(hi);
-                        // SAFETY: the ranges are disjoint; a block's rows are computed
-                        // before its grains, which their rows and the earlier blocks' rows
-                        // complete; grains below `wait` are left to the second pass.
+                        let e = (b + FUSED_BLOCK).min(hi);
+                        // SAFETY: the ranges are disjoint and each task initialises and
+                        // adds onto the sums of its own grains (`wait..hi` directly, the
+                        // rest deferred); a block's rows are computed before its grains,
+                        // which their rows and the earlier blocks' rows complete; grains
+                        // below `wait` are left to the second pass.
                         unsafe {
-                            top = top.max(pairs.rows(law, row[b] as usize, row[e] as usize));
-                            m = max2(m, grains.range(b.max(wait), e));
+                            let need = (reach[e] as usize).clamp(e, hi);
+                            grains.init_sums(ready, need);
+                            ready = ready.max(need);
+                            let (plo, phi) = (row[b] as usize, row[e] as usize);
+                            scratch.resize(phi - plo, PairResult::default());
+                            top = top.max(pairs.rows_into(law, plo, phi, Some(&mut scratch[..])));
+                            let (ii, jj) = (&pairs.i[plo..phi], &pairs.j[plo..phi]);
+                            let nf = nf_all(plo, phi);
+                            if pairs.sampled {
+                                scatter::<true>(sums_ptr, ii, jj, &scratch, nf, wait, hi, &mut deferred);
+                            } else {
+                                scatter::<false>(sums_ptr, ii, jj, &scratch, nf, wait, hi, &mut deferred);
+                            }
+                            m = max2(m, grains.range_rows(b.max(wait), e, Some((&scratch, plo, nf))));
                         }
                         b = e;
                     }
-                    (top, m)
+                    (top, m, deferred)
                 })
-                .reduce(|| (0.0, (0.0, 0.0)), |a, b| (a.0.max(b.0), max2(a.1, b.1)));
+                .collect();
+            let top = per_range.iter().fold(0.0f64, |a, r| a.max(r.0));
+            let m1 = per_range.iter().fold((0.0, 0.0), |a, r| max2(a, r.1));
             let m2 = (0..ranges)
                 .into_par_iter()
-                // SAFETY: all rows are complete; the waiting grains of each range are
-                // disjoint.
-                .map(|t| unsafe { grains.range(bounds[t], waits[t]) })
+                .map(|t| {
+                    let (lo, wait) = (bounds[t], waits[t]);
+                    if lo >= wait {
+                        return (0.0, 0.0);
+                    }
+                    // The waiting grains' deferred results: the earlier ranges' first
+                    // (their pairs come first in pair order), then this range's own.
+                    for r in per_range.iter().take(t + 1) {
+                        for d in r.2.iter().filter(|d| (lo..wait).contains(&(d.grain as usize))) {
+                            // SAFETY: the waiting grains of each range are disjoint.
+                            let s = unsafe { &mut *sums_ptr.ptr().add(d.grain as usize) };
+                            for k in 0..3 {
+                                s.f[k] += d.f[k];
+                                s.t[k] += d.t[k];
+                            }
+                            s.nsum += d.nf;
+                        }
+                    }
+                    // SAFETY: all rows are complete; the waiting grains of each range are
+                    // disjoint.
+                    unsafe { grains.range(lo, wait) }
+                })
                 .reduce(|| (0.0, 0.0), max2);
+            drop(grains);
+            p.sums = sums;
             (top, max2(m1, m2).into(), None)
         }
     }

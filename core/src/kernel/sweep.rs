@@ -69,6 +69,20 @@ pub struct SweepMaxima {
     pub drift_sq: f64,
 }
 
+/// The force, torque and contact normal-force sum of one grain, summed in pair order by
+/// the fused step's rows (see [`super::step`]): one 64-byte line per grain.
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(64))]
+pub(crate) struct GrainSum {
+    /// Force, N.
+    pub f: [f64; 3],
+    /// Sum of contact normal forces, N (sampled steps only).
+    pub nsum: f64,
+    /// Torque, N m.
+    pub t: [f64; 3],
+    _pad: f64,
+}
+
 /// Raw access to the arrays of the grain pass, so that parallel tasks can integrate
 /// disjoint grain ranges while other tasks compute pair rows (see [`super::step`]).
 pub(crate) struct GrainPass<'a> {
@@ -93,6 +107,8 @@ pub(crate) struct GrainPass<'a> {
     result: &'a [PairResult],
     normal_force: &'a [f64],
     diag: bool,
+    /// The sums the rows scattered (the fused step); None: gather the pair results.
+    sums: Option<SharedMut<GrainSum>>,
 }
 
 // SAFETY: tasks touch disjoint grain ranges of the written arrays (see `range`).
@@ -167,6 +183,54 @@ impl<'a> GrainPass<'a> {
             // SAFETY: as `view`.
             normal_force: unsafe { std::slice::from_raw_parts(p.normal_force.as_ptr(), p.normal_force.len()) },
             diag,
+            sums: None,
+        }
+    }
+
+    /// Takes each grain's force, torque and normal-force sum from `sums` (filled by
+    /// [`GrainPass::init_sums`] and the rows) instead of gathering the pair results.
+    /// Safety: `sums` has an entry per grain and outlives the pass.
+    pub(crate) unsafe fn use_sums(&mut self, sums: &mut [GrainSum]) {
+        assert!(sums.len() == self.radius.len(), "grain sums of another length");
+        self.sums = Some(SharedMut(sums.as_mut_ptr()));
+    }
+
+    /// The start of grain `i`'s sums: its wall contacts (or the modules' accumulators)
+    /// and the normal forces of its wall contacts; `wc` is the cursor into the sorted
+    /// wall contacts (at or before `i`'s first one).
+    #[inline(always)]
+    fn start_of(&self, i: usize, wc: &mut usize) -> (DVec3, DVec3, f64) {
+        let (contacts, walls) = (self.s.wall_contacts, self.s.walls);
+        let (mut f, t) = match &self.start {
+            ForceStart::Walls => (DVec3::ZERO, DVec3::ZERO),
+            ForceStart::Accumulators(f, t) => (f[i], t[i]),
+        };
+        let mut nsum = 0.0f64;
+        while *wc < contacts.len() && contacts[*wc].grain as usize == i {
+            let c = &contacts[*wc];
+            if let ForceStart::Walls = self.start {
+                f += walls[c.wall as usize].normal * c.force;
+            }
+            nsum += c.force;
+            *wc += 1;
+        }
+        (f, t, nsum)
+    }
+
+    /// Sets the sums of grains `lo..hi` to their start ([`GrainPass::start_of`]).
+    /// Safety: [`GrainPass::use_sums`] was called, and no other task touches these sums.
+    pub(crate) unsafe fn init_sums(&self, lo: usize, hi: usize) {
+        let Some(sums) = self.sums else { return };
+        if lo >= hi {
+            return;
+        }
+        let contacts = self.s.wall_contacts;
+        let mut wc = contacts.partition_point(|c| (c.grain as usize) < lo);
+        // SAFETY: the caller's contract.
+        let out = unsafe { sums.slice(lo, hi) };
+        for (k, o) in out.iter_mut().enumerate() {
+            let (f, t, nsum) = self.start_of(lo + k, &mut wc);
+            *o = GrainSum { f: f.to_array(), nsum, t: t.to_array(), _pad: 0.0 };
         }
     }
 
@@ -177,6 +241,16 @@ impl<'a> GrainPass<'a> {
     /// pair row that contains one of these grains is complete, and no pair row still to
     /// be computed reads one of these grains.
     pub(crate) unsafe fn range(&self, lo: usize, hi: usize) -> (f64, f64) {
+        // SAFETY: the caller's contract.
+        unsafe { self.range_rows(lo, hi, None) }
+    }
+
+    /// [`GrainPass::range`] for the fused step: with [`GrainPass::use_sums`], each grain
+    /// starts from its sums; `rows` = (results of pairs `base..`, their normal forces on a
+    /// sampled step) holds the rows of these grains still to add, None when the sums
+    /// hold them already. Safety: as [`GrainPass::range`], and `rows` covers the rows of
+    /// `lo..hi` when given.
+    pub(crate) unsafe fn range_rows(&self, lo: usize, hi: usize, rows: Option<(&[PairResult], usize, &[f64])>) -> (f64, f64) {
         if lo >= hi {
             return (0.0, 0.0);
         }
@@ -197,46 +271,52 @@ impl<'a> GrainPass<'a> {
         let inv_dt = 1.0 / dt;
         let (dt2, dt3) = (dt * dt / 2.0, dt * dt * dt / 6.0);
         let (gravity, domain, first, rotation) = (s.gravity, s.domain, s.first, s.rotation);
-        let (contacts, walls) = (s.wall_contacts, s.walls);
+        let contacts = s.wall_contacts;
         let (row, ajs, aj) = (self.row, self.as_j_start, self.as_j);
         let res = self.result;
         let (nf, diag) = (self.normal_force, self.diag);
-        let mut wc = contacts.partition_point(|c| (c.grain as usize) < lo);
+        let mut wc = if self.sums.is_some() { 0 } else { contacts.partition_point(|c| (c.grain as usize) < lo) };
         let (mut max_mv, mut max_dr) = (0.0f64, 0.0f64);
         for k in 0..hi - lo {
             let i = lo + k;
             let r = self.radius[i];
-            let (mut f, mut t) = match &self.start {
-                ForceStart::Walls => (DVec3::ZERO, DVec3::ZERO),
-                ForceStart::Accumulators(f, t) => (f[i], t[i]),
+            let (mut f, t, nsum) = if let Some(sums) = self.sums {
+                // SAFETY: the caller's contract: grain `i` is ours and its rows are done.
+                let q = unsafe { &*sums.0.add(i) };
+                let (mut f, mut t, mut nsum) = (DVec3::from_array(q.f), DVec3::from_array(q.t), q.nsum);
+                if let Some((rr, base, rnf)) = rows {
+                    for e in row[i] as usize..row[i + 1] as usize {
+                        let q = &rr[e - base];
+                        f += DVec3::from_array(q.force);
+                        t += DVec3::from_array(q.torque_i);
+                        if diag {
+                            nsum += rnf[e - base];
+                        }
+                    }
+                }
+                (f, t, nsum)
+            } else {
+                let (mut f, mut t, mut nsum) = self.start_of(i, &mut wc);
+                // The pairs the grain is `j` of, then its row: the pair order.
+                for &e in &aj[ajs[i] as usize..ajs[i + 1] as usize] {
+                    let e = e as usize;
+                    let q = &res[e];
+                    f -= DVec3::from_array(q.force);
+                    t += DVec3::from_array(q.torque_j);
+                    if diag {
+                        nsum += nf[e];
+                    }
+                }
+                for e in row[i] as usize..row[i + 1] as usize {
+                    let q = &res[e];
+                    f += DVec3::from_array(q.force);
+                    t += DVec3::from_array(q.torque_i);
+                    if diag {
+                        nsum += nf[e];
+                    }
+                }
+                (f, t, nsum)
             };
-            let mut nsum = 0.0f64;
-            while wc < contacts.len() && contacts[wc].grain as usize == i {
-                let c = &contacts[wc];
-                if let ForceStart::Walls = self.start {
-                    f += walls[c.wall as usize].normal * c.force;
-                }
-                nsum += c.force;
-                wc += 1;
-            }
-            // The pairs the grain is `j` of, then its row: the pair order.
-            for &e in &aj[ajs[i] as usize..ajs[i + 1] as usize] {
-                let e = e as usize;
-                let q = &res[e];
-                f -= DVec3::from_array(q.force);
-                t += DVec3::from_array(q.torque_j);
-                if diag {
-                    nsum += nf[e];
-                }
-            }
-            for e in row[i] as usize..row[i + 1] as usize {
-                let q = &res[e];
-                f += DVec3::from_array(q.force);
-                t += DVec3::from_array(q.torque_i);
-                if diag {
-                    nsum += nf[e];
-                }
-            }
             let inv_r = 1.0 / r;
             f += gravity * self.mass[i];
             if let Some((of, ot, on)) = out.as_mut() {

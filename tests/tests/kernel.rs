@@ -2,7 +2,8 @@
 //! against the branching reference, the fused step against the two-pass reference, and
 //! 1, 2 and 3 threads.
 
-use esker_boundaries::{GravityParams, LateralWallsParams};
+use esker_boundaries::{FrozenLayersParams, GravityParams, LateralWallsParams};
+use esker_core::grains::GrainFlags;
 use esker_core::kernel::step::StepMode;
 use esker_core::model::Model;
 use esker_core::plugin::PairInput;
@@ -64,7 +65,9 @@ fn branch_free_pair_law_gives_the_reference_bits() {
 }
 
 /// A settling bed under gravity in a box with lateral walls and a periodic y axis, run
-/// for 600 steps (across neighbour rebuilds and reorders); the checkpoint bytes.
+/// for 600 steps (across neighbour rebuilds and reorders), with fixed grains, grains
+/// without rotation and a frozen bottom layer (vertical motion only), so that every
+/// constraint of the grain update runs; the checkpoint bytes.
 fn run(threads: usize, mode: StepMode) -> (Vec<u8>, u64) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
@@ -76,7 +79,15 @@ fn run(threads: usize, mode: StepMode) -> (Vec<u8>, u64) {
             density: 2600.0,
             allowed_overlap: 0.05,
         };
-        let g = esker_core::packing::generate(&GrainSource::Random(spec), 5).unwrap();
+        let mut g = esker_core::packing::generate(&GrainSource::Random(spec), 5).unwrap();
+        for (k, f) in g.flags.iter_mut().enumerate() {
+            if k % 37 == 0 {
+                f.set(GrainFlags::FIXED);
+            }
+            if k % 11 == 0 {
+                f.set(GrainFlags::NO_ROTATION);
+            }
+        }
         let mut domain = open_box(DVec3::ZERO, DVec3::new(0.5, 0.2, 0.5));
         domain.periodic = [false, true, false];
         let mut s = scene(
@@ -86,6 +97,7 @@ fn run(threads: usize, mode: StepMode) -> (Vec<u8>, u64) {
             vec![
                 boundary(&GravityParams::default()),
                 boundary(&LateralWallsParams { faces: vec!["x-".into(), "x+".into(), "z-".into()] }),
+                boundary(&FrozenLayersParams { bottom: 3.0, top: 0.0, wall: "ice".into() }),
             ],
             IntegrationParameters { safety_factor: 0.2, ..Default::default() },
         );

@@ -40,6 +40,7 @@ pub mod build;
 pub mod pairs;
 pub mod step;
 pub mod sweep;
+pub(crate) mod update;
 
 use glam::DVec3;
 use rayon::prelude::*;

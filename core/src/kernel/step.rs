@@ -100,13 +100,13 @@ struct Deferred {
     nf: f64,
 }
 
-/// Adds a block's results onto the sums of the pairs' second grains `j`, in pair order
-/// (the grain pass adds the rows onto their first grains `i`). Grains below `wait` or at
-/// or above `hi` (whose sums other ranges' rows also reach) get theirs in `deferred`, and
-/// so do the rows of grains below `wait`.
+/// Adds a block's results onto the sums of both grains of each pair, in pair order.
+/// Grains below `wait` or at or above `hi` (whose sums other ranges' rows also reach)
+/// get theirs in `deferred`.
 ///
 /// Per grain this is the sequence of the gather (start, the pairs it is `j` of, its
-/// row, each in pair order): `x - y` is `x + (-y)` in IEEE arithmetic, so the same bits.
+/// row, each in pair order: a grain's pairs as `j` lie in lower rows), and `x - y` is
+/// `x + (-y)` in IEEE arithmetic, so the same bits.
 ///
 /// Safety: every grain in `wait..hi` that the pairs name is this task's alone, and
 /// `sums` has an entry for each.
@@ -123,8 +123,24 @@ unsafe fn scatter<const DIAG: bool>(
     deferred: &mut Vec<Deferred>,
 ) {
     for k in 0..jj.len() {
-        let c = jj[k] as usize;
+        let (a, c) = (ii[k] as usize, jj[k] as usize);
         let q = &res[k];
+        let n = if DIAG { nf[k] } else { 0.0 };
+        if a >= wait {
+            // SAFETY: the function's contract (a < hi: the block is ours).
+            let s = unsafe { &mut *sums.0.add(a) };
+            s.f[0] += q.force[0];
+            s.f[1] += q.force[1];
+            s.f[2] += q.force[2];
+            s.t[0] += q.torque_i[0];
+            s.t[1] += q.torque_i[1];
+            s.t[2] += q.torque_i[2];
+            if DIAG {
+                s.nsum += n;
+            }
+        } else {
+            deferred.push(Deferred { grain: a as u32, f: q.force, t: q.torque_i, nf: n });
+        }
         if c >= wait && c < hi {
             // SAFETY: the function's contract.
             let s = unsafe { &mut *sums.0.add(c) };
@@ -135,22 +151,12 @@ unsafe fn scatter<const DIAG: bool>(
             s.t[1] += q.torque_j[1];
             s.t[2] += q.torque_j[2];
             if DIAG {
-                s.nsum += nf[k];
+                s.nsum += n;
             }
         } else {
             let f = [-q.force[0], -q.force[1], -q.force[2]];
-            deferred.push(Deferred { grain: c as u32, f, t: q.torque_j, nf: if DIAG { nf[k] } else { 0.0 } });
+            deferred.push(Deferred { grain: c as u32, f, t: q.torque_j, nf: n });
         }
-    }
-    // The rows of waiting grains (after the block's shares of `j`: per grain the order
-    // stays that of the pairs, as a grain's pairs as `j` come from lower rows).
-    for k in 0..ii.len() {
-        let a = ii[k] as usize;
-        if a >= wait {
-            break;
-        }
-        let q = &res[k];
-        deferred.push(Deferred { grain: a as u32, f: q.force, t: q.torque_i, nf: if DIAG { nf[k] } else { 0.0 } });
     }
 }
 
@@ -300,7 +306,12 @@ pub fn run(
                             } else {
                                 scatter::<false>(sums_ptr, ii, jj, &scratch, nf, wait, hi, &mut deferred);
                             }
-                            m = max2(m, grains.range_rows(b.max(wait), e, Some((&scratch, plo, nf))));
+                            let done = if pairs.sampled {
+                                grains.range_rows(b.max(wait), e, None)
+                            } else {
+                                grains.update_block(b.max(wait), e)
+                            };
+                            m = max2(m, done);
                         }
                         b = e;
                     }

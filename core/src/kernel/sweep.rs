@@ -234,6 +234,46 @@ impl<'a> GrainPass<'a> {
         }
     }
 
+    /// Integrates grains `lo..hi` from their complete sums with the vectorised update
+    /// ([`super::update`]), which gives the bits of [`GrainPass::range`]; for steps that
+    /// are not sampled. Safety: as [`GrainPass::range`], and [`GrainPass::use_sums`] was
+    /// called and the sums of `lo..hi` hold their rows.
+    pub(crate) unsafe fn update_block(&self, lo: usize, hi: usize) -> (f64, f64) {
+        if lo >= hi {
+            return (0.0, 0.0);
+        }
+        let Some(sums) = self.sums else { unreachable!("update_block without sums") };
+        let s = self.s;
+        let sl = |a: &[SharedMut<f64>; 3]| {
+            // SAFETY: the caller's contract: `lo..hi` is ours alone.
+            unsafe { [a[0].slice(lo, hi), a[1].slice(lo, hi), a[2].slice(lo, hi)] }
+        };
+        let p = super::update::UpdateParams {
+            dt: s.dt,
+            gravity: s.gravity,
+            first: s.first,
+            rotation: s.rotation,
+            domain: *s.domain,
+        };
+        let a = super::update::UpdateArrays {
+            // SAFETY: as above.
+            sums: unsafe { &*sums.slice(lo, hi) },
+            radius: &self.radius[lo..hi],
+            mass: &self.mass[lo..hi],
+            inv_m: &self.inv_m[lo..hi],
+            inv_i: &self.inv_i[lo..hi],
+            flags: &self.flags[lo..hi],
+            reference: self.reference.map(|[x, y, z]| [&x[lo..hi], &y[lo..hi], &z[lo..hi]]),
+            position: sl(&self.position),
+            velocity: sl(&self.velocity),
+            angular_velocity: sl(&self.angular_velocity),
+            acceleration: sl(&self.acceleration),
+            angular_acceleration: sl(&self.angular_acceleration),
+            displacement: sl(&self.displacement),
+        };
+        super::update::update(super::pairs::vector_path(), &p, a)
+    }
+
     /// Integrates grains `lo..hi`; returns the largest move (squared, in radii) and
     /// drift (squared, m²).
     ///

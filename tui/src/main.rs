@@ -1,296 +1,45 @@
 //! `esker`: run, validate, test and benchmark esker scenarios from a terminal.
 //!
-//! See `esker --help` and the README for the commands.
+//! See `esker --help` and the README for the commands. This file only dispatches: the
+//! flags are described in [`cli`], each subcommand lives in its own `cmd/*.rs` file
+//! (`bench`, `export` and the terminal UI in theirs), and what reads run folders back
+//! (tables, fits, sweeps, studies) is the `esker-analysis` library.
 
 mod bench;
+mod cli;
+mod cmd;
 mod export;
 mod figures;
-mod headless;
-mod study;
-mod sweep;
+mod progress;
+mod signals;
 mod tui;
 
-use std::path::PathBuf;
-
 use anyhow::Result;
-use clap::{Parser, Subcommand};
+use clap::Parser;
 
-/// esker: sediment around subglacial channels (grain-scale DEM, pore water, continuum channel model).
-#[derive(Parser, Debug)]
-#[command(name = "esker", version, about, long_about = None)]
-struct Cli {
-    #[command(subcommand)]
-    command: Option<Command>,
-}
+use cli::{Cli, Command, StudyCommand};
 
-#[derive(Subcommand, Debug)]
-enum Command {
-    /// Run a scenario headless, with a progress bar on stderr.
-    Run {
-        /// The scenario file (.ron).
-        scenario: PathBuf,
-        /// Output folder (default: runs/<scenario name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Worker threads (default: all cores). Results are identical for any count.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Override a scenario value, e.g. `--set modules.ice-wall.normal_stress=5e3`
-        /// or `--set stages[1].duration=2.0` (repeatable).
-        #[arg(long = "set", value_name = "PATH=VALUE")]
-        overrides: Vec<String>,
-        /// Do not draw the progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Continue the interrupted run in the output folder from its checkpoint
-        /// (`restart.esk` + `restart.json`, saved every `output.checkpoint_interval` of wall
-        /// time, `output.checkpoint_count` times over the run and when a run is stopped);
-        /// same scenario file and --set options.
-        #[arg(long)]
-        resume: bool,
-        /// Replace the results of an earlier run in the output folder (without it, a
-        /// folder holding another run's results is refused).
-        #[arg(long, conflicts_with = "resume")]
-        force: bool,
-    },
-    /// Open the terminal UI on a scenario file (runs it at once) or a folder of them
-    /// (default: scenarios/). Falls back to `esker run` when stdout is not a terminal.
-    Tui {
-        /// A scenario file (.ron) or a folder of them.
-        scenario: Option<PathBuf>,
-        /// Output folder (default: runs/<scenario name>; for a folder, one sub-folder per scenario).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Override a scenario value (repeatable), as for `esker run`.
-        #[arg(long = "set", value_name = "PATH=VALUE")]
-        overrides: Vec<String>,
-    },
-    /// Check scenario, sweep (*.sweep.ron) and study (*.study.ron) files without running
-    /// them: everything `esker run` would refuse (sizes beyond the machine's memory,
-    /// impossible placements, unknown observables...) is refused here.
-    Validate {
-        /// Scenario, sweep or study files.
-        #[arg(required = true)]
-        scenarios: Vec<PathBuf>,
-        /// Override a scenario value (repeatable), as for `esker run`; applied to every
-        /// run of a sweep or study.
-        #[arg(long = "set", value_name = "PATH=VALUE")]
-        overrides: Vec<String>,
-    },
-    /// Draw observables of a run against time (RUN_DIR/observables.csv) as PNG figures,
-    /// one per observable: OUT/NAME.png (OUT: the run folder).
-    Plot {
-        /// The run's output folder (`esker run --out`).
-        run: PathBuf,
-        /// Observables to draw, e.g. channel_width mean_displacement.
-        #[arg(required = true)]
-        observables: Vec<String>,
-        /// Folder for the figures (default: the run folder).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
-    /// Prepare a preparation scenario (or read it from the cache) and, with --ship,
-    /// write its final grains as a shipped packing (PREP_DIR/packings/NAME-KEY.packing)
-    /// that a fresh clone reads instead of preparing again.
-    Prepare {
-        /// The preparation scenario (.ron), e.g. scenarios/prep/dry-channel-paper-relax.ron.
-        scenario: PathBuf,
-        /// Write the shipped packing.
-        #[arg(long)]
-        ship: bool,
-        /// Adopt the final state of a completed `esker run` of this scenario (its --out
-        /// folder) as the cache entry instead of running it again; refused unless the
-        /// run completed with this scenario's key.
-        #[arg(long, value_name = "RUN_DIR")]
-        adopt: Option<PathBuf>,
-        /// Worker threads (default: all cores). Results are identical for any count.
-        #[arg(long)]
-        threads: Option<usize>,
-    },
-    /// List the registered plugins and their parameters.
-    Plugins {
-        /// List what a plugin library (a cdylib built against esker-plugin-abi) provides
-        /// instead of the built-in plugins (repeatable).
-        #[arg(long = "load", value_name = "LIBRARY")]
-        load: Vec<PathBuf>,
-    },
-    /// Run every scenario with expectations under the given paths and report
-    /// `N passed, M failed`; exits non-zero on any failure.
-    Test {
-        /// Files or folders (default: scenarios/).
-        paths: Vec<PathBuf>,
-        /// Worker threads.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Keep outputs here (default: a temporary folder).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
-    /// Run a scenario over a list of parameter values (a sweep file), in parallel, and
-    /// write sweep.csv, fit.json and figures.
-    Sweep {
-        /// The sweep file (.ron).
-        sweep: PathBuf,
-        /// Output folder (default: runs/<sweep name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Runs at a time (default: one per core, each on cores/jobs threads).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Run only every n-th value starting at the i-th (`i/n`), for splitting a sweep
-        /// over machines; finish with --merge.
-        #[arg(long)]
-        shard: Option<String>,
-        /// Do not run anything: build the table, fit and figures from DIR/runs.
-        #[arg(long)]
-        merge: bool,
-    },
-    /// Studies of the numerics: `esker study accuracy STUDY.ron` measures what accuracy
-    /// costs in time (accuracy.csv, accuracy.md, error-against-wall-time PNGs).
-    Study {
-        #[command(subcommand)]
-        study: StudyCommand,
-    },
-    /// Write a run's final grains (RUN_DIR/restart.esk), a checkpoint or a shipped packing
-    /// as a LAMMPS data file or a CSV table.
-    Export {
-        /// A run folder, a `restart.esk` or a `.packing` file.
-        source: PathBuf,
-        /// Output format.
-        #[arg(long, value_enum, default_value = "lammps-data")]
-        format: export::ExportFormat,
-        /// Output file.
-        #[arg(long)]
-        out: PathBuf,
-    },
-    /// Measure particle-steps per second and memory per grain on a dense packing.
-    Bench {
-        /// Number of grains (default: the paper's 58,000).
-        #[arg(long, default_value_t = 58_000)]
-        grains: usize,
-        /// Steps timed per repetition.
-        #[arg(long, default_value_t = 200)]
-        steps: u64,
-        /// Repetitions (the median is reported).
-        #[arg(long, default_value_t = 3)]
-        repeats: usize,
-        /// Thread counts to measure.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
-        threads: Vec<usize>,
-        /// Time a scenario's grain scene instead of the synthetic lattice, e.g. the
-        /// paper's 58,000-grain packing `scenarios/prep/dry-channel-paper-relax.ron`
-        /// (its preparation runs once and is cached).
-        #[arg(long)]
-        scenario: Option<PathBuf>,
-        /// Pair-loop version: scalar, avx2 or avx512 (default: the widest this CPU has).
-        #[arg(long, value_parser = parse_vector_path)]
-        vector_path: Option<esker_core::kernel::pairs::VectorPath>,
-        /// Time the two-pass reference step (all pairs, then all grains) instead of the
-        /// fused one.
-        #[arg(long)]
-        two_pass: bool,
-    },
-}
-
-fn parse_vector_path(s: &str) -> Result<esker_core::kernel::pairs::VectorPath, String> {
-    use esker_core::kernel::pairs::VectorPath;
-    match s {
-        "scalar" => Ok(VectorPath::Scalar),
-        "avx2" => Ok(VectorPath::Avx2),
-        "avx512" => Ok(VectorPath::Avx512),
-        _ => Err(format!("unknown vector path `{s}` (scalar, avx2, avx512)")),
-    }
-}
-
-#[derive(Subcommand, Debug)]
-enum StudyCommand {
-    /// Run a scenario at a ladder of settings per accuracy knob; write the error of each
-    /// quantity against the most accurate setting and the cost (DIR/accuracy.csv,
-    /// DIR/accuracy.md, DIR/pareto_*.png).
-    Accuracy {
-        /// The study file (.study.ron).
-        study: PathBuf,
-        /// Output folder (default: runs/<study name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Runs at a time (default: one per core).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Do not run anything: build the tables and figures from DIR/runs.
-        #[arg(long)]
-        merge: bool,
-    },
-}
-
-/// Ctrl-C, SIGTERM (a batch scheduler's time limit) and SIGHUP (a dropped SSH session)
-/// stop every run at its next check, which writes its outputs, `summary.json` and
-/// `restart.esk` as the TUI's `q` does; a second signal quits at once. After SIGHUP
-/// nobody is left to press a key, so the process ends once the runs have written their
-/// files. A SIGHUP that was ignored when esker started (`nohup esker run ...`) stays
-/// ignored. In the TUI the terminal is raw, so Ctrl-C arrives as a key, not as SIGINT.
-fn install_signal_handlers() {
-    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
-    use std::io::Write;
-    // SAFETY: sigaction with a null new action only reads the current disposition.
-    let hup_ignored = unsafe {
-        let mut old: libc::sigaction = std::mem::zeroed();
-        libc::sigaction(libc::SIGHUP, std::ptr::null(), &mut old) == 0 && old.sa_sigaction == libc::SIG_IGN
-    };
-    let mut wanted = vec![SIGINT, SIGTERM];
-    if !hup_ignored {
-        wanted.push(SIGHUP);
-    }
-    let Ok(mut signals) = signal_hook::iterator::Signals::new(&wanted) else {
-        return;
-    };
-    std::thread::spawn(move || {
-        for (count, sig) in signals.forever().enumerate() {
-            let name = match sig {
-                SIGINT => "SIGINT (Ctrl-C)",
-                SIGTERM => "SIGTERM",
-                _ => "SIGHUP",
-            };
-            if count > 0 {
-                std::process::exit(128 + sig);
-            }
-            esker_core::runner::stop_all();
-            // The terminal may be gone (SIGHUP): ignore write errors.
-            let _ = writeln!(
-                std::io::stderr(),
-                "\nesker: {name}: stopping at the next check; outputs, summary.json and restart.esk are written (send it again to quit at once)"
-            );
-            if sig == SIGHUP {
-                while esker_core::runner::runs_active() > 0 {
-                    std::thread::sleep(std::time::Duration::from_millis(20));
-                }
-                // Let a headless run report and exit as usual; end a TUI whose terminal
-                // is gone (it would wait for a key).
-                std::thread::sleep(std::time::Duration::from_secs(2));
-                std::process::exit(128 + sig);
-            }
-        }
-    });
+/// The scenario helpers under their former path, for `bench.rs` (`crate::headless::load`).
+mod headless {
+    pub use crate::cmd::load;
 }
 
 fn main() {
     let cli = Cli::parse();
-    install_signal_handlers();
+    signals::install_signal_handlers();
     let result = match cli.command {
         Some(Command::Run { scenario, out, threads, overrides, quiet, resume, force }) => {
-            headless::run_with(&scenario, out, threads, &overrides, quiet, resume, force)
+            cmd::run::run_with(&scenario, out, threads, &overrides, quiet, resume, force)
         }
-        Some(Command::Validate { scenarios, overrides }) => headless::validate(&scenarios, &overrides),
-        Some(Command::Plugins { load }) => headless::plugins(&load),
+        Some(Command::Validate { scenarios, overrides }) => cmd::validate::validate(&scenarios, &overrides),
+        Some(Command::Plugins { load }) => cmd::plugins::plugins(&load),
         Some(Command::Export { source, format, out }) => export::export(&source, format, &out),
-        Some(Command::Plot { run, observables, out }) => headless::plot(&run, &observables, out.as_deref()),
-        Some(Command::Prepare { scenario, ship, adopt, threads }) => headless::prepare(&scenario, ship, adopt.as_deref(), threads),
-        Some(Command::Test { paths, threads, out }) => headless::test(&paths, threads, out),
-        Some(Command::Sweep { sweep, out, jobs, shard, merge }) => sweep::sweep(&sweep, out, jobs, shard, merge),
+        Some(Command::Plot { run, observables, out }) => cmd::plot::plot(&run, &observables, out.as_deref()),
+        Some(Command::Prepare { scenario, ship, adopt, threads }) => cmd::prepare::prepare(&scenario, ship, adopt.as_deref(), threads),
+        Some(Command::Test { paths, threads, out }) => cmd::test::test(&paths, threads, out),
+        Some(Command::Sweep { sweep, out, jobs, shard, merge }) => cmd::sweep::sweep(&sweep, out, jobs, shard, merge),
         Some(Command::Study { study: StudyCommand::Accuracy { study, out, jobs, merge } }) => {
-            study::accuracy(&study, out, jobs, merge)
+            cmd::study::accuracy(&study, out, jobs, merge)
         }
         Some(Command::Bench { grains, steps, repeats, threads, scenario, vector_path, two_pass }) => {
             let mode = if two_pass { esker_core::kernel::step::StepMode::TwoPass } else { esker_core::kernel::step::StepMode::Fused };

@@ -101,7 +101,7 @@ fn run_ui(opts: &TuiOptions, target: &Path, app: &mut App) -> CmdResult {
     let mut worker: Option<WorkerHandle> = None;
     if app.single {
         // Load before taking the terminal, so a bad file is a plain error message.
-        let loaded = crate::headless::load(&target, &opts.overrides)?;
+        let loaded = crate::cmd::load(&target, &opts.overrides)?;
         start(&mut app, &mut worker, &opts, &target, loaded)?;
     }
     let result = {
@@ -144,7 +144,7 @@ fn fallback(opts: &TuiOptions, target: &Path) -> CmdResult {
             "esker: stdout is not a terminal, so the UI cannot open; running {} headless (as `esker run --force`: it replaces earlier results in its folder, as the UI does)",
             target.display()
         );
-        crate::headless::run_with(target, opts.out.clone(), opts.threads, &opts.overrides, false, false, true)
+        crate::cmd::run::run_with(target, opts.out.clone(), opts.threads, &opts.overrides, false, false, true)
     } else {
         eprintln!(
             "esker: stdout is not a terminal, so the UI cannot open. To run a scenario without it use\n    esker run {}/settled-box-quick.ron\n(or `esker tui FILE.ron`, which falls back to that). `esker --help` lists the commands.",
@@ -161,7 +161,7 @@ pub fn scan(dir: &Path, overrides: &[String]) -> Vec<ScenarioEntry> {
     collect(dir, &mut files, 0);
     files
         .iter()
-        .map(|p| match crate::headless::load(p, overrides) {
+        .map(|p| match crate::cmd::load(p, overrides) {
             Ok(l) => ScenarioEntry::from_loaded(p, &l),
             Err(e) => ScenarioEntry::from_error(p, format!("{e:#}")),
         })
@@ -172,7 +172,7 @@ fn collect(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) {
     let Ok(rd) = std::fs::read_dir(dir) else { return };
     let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
     entries.sort();
-    out.extend(entries.iter().filter(|p| p.is_file() && crate::headless::is_scenario_file(p)).cloned());
+    out.extend(entries.iter().filter(|p| p.is_file() && crate::cmd::is_scenario_file(p)).cloned());
     if depth < 4 {
         for d in entries.iter().filter(|p| p.is_dir()) {
             collect(d, out, depth + 1);
@@ -210,7 +210,7 @@ fn apply(app: &mut App, worker: &mut Option<WorkerHandle>, opts: &TuiOptions, cm
                 app.notice = Some("a run is still going".into());
                 return;
             }
-            match crate::headless::load(&path, &opts.overrides) {
+            match crate::cmd::load(&path, &opts.overrides) {
                 Ok(loaded) => {
                     if let Err(e) = start(app, worker, opts, &path, loaded) {
                         app.notice = Some(format!("{e:#}"));

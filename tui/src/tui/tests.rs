@@ -388,7 +388,7 @@ fn tiny() -> PathBuf {
 fn worker_streams_throttled_snapshots_and_writes_outputs() {
     let out = std::env::temp_dir().join(format!("esker-tui-worker-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let loaded = crate::headless::load(&tiny(), &[]).expect("tiny scenario loads");
+    let loaded = crate::cmd::load(&tiny(), &[]).expect("tiny scenario loads");
     let mut w = worker::spawn(loaded, out.clone(), Some(1), Duration::from_millis(100)).expect("spawn");
     let mut app = App::new(PathBuf::from("."), Vec::new());
     app.begin_run(tiny(), "tiny-box".into(), out.clone());
@@ -424,7 +424,7 @@ fn worker_streams_throttled_snapshots_and_writes_outputs() {
 fn worker_pauses_steps_and_stops_cleanly() {
     let out = std::env::temp_dir().join(format!("esker-tui-stop-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let loaded = crate::headless::load(&tiny(), &["stages[0].duration=50".into()]).expect("tiny scenario loads");
+    let loaded = crate::cmd::load(&tiny(), &["stages[0].duration=50".into()]).expect("tiny scenario loads");
     let mut w = worker::spawn(loaded, out.clone(), Some(1), Duration::from_millis(50)).expect("spawn");
     w.set_paused(true); // before the model exists: applied when it does
     let started = w.rx.recv_timeout(Duration::from_secs(30)).expect("started");

@@ -254,7 +254,7 @@ fn body(
     tx: Sender<WorkerMsg>,
     shared: Arc<Mutex<Shared>>,
 ) {
-    let pool = match crate::headless::pool(threads) {
+    let pool = match crate::cmd::pool(threads) {
         Ok(p) => p,
         Err(e) => {
             let _ = tx.send(WorkerMsg::Failed(format!("{e:#}")));

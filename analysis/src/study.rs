@@ -1,4 +1,4 @@
-//! `esker study accuracy STUDY.ron`: what accuracy costs in time.
+//! Accuracy studies (`esker study accuracy STUDY.ron`): what accuracy costs in time.
 //!
 //! A study lists knobs. Each knob runs one scenario over a ladder of values of one
 //! accuracy setting (a `--set` path: ε, E, the skin, the fluid grid...) or over a list of
@@ -6,23 +6,19 @@
 //! error of the quantities the science depends on against the knob's reference value
 //! (its most accurate setting), and the cost (wall time, particle-steps/s).
 //!
-//! Runs go to `DIR/runs/<knob>=<value>/` through the sweep's machinery
-//! ([`crate::sweep::run_parallel`], [`crate::sweep::RunFolder`]); the outputs are
-//! `DIR/accuracy.csv`, `DIR/accuracy.md` (a table to paste into a report) and one PNG per
-//! quantity, `DIR/pareto_<quantity>.png`: error against wall time, one line per knob.
+//! This module holds the study file's schema, the plan of its runs
+//! ([`KnobSpec::plan`]), where they lie (`DIR/runs/<knob>=<value>/`), the errors read
+//! back from their folders ([`knob_rows`]) and the `accuracy.csv` / `accuracy.md`
+//! tables. Running the study and drawing its figures is the binary's job.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context, Result};
-use esker_core::scenario::LoadedScenario;
 use serde::Deserialize;
 
-use crate::figures::{chart, Series, Style};
-use crate::headless;
-use crate::sweep::{run_parallel, RunFolder};
-use crate::CmdResult;
+use crate::run_folder::RunFolder;
+use crate::table::parse_lenient;
 
 /// A study file (`*.study.ron`).
 #[derive(Debug, Clone, Deserialize)]
@@ -98,7 +94,8 @@ impl Quantity {
             Quantity::Profile(c) => format!("{c} profile (RMS)"),
         }
     }
-    fn file_stem(&self) -> String {
+    /// Name in figure files (`pareto_<stem>.png`).
+    pub fn file_stem(&self) -> String {
         let s = match self {
             Quantity::Steady(o) => format!("steady_{o}"),
             Quantity::Final(o) => format!("final_{o}"),
@@ -136,7 +133,7 @@ pub struct Row {
 }
 
 /// `--set` text of a value: integers without an exponent (grid sizes, step intervals).
-fn value_text(v: f64) -> String {
+pub fn value_text(v: f64) -> String {
     if v.fract() == 0.0 && v.abs() < 1e15 {
         format!("{}", v as i64)
     } else {
@@ -144,17 +141,20 @@ fn value_text(v: f64) -> String {
     }
 }
 
-fn run_dir(out: &Path, knob: &KnobSpec, v: f64) -> PathBuf {
+/// The run folder of `knob` at value `v` under the study's output folder `out`.
+pub fn run_dir(out: &Path, knob: &KnobSpec, v: f64) -> PathBuf {
     out.join("runs").join(format!("{}={v:e}", knob.label))
 }
 
 impl KnobSpec {
-    fn reference_value(&self) -> f64 {
+    /// The value the errors are measured against.
+    pub fn reference_value(&self) -> f64 {
         self.reference.unwrap_or(self.values[0])
     }
 
-    /// Loads (and so validates) every run of the knob.
-    fn load(&self, dir: &Path) -> Result<Vec<(f64, LoadedScenario)>> {
+    /// Every run of the knob, checked: (value, scenario file, `--set` overrides), with
+    /// the files relative to the study's folder `dir`.
+    pub fn plan(&self, dir: &Path) -> Result<Vec<(f64, PathBuf, Vec<String>)>> {
         if self.values.is_empty() {
             bail!("knob `{}` lists no values", self.label);
         }
@@ -168,7 +168,7 @@ impl KnobSpec {
                 bail!("knob `{}`: `scenarios` needs one file per value and no `scenario`/`parameter`", self.label);
             }
             for (v, s) in self.values.iter().zip(&self.scenarios) {
-                out.push((*v, headless::load(&dir.join(s), &self.overrides)?));
+                out.push((*v, dir.join(s), self.overrides.clone()));
             }
         } else {
             let (s, p) = (&self.scenario, &self.parameter);
@@ -178,10 +178,30 @@ impl KnobSpec {
             for &v in &self.values {
                 let mut sets = self.overrides.clone();
                 sets.push(format!("{p}={}", value_text(v)));
-                out.push((v, headless::load(&dir.join(s), &sets)?));
+                out.push((v, dir.join(s), sets));
             }
         }
         Ok(out)
+    }
+}
+
+impl StudySpec {
+    /// Parses a study file's text (`path` for messages).
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        esker_core::scenario::parse_ron_text(text, path).map_err(|e| anyhow!("{e}"))
+    }
+
+    /// Every quantity of the study, once, in the order the knobs name them.
+    pub fn quantities(&self) -> Vec<Quantity> {
+        let mut quantities: Vec<Quantity> = Vec::new();
+        for k in &self.knobs {
+            for q in &k.quantities {
+                if !quantities.contains(q) {
+                    quantities.push(q.clone());
+                }
+            }
+        }
+        quantities
     }
 }
 
@@ -227,14 +247,15 @@ pub fn rms_difference(reference: &[(f64, f64)], run: &[(f64, f64)]) -> (f64, f64
 /// The last profile of a column of `profiles.csv`: (s, value), sorted by s.
 fn last_profile(dir: &Path, column: &str) -> Result<Vec<(f64, f64)>> {
     let text = std::fs::read_to_string(dir.join("profiles.csv")).context("no profiles.csv (a continuum run?)")?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let pos = |n: &str| header.iter().position(|h| *h == n);
-    let (ct, cs) = (pos("time").ok_or_else(|| anyhow!("profiles.csv has no time"))?, pos("s").ok_or_else(|| anyhow!("profiles.csv has no s"))?);
-    let c = pos(column).ok_or_else(|| anyhow!("profiles.csv has no column `{column}` (has {})", header.join(", ")))?;
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|f| f.parse().unwrap_or(f64::NAN)).collect()).collect();
-    let t_last = rows.iter().map(|r| r[ct]).fold(f64::NEG_INFINITY, f64::max);
-    let mut p: Vec<(f64, f64)> = rows.iter().filter(|r| r[ct] == t_last).map(|r| (r[cs], r[c])).collect();
+    let table = parse_lenient(&text).context("profiles.csv")?;
+    let (ct, cs) = (
+        table.column("time").ok_or_else(|| anyhow!("profiles.csv has no time"))?,
+        table.column("s").ok_or_else(|| anyhow!("profiles.csv has no s"))?,
+    );
+    let c = table.column(column).ok_or_else(|| anyhow!("profiles.csv has no column `{column}` (has {})", table.header.join(", ")))?;
+    let cell = |r: &Vec<f64>, k: usize| r.get(k).copied().unwrap_or(f64::NAN);
+    let t_last = table.rows.iter().map(|r| cell(r, ct)).fold(f64::NEG_INFINITY, f64::max);
+    let mut p: Vec<(f64, f64)> = table.rows.iter().filter(|r| cell(r, ct) == t_last).map(|r| (cell(r, cs), cell(r, c))).collect();
     p.sort_by(|a, b| a.0.total_cmp(&b.0));
     Ok(p)
 }
@@ -258,7 +279,7 @@ fn measure(dir: &Path, run: &RunFolder, q: &Quantity) -> Result<Measured> {
 }
 
 /// Builds the rows of one knob from its run folders.
-fn knob_rows(out: &Path, knob: &KnobSpec) -> Result<Vec<Row>> {
+pub fn knob_rows(out: &Path, knob: &KnobSpec) -> Result<Vec<Row>> {
     let rv = knob.reference_value();
     let ref_dir = run_dir(out, knob, rv);
     let reference = RunFolder::read(&ref_dir).with_context(|| format!("reference run {}", ref_dir.display()))?;
@@ -376,85 +397,6 @@ pub fn markdown(spec: &StudySpec, knobs: &[KnobSpec], rows: &[Row], total_wall_s
     s
 }
 
-fn write_outputs(out: &Path, spec: &StudySpec, rows: &[Row], total_wall_s: f64) -> Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(out)?;
-    std::fs::write(out.join("accuracy.csv"), csv(rows))?;
-    std::fs::write(out.join("accuracy.md"), markdown(spec, &spec.knobs, rows, total_wall_s))?;
-    let mut figures = Vec::new();
-    let mut quantities: Vec<Quantity> = Vec::new();
-    for k in &spec.knobs {
-        for q in &k.quantities {
-            if !quantities.contains(q) {
-                quantities.push(q.clone());
-            }
-        }
-    }
-    for q in &quantities {
-        let name = q.name();
-        let series: Vec<Series> = spec
-            .knobs
-            .iter()
-            .filter(|k| k.quantities.contains(q))
-            .map(|k| {
-                let mut pts: Vec<(f64, f64)> = rows
-                    .iter()
-                    .filter(|r| r.knob == k.label && r.quantity == name && r.error.is_finite() && r.wall_time_s.is_finite())
-                    .map(|r| (r.wall_time_s, r.error))
-                    .collect();
-                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                Series { label: k.label.clone(), points: pts, style: Style::Line }
-            })
-            .filter(|s| !s.points.is_empty())
-            .collect();
-        if series.is_empty() {
-            continue;
-        }
-        let path = out.join(format!("pareto_{}.png", q.file_stem()));
-        chart(&path, &format!("{}: error of {name} against cost", spec.name), "wall time [s]", &format!("error of {name}"), &series, true)?;
-        figures.push(path);
-    }
-    Ok(figures)
-}
-
-/// `esker study accuracy STUDY.ron [--out DIR] [--jobs J] [--merge]`.
-pub fn accuracy(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, merge: bool) -> CmdResult {
-    let started = Instant::now();
-    let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
-    let spec: StudySpec = esker_core::scenario::parse_ron_text(&text, file).map_err(|e| anyhow!("{e}"))?;
-    if spec.knobs.is_empty() {
-        bail!("{}: the study lists no knobs", file.display());
-    }
-    let dir = file.parent().unwrap_or(Path::new("."));
-    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&spec.name));
-    // Load every run first, so a typo fails before any computing.
-    let mut loaded = Vec::new();
-    for k in &spec.knobs {
-        for (v, l) in k.load(dir).with_context(|| format!("knob `{}`", k.label))? {
-            loaded.push((format!("{} = {v:e}", k.label), run_dir(&out, k, v), l));
-        }
-    }
-    if !merge {
-        eprintln!("esker study accuracy `{}`: {} knobs, {} runs → {}", spec.name, spec.knobs.len(), loaded.len(), out.display());
-        let runs: Vec<(String, PathBuf, &LoadedScenario)> = loaded.iter().map(|(a, b, c)| (a.clone(), b.clone(), c)).collect();
-        run_parallel(&runs, jobs)?;
-    }
-    let mut rows = Vec::new();
-    for k in &spec.knobs {
-        rows.extend(knob_rows(&out, k)?);
-    }
-    let total = if merge { f64::NAN } else { started.elapsed().as_secs_f64() };
-    let figures = write_outputs(&out, &spec, &rows, total)?;
-    print!("{}", markdown(&spec, &spec.knobs, &rows, total));
-    println!(
-        "wrote {0}/accuracy.csv, {0}/accuracy.md and {1} figures{2}",
-        out.display(),
-        figures.len(),
-        if total.is_finite() { format!(" in {total:.0} s") } else { String::new() }
-    );
-    let failed = rows.iter().filter(|r| r.status != "completed").count();
-    Ok(if failed > 0 { 1 } else { 0 })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -478,15 +420,5 @@ mod tests {
         assert_eq!(value_text(200.0), "200");
         assert_eq!(value_text(0.07), "7e-2");
         assert_eq!(value_text(7e9), "7000000000");
-    }
-
-    #[test]
-    fn the_shipped_quick_study_parses_and_loads() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/studies/quick.study.ron");
-        let text = std::fs::read_to_string(&path).unwrap();
-        let spec: StudySpec = esker_core::scenario::parse_ron_text(&text, &path).unwrap();
-        for k in &spec.knobs {
-            k.load(path.parent().unwrap()).unwrap_or_else(|e| panic!("knob {}: {e:#}", k.label));
-        }
     }
 }

@@ -1,0 +1,190 @@
+//! Sweeps: one scenario over a list of parameter values (the paper's N sweep, Figs 5 and
+//! 7). The sweep file's schema, where each value's run folder lies
+//! (`DIR/runs/<label>=<value>/`), what each run gives (the steady mean of the result
+//! observable) and the `sweep.csv` table. Running the sweep is the binary's job
+//! (`esker sweep`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Result};
+use serde::Deserialize;
+
+use crate::run_folder::RunFolder;
+
+/// A sweep file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    /// Name of the sweep.
+    pub name: String,
+    /// The scenario (relative to the sweep file).
+    pub scenario: String,
+    /// The `--set` path of the swept parameter.
+    pub parameter: String,
+    /// The values, in the scenario's units (SI).
+    pub values: Vec<f64>,
+    /// Short name of the parameter in tables and figures, e.g. `N`.
+    pub label: String,
+    /// Unit of the parameter in tables and fits, e.g. `kPa`.
+    #[serde(default)]
+    pub unit: String,
+    /// Factor from the scenario's unit to `unit` (1e-3 for Pa → kPa).
+    #[serde(default = "one")]
+    pub scale: f64,
+    /// The observable whose steady value is the result (e.g. `channel_width`).
+    pub observable: String,
+    /// Unit of the observable.
+    #[serde(default)]
+    pub observable_unit: String,
+    /// A time series to plot for every value (e.g. `mean_displacement`).
+    #[serde(default)]
+    pub series: Option<String>,
+    /// Unit of the series.
+    #[serde(default)]
+    pub series_unit: String,
+    /// Fit result = a · parameter + b over the runs whose result is positive (for the
+    /// channel width: the runs where a channel survives; a closed channel, W = 0, lies
+    /// off the linear law). The fit over every run is reported beside it.
+    #[serde(default)]
+    pub fit: bool,
+    /// Extra `--set` overrides applied to every run.
+    #[serde(default)]
+    pub overrides: Vec<String>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl SweepSpec {
+    /// Parses a sweep file's text (`path` for messages).
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        esker_core::scenario::parse_ron_text(text, path).map_err(|e| anyhow!("{e}"))
+    }
+
+    /// The scenario file, relative to the sweep file `file`.
+    pub fn scenario_path(&self, file: &Path) -> PathBuf {
+        file.parent().unwrap_or(Path::new(".")).join(&self.scenario)
+    }
+
+    /// The `--set` overrides of the run at `value`: the sweep's own, then the parameter.
+    pub fn run_overrides(&self, value: f64) -> Vec<String> {
+        let mut sets = self.overrides.clone();
+        sets.push(format!("{}={value:e}", self.parameter));
+        sets
+    }
+
+    /// The run folder of `value` under the sweep's output folder `out`.
+    pub fn run_dir(&self, out: &Path, value: f64) -> PathBuf {
+        // A label such as `dp/dx` must not nest folders.
+        let label: String = self.label.chars().map(|c| if c.is_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect();
+        out.join("runs").join(format!("{label}={value:e}"))
+    }
+}
+
+/// One run's result.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Parameter in the sweep's unit.
+    pub parameter: f64,
+    /// Result observable (mean over the steady window), in its unit.
+    pub value: f64,
+    /// Time from the start of the last stage to steady state, s (None: not steady).
+    pub time_to_steady: Option<f64>,
+    /// Wall time, s.
+    pub wall_time_s: f64,
+    /// Run status.
+    pub status: String,
+    /// (time since the last stage began, series value).
+    pub series: Vec<(f64, f64)>,
+}
+
+/// Parses `i/n` (1-based).
+pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let (i, n) = s.split_once('/').ok_or_else(|| anyhow!("--shard expects i/n, e.g. 1/4"))?;
+    let (i, n): (usize, usize) = (i.trim().parse()?, n.trim().parse()?);
+    if n == 0 || i == 0 || i > n {
+        bail!("--shard {s}: need 1 ≤ i ≤ n");
+    }
+    Ok((i, n))
+}
+
+/// Reads one run folder: the result is the mean of the observable over the steady
+/// window of the last stage (or over its last 10 % when it did not become steady).
+pub fn read_run(dir: &Path, spec: &SweepSpec, value: f64) -> Result<RunResult> {
+    let run = RunFolder::read(dir)?;
+    let series = match &spec.series {
+        Some(name) => run.series(name).unwrap_or_default(),
+        None => Vec::new(),
+    };
+    Ok(RunResult {
+        parameter: value * spec.scale,
+        value: run.steady_mean(&spec.observable)?,
+        time_to_steady: run.time_to_steady(),
+        wall_time_s: run.wall_time_s(),
+        status: run.status.clone(),
+        series,
+    })
+}
+
+/// Every value's result from the run folders under `out`; an error lists the missing or
+/// unreadable ones.
+pub fn collect(out: &Path, spec: &SweepSpec) -> Result<Vec<RunResult>> {
+    let mut results = Vec::new();
+    let mut missing = Vec::new();
+    for &v in &spec.values {
+        let dir = spec.run_dir(out, v);
+        match read_run(&dir, spec, v) {
+            Ok(r) => results.push(r),
+            Err(e) => missing.push(format!("{}: {e:#}", dir.display())),
+        }
+    }
+    if !missing.is_empty() {
+        bail!("missing or unreadable runs (run the missing shards first):\n{}", missing.join("\n"));
+    }
+    Ok(results)
+}
+
+/// The `sweep.csv` table.
+pub fn table_csv(spec: &SweepSpec, results: &[RunResult]) -> String {
+    let unit = |u: &str| if u.is_empty() { String::new() } else { format!("_{u}") };
+    let mut csv = format!(
+        "{}{},{}{},time_to_steady_s,steady,wall_time_s,status\n",
+        spec.label,
+        unit(&spec.unit),
+        spec.observable,
+        unit(&spec.observable_unit)
+    );
+    for r in results {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            r.parameter,
+            r.value,
+            r.time_to_steady.map(|t| t.to_string()).unwrap_or_default(),
+            r.time_to_steady.is_some(),
+            r.wall_time_s,
+            r.status
+        ));
+    }
+    csv
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_refuse_nonsense() {
+        assert_eq!(parse_shard("2/3").unwrap(), (2, 3));
+        assert!(parse_shard("0/3").is_err() && parse_shard("4/3").is_err() && parse_shard("x").is_err());
+    }
+
+    #[test]
+    fn run_folders_do_not_nest_on_a_slash() {
+        let text = r#"(name: "s", scenario: "x.ron", parameter: "p", values: [1.0], label: "dp/dx", observable: "w")"#;
+        let spec = SweepSpec::parse(text, Path::new("s.sweep.ron")).unwrap();
+        assert_eq!(spec.run_dir(Path::new("out"), -100.0), Path::new("out/runs/dp_dx=-1e2"));
+        assert_eq!(spec.run_overrides(5e3), ["p=5e3"]);
+        assert_eq!(spec.scenario_path(Path::new("a/s.sweep.ron")), Path::new("a/x.ron"));
+    }
+}

@@ -1,0 +1,181 @@
+//! `esker sweep SWEEP.ron [--out DIR] [--jobs J] [--shard i/n] [--merge]`: one scenario
+//! over a list of parameter values, in parallel, with a table, a linear fit and figures
+//! (the paper's N sweep, Figs 5 and 7).
+//!
+//! Each value runs as a full `esker run` into `DIR/runs/<label>=<value>/`. The table is
+//! built from those folders (`esker_analysis::sweep`), so a sweep split over machines
+//! with `--shard i/n` is completed by copying the run folders into one `DIR` and running
+//! `esker sweep SWEEP.ron --out DIR --merge`.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use anyhow::{anyhow, bail, Context, Result};
+use esker_analysis::linear_fit;
+use esker_analysis::sweep::{self, parse_shard, RunResult, SweepSpec};
+use esker_core::scenario::LoadedScenario;
+
+use super::{load, pool};
+use crate::figures::{chart, Series, Style};
+use crate::CmdResult;
+
+/// `esker sweep`.
+pub fn sweep(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, shard: Option<String>, merge: bool) -> CmdResult {
+    let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let spec = SweepSpec::parse(&text, file)?;
+    if spec.values.is_empty() {
+        bail!("{}: the sweep lists no values", file.display());
+    }
+    let scenario = spec.scenario_path(file);
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&spec.name));
+    // Validate every run up front, so a typo fails before hours of computing.
+    let mut loaded = Vec::new();
+    for &v in &spec.values {
+        loaded.push((v, load(&scenario, &spec.run_overrides(v))?));
+    }
+    if !merge {
+        let (si, sn) = match &shard {
+            Some(s) => parse_shard(s)?,
+            None => (1, 1),
+        };
+        let mine: Vec<_> = loaded.iter().enumerate().filter(|(k, _)| k % sn == si - 1).map(|(_, x)| x).collect();
+        let runs: Vec<(String, PathBuf, &LoadedScenario)> =
+            mine.iter().map(|(v, l)| (format!("{} = {v:e}", spec.label), spec.run_dir(&out, *v), l)).collect();
+        eprintln!(
+            "esker sweep `{}`: {} runs of {}{}",
+            spec.name,
+            mine.len(),
+            scenario.display(),
+            shard.as_ref().map(|s| format!(", shard {s}")).unwrap_or_default()
+        );
+        run_parallel(&runs, jobs)?;
+        if sn > 1 {
+            eprintln!("shard {si}/{sn} done; copy every shard's {}/runs into one folder and run with --merge", out.display());
+            return Ok(0);
+        }
+    }
+    let results = sweep::collect(&out, &spec)?;
+    write_outputs(&out, &spec, &results)
+}
+
+/// Runs scenarios into their folders, `jobs` at a time (default: one per core, each on
+/// cores/jobs threads), after building each distinct scenario once so that shared
+/// preparation stages are run and cached before the parallel runs. `runs` holds
+/// (label for the log, output folder, scenario). Fails if a run could not start; a run
+/// that starts and fails leaves its status in its folder's summary.json.
+pub fn run_parallel(runs: &[(String, PathBuf, &LoadedScenario)], jobs: Option<usize>) -> Result<()> {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let jobs = jobs.unwrap_or(cores).clamp(1, runs.len().max(1));
+    let threads = (cores / jobs).max(1);
+    eprintln!("  {} runs: {jobs} jobs × {threads} threads", runs.len());
+    let mut prepared: Vec<&Path> = Vec::new();
+    for (_, _, l) in runs {
+        if !prepared.contains(&l.path.as_path()) {
+            prepared.push(&l.path);
+            let pool = pool(Some(cores))?;
+            pool.install(|| esker_core::build::build_model(l)).map_err(|e| anyhow!("{e}"))?;
+        }
+    }
+    let next = AtomicUsize::new(0);
+    let failures = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                let Some((label, dir, l)) = runs.get(k) else { break };
+                eprintln!("  {label}: running → {}", dir.display());
+                match super::run::execute(l, dir, Some(threads), false) {
+                    Ok(o) => eprintln!("  {label}: {:?} in {:.1} s", o.status, o.wall_time_s),
+                    Err(e) => failures.lock().unwrap().push(format!("{label}: {e:#}")),
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap();
+    if !failures.is_empty() {
+        bail!("some runs could not start:\n{}", failures.join("\n"));
+    }
+    Ok(())
+}
+
+fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResult {
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join("sweep.csv"), sweep::table_csv(spec, results))?;
+    println!("{:>10} {:>14} {:>16} {:>10}", format!("{} [{}]", spec.label, spec.unit), spec.observable, "time to steady", "wall time");
+    for r in results {
+        println!(
+            "{:>10} {:>14.5} {:>16} {:>9.1}s  {}",
+            r.parameter,
+            r.value,
+            r.time_to_steady.map(|t| format!("{t:.3} s")).unwrap_or_else(|| "not steady".into()),
+            r.wall_time_s,
+            r.status
+        );
+    }
+    let pts: Vec<(f64, f64)> = results.iter().map(|r| (r.parameter, r.value)).collect();
+    let mut figure = vec![Series { label: format!("{} (runs)", spec.observable), points: pts.clone(), style: Style::Points }];
+    if spec.fit {
+        let open: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.1 > 0.0).collect();
+        let fit = linear_fit(&open)
+            .ok_or_else(|| anyhow!("cannot fit: need at least two runs with a positive {}", spec.observable))?;
+        let all = linear_fit(&pts);
+        let doc = serde_json::json!({
+            "a": fit.a, "b": fit.b, "a_std": fit.a_std, "b_std": fit.b_std,
+            "model": format!("{} = a * {} + b", spec.observable, spec.label),
+            "a_unit": format!("{}/{}", spec.observable_unit, spec.unit), "b_unit": spec.observable_unit,
+            "points": open.len(),
+            "excluded": format!("{} runs with {} <= 0 (closed)", pts.len() - open.len(), spec.observable),
+            "all_runs": all.map(|f| serde_json::json!({"a": f.a, "b": f.b, "a_std": f.a_std, "b_std": f.b_std, "points": pts.len()})),
+        });
+        std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&doc)?)?;
+        println!(
+            "fit over the {} runs with {} > 0: {} = a·{} + b with a = {:.4e} ± {:.2e} {}/{}, b = {:.4} ± {:.3} {}",
+            open.len(),
+            spec.observable,
+            spec.observable,
+            spec.label,
+            fit.a,
+            fit.a_std,
+            spec.observable_unit,
+            spec.unit,
+            fit.b,
+            fit.b_std,
+            spec.observable_unit
+        );
+        if let Some(f) = all {
+            println!("fit over all {} runs: a = {:.4e} ± {:.2e}, b = {:.4} ± {:.3}", pts.len(), f.a, f.a_std, f.b, f.b_std);
+        }
+        let (lo, hi) = open.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.0), h.max(p.0)));
+        figure.push(Series {
+            label: format!("fit (W > 0) a = {:.3e}, b = {:.3}", fit.a, fit.b),
+            points: vec![(lo, fit.a * lo + fit.b), (hi, fit.a * hi + fit.b)],
+            style: Style::Line,
+        });
+    }
+    chart(
+        &out.join(format!("{}.png", spec.observable)),
+        &format!("{}: {} against {}", spec.name, spec.observable, spec.label),
+        &format!("{} [{}]", spec.label, spec.unit),
+        &format!("{} [{}]", spec.observable, spec.observable_unit),
+        &figure,
+        true,
+    )?;
+    if let Some(series) = &spec.series {
+        let lines: Vec<Series> = results
+            .iter()
+            .map(|r| Series { label: format!("{} = {} {}", spec.label, r.parameter, spec.unit), points: r.series.clone(), style: Style::Line })
+            .collect();
+        chart(
+            &out.join(format!("{series}.png")),
+            &format!("{}: {series} against time", spec.name),
+            "time since the stage began [s]",
+            &if spec.series_unit.is_empty() { series.clone() } else { format!("{series} [{}]", spec.series_unit) },
+            &lines,
+            true,
+        )?;
+    }
+    println!("wrote {}/sweep.csv{} and figures", out.display(), if spec.fit { ", fit.json" } else { "" });
+    let failed = results.iter().filter(|r| r.status != "completed").count();
+    Ok(if failed > 0 { 1 } else { 0 })
+}

@@ -23,8 +23,10 @@
 //!   `esker-plugin-abi`), listed in a scenario's `plugins`.
 //! - [`admission`]: what a scene will need (grains, memory) checked against the machine
 //!   before any work; [`lock`]: one writer per output folder.
+//! - [`observer`]: the events of a run ([`observer::Observer`]); [`output`]: the CSV and
+//!   VTK writers, observers attached by the front end.
 //! - [`runner`]: the [`runner::Executor`] with observers, steady-state stops,
-//!   expectations and checkpoints; [`output`]: CSV, VTK and summary writers.
+//!   expectations and checkpoints; [`stop`]: the process-wide stop request.
 //!
 //! Determinism: every parallel sweep writes disjoint outputs, and every reduction sums
 //! fixed-size chunks in a fixed order, so a scene gives the same bits with any number of
@@ -44,11 +46,13 @@ pub mod grains;
 pub mod kernel;
 pub mod model;
 pub mod neighbors;
+pub mod observer;
 pub mod output;
 pub mod packing;
 pub mod plugin;
 pub mod rng;
 pub mod runner;
 pub mod scenario;
+pub mod stop;
 
 pub use glam::DVec3;

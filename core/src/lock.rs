@@ -94,7 +94,7 @@ impl Lock {
     }
 
     /// Takes the lock file `path`, waiting while another process holds it: `on_wait` is
-    /// told the owner's pid once. A stop ([`crate::runner::stop_all`]) while waiting
+    /// told the owner's pid once. A stop ([`crate::stop::stop_all`]) while waiting
     /// returns [`crate::error::ModelError::Stopped`].
     pub fn acquire_waiting(path: &Path, what: &str, mut on_wait: impl FnMut(Option<u32>)) -> Result<Lock, crate::error::ModelError> {
         let mut told = false;
@@ -106,7 +106,7 @@ impl Lock {
                         on_wait(pid);
                         told = true;
                     }
-                    if crate::runner::stop_all_requested() {
+                    if crate::stop::stop_all_requested() {
                         return Err(crate::error::ModelError::Stopped(format!("waiting for {what}")));
                     }
                     std::thread::sleep(std::time::Duration::from_millis(100));

@@ -1,5 +1,6 @@
-//! Writers: ParaView `.vtu`/`.pvd`, the observables CSV and `summary.json`. The CSV,
-//! PVD and summary writers are runner [`Observer`](crate::runner::Observer)s.
+//! Writers: ParaView `.vtu`/`.pvd` and the observables CSV. The CSV and PVD writers are
+//! [`Observer`]s that a front end attaches to a run ([`run_writers`]); they know the
+//! run's events ([`crate::observer`]), not the runner.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -7,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 
-use crate::runner::{Observer, RunInfo, RunOutcome, Sample};
+use crate::observer::{Observer, RunInfo, RunOutcome, Sample};
 
 /// Writes grains as VTK unstructured-grid points (ASCII), with scalar and vector point data.
 pub fn write_vtu_points(
@@ -55,6 +56,13 @@ pub fn write_vtu_points(
     }
     writeln!(w, "</PointData></Piece></UnstructuredGrid></VTKFile>")?;
     Ok(())
+}
+
+/// The file writers of a run folder `dir`: `observables.csv` ([`CsvWriter`]) and
+/// `series.pvd` ([`PvdWriter`]), in that order, for
+/// [`Executor::with_writers`](crate::runner::Executor::with_writers).
+pub fn run_writers(dir: &Path) -> Vec<Box<dyn Observer>> {
+    vec![Box::new(CsvWriter::new(dir)), Box::new(PvdWriter::new(dir))]
 }
 
 fn fmt_value(v: f64) -> String {

@@ -73,7 +73,8 @@ fn execute_locked(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, p
         key,
         scenario_key,
     };
-    let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out.to_path_buf())).with_checkpoints(spec);
+    let writers = esker_core::output::run_writers(out);
+    let mut ex = Executor::with_writers(model, loaded.scenario.clone(), Some(out.to_path_buf()), writers).with_checkpoints(spec);
     if progress {
         ex.observe(Box::new(Progress::new()));
     }

@@ -270,7 +270,8 @@ fn body(
     };
     // Periodic and stop checkpoints as `esker run` saves them, so `esker run --resume`
     // can continue a run stopped in the TUI (or cut off with its SSH session).
-    let mut ex = Executor::new(model, loaded.scenario.clone(), Some(out.clone()));
+    let writers = esker_core::output::run_writers(&out);
+    let mut ex = Executor::with_writers(model, loaded.scenario.clone(), Some(out.clone()), writers);
     if let (Ok(key), Ok(scenario_key)) = (esker_core::build::run_key(&loaded), esker_core::build::cache_key(&loaded)) {
         let spec = esker_core::runner::CheckpointSpec {
             dir: out,

@@ -368,7 +368,19 @@ PluginDeclaration{abi:AbiBlock,name:StrRef,version:StrRef,factory_count:usize,fa
 AbiBlock{magic:u64,abi_version:u32,block_size:u32,layout_hash:u64,pointer_width:u32,struct_count:u32,\
 struct_sizes:[u32;11],struct_aligns:[u32;11]}";
 
-const fn fnv1a(bytes: &[u8], mut h: u64) -> u64 {
+/// The FNV-1a 64-bit offset basis, where [`fnv1a_from`] starts.
+pub const FNV1A_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a 64-bit hash of `bytes`: the one implementation esker has, for the layout hash
+/// here and for the host's checkpoint and cache keys (`const`, so the layout hash is
+/// computed at compile time).
+pub const fn fnv1a(bytes: &[u8]) -> u64 {
+    fnv1a_from(bytes, FNV1A_OFFSET)
+}
+
+/// FNV-1a 64-bit hash of `bytes` continuing from the hash `h` of what came before
+/// ([`FNV1A_OFFSET`] for nothing).
+pub const fn fnv1a_from(bytes: &[u8], mut h: u64) -> u64 {
     let mut k = 0;
     while k < bytes.len() {
         h ^= bytes[k] as u64;
@@ -379,11 +391,11 @@ const fn fnv1a(bytes: &[u8], mut h: u64) -> u64 {
 }
 
 const fn compute_layout_hash() -> u64 {
-    let mut h = fnv1a(LAYOUT_DESCRIPTION.as_bytes(), 0xcbf2_9ce4_8422_2325);
+    let mut h = fnv1a_from(LAYOUT_DESCRIPTION.as_bytes(), FNV1A_OFFSET);
     let mut k = 0;
     while k < STRUCT_COUNT {
-        h = fnv1a(&(SIZES[k] as u64).to_le_bytes(), h);
-        h = fnv1a(&(ALIGNS[k] as u64).to_le_bytes(), h);
+        h = fnv1a_from(&(SIZES[k] as u64).to_le_bytes(), h);
+        h = fnv1a_from(&(ALIGNS[k] as u64).to_le_bytes(), h);
         k += 1;
     }
     h
@@ -874,6 +886,15 @@ macro_rules! declare_plugin {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn fnv1a_gives_the_published_test_vectors() {
+        assert_eq!(fnv1a(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a(b"foobar"), 0x8594_4171_f739_67e8);
+        assert_eq!(fnv1a_from(b"bar", fnv1a(b"foo")), fnv1a(b"foobar"));
+    }
+
     use super::*;
 
     #[test]

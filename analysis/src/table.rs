@@ -38,11 +38,14 @@ pub fn parse_lenient(text: &str) -> Result<Table> {
     Ok(Table { header, rows })
 }
 
+/// The header's names and, per column, its (time, value) points.
+pub type Columns = (Vec<String>, Vec<Vec<(f64, f64)>>);
+
 /// The columns of an esker `observables.csv` (text of `csv`, named in messages): the
 /// header's names and, per column, the (time, value) points with a finite value (empty
 /// cells, not available in a stage, are left out). Strict: a row with another number of
 /// cells than the header, or a cell that is not a number, is an error naming the line.
-pub fn observable_columns(text: &str, csv: &Path) -> Result<(Vec<String>, Vec<Vec<(f64, f64)>>)> {
+pub fn observable_columns(text: &str, csv: &Path) -> Result<Columns> {
     let mut rd = reader(text.as_bytes());
     let header: Vec<String> = rd.headers().map(|h| h.iter().map(str::to_string).collect()).unwrap_or_default();
     if header.len() < 3 || header[0] != "time" || header[1] != "stage" {
@@ -72,7 +75,7 @@ pub fn observable_columns(text: &str, csv: &Path) -> Result<(Vec<String>, Vec<Ve
 }
 
 /// Reads the file `csv` with [`observable_columns`].
-pub fn read_observable_columns(csv: &Path) -> Result<(Vec<String>, Vec<Vec<(f64, f64)>>)> {
+pub fn read_observable_columns(csv: &Path) -> Result<Columns> {
     let text = std::fs::read_to_string(csv).with_context(|| format!("cannot read {}", csv.display()))?;
     observable_columns(&text, csv)
 }

@@ -9,7 +9,7 @@
 //!   receives samples); the process-wide stop is [`crate::stop`];
 //! - [`checkpoint`]: resumable checkpoints (`restart.json` beside `restart.esk`);
 //! - [`criteria`]: steady-state stops and expectations;
-//! - [`summary`]: `summary.json`.
+//! - [`summary`], which writes `summary.json`.
 //!
 //! The events observers receive are [`crate::observer`]'s, re-exported here; the file
 //! writers ([`crate::output`]) are observers that the front end hands to

@@ -95,6 +95,10 @@ fn grains_of(loaded: &LoadedScenario, depth: usize) -> Result<(u64, String, Opti
             let len = std::fs::metadata(dir.join(f)).map(|m| m.len()).unwrap_or(0);
             (len / 100, "grains".into(), None)
         }
+        // A grain takes at least one line of an imported file.
+        Some(GrainSource::LammpsData(spec)) | Some(GrainSource::Csv(spec)) => {
+            (crate::interop::line_count(&dir.join(&spec.file)), "grains.file".into(), None)
+        }
         Some(GrainSource::Prepared(p)) => {
             let l = prep(&p.scenario)?;
             let (n, _, r) = grains_of(&l, depth + 1)?;
@@ -307,7 +311,7 @@ pub fn check_build(loaded: &LoadedScenario) -> Result<(), ScenarioError> {
         let radius = radius.min(0.25 * size.min_element());
         probe.scenario.grains = Some(GrainSource::Explicit(ExplicitSpec {
             density: 2600.0,
-            grains: vec![GrainSpec { position: centre, radius, velocity: DVec3::ZERO, fixed: false }],
+            grains: vec![GrainSpec { position: centre, radius, velocity: DVec3::ZERO, ..Default::default() }],
         }));
         probe.scenario.domain = Some(domain);
     }

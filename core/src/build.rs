@@ -81,6 +81,13 @@ pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError
             let (g, d) = tile(&w, t)?;
             (g, Some(d))
         }
+        GrainSource::LammpsData(_) | GrainSource::Csv(_) => {
+            let domain = s.domain.as_ref().map(|d| Domain { lo: d.lo, hi: d.hi, periodic: [d.periodic.0, d.periodic.1, d.periodic.2] });
+            let imported = crate::interop::import(source, &ctx.scenario_dir, domain.as_ref())
+                .expect("an imported source")
+                .map_err(|e| ModelError::Setup(e.to_string()))?;
+            (imported.grains, imported.domain)
+        }
         other => (packing::generate(other, s.seed)?, None),
     };
     if grains.is_empty() {
@@ -166,6 +173,11 @@ fn key_of(loaded: &LoadedScenario, overrides: &[String]) -> Result<u64, ModelErr
         Some(GrainSource::File(f)) => {
             let bytes = std::fs::read(dir.join(f)).unwrap_or_default();
             text.push_str(&format!("|file:{:016x}", crate::dem::fnv1a(&bytes)));
+            None
+        }
+        Some(GrainSource::LammpsData(spec)) | Some(GrainSource::Csv(spec)) => {
+            let bytes = crate::interop::file_bytes(&dir.join(&spec.file)).unwrap_or_default();
+            text.push_str(&format!("|import:{:016x}", crate::dem::fnv1a(&bytes)));
             None
         }
         _ => None,

@@ -19,6 +19,7 @@
 //! - [`scenario`]: RON scenario schema, errors with file:line:column and field path,
 //!   `--set` overrides, validation.
 //! - [`build`]: scenario → model, building only what the scene declares.
+//! - [`interop`]: grains from and to LAMMPS / LIGGGHTS data files and CSV tables.
 //! - [`dynamic`]: contact laws from plugin libraries loaded at run time (C ABI of
 //!   `esker-plugin-abi`), listed in a scenario's `plugins`.
 //! - [`admission`]: what a scene will need (grains, memory) checked against the machine
@@ -38,6 +39,7 @@ pub mod error;
 pub mod finite;
 pub mod fluid;
 pub mod geometry;
+pub mod interop;
 pub mod lock;
 pub mod log;
 pub mod grains;

@@ -17,16 +17,21 @@ pub fn generate(source: &GrainSource, seed: u64) -> Result<GrainSet, ModelError>
         GrainSource::Explicit(e) => {
             let mut g = GrainSet::new();
             for spec in &e.grains {
-                let k = g.push(spec.position, spec.radius, e.density);
+                let k = g.push(spec.position, spec.radius, spec.density.unwrap_or(e.density));
                 g.velocity[k] = spec.velocity;
+                g.angular_velocity[k] = spec.angular_velocity;
                 if spec.fixed {
                     g.flags[k] = GrainFlags(GrainFlags::FIXED | GrainFlags::NO_ROTATION);
                 }
             }
             Ok(g)
         }
-        GrainSource::File(_) | GrainSource::Prepared(_) | GrainSource::Tiled(_) => {
-            Err(ModelError::Setup("file, prepared and tiled grains are built by the scene builder (esker_core::build)".into()))
+        GrainSource::File(_)
+        | GrainSource::LammpsData(_)
+        | GrainSource::Csv(_)
+        | GrainSource::Prepared(_)
+        | GrainSource::Tiled(_) => {
+            Err(ModelError::Setup("file, imported, prepared and tiled grains are built by the scene builder (esker_core::build)".into()))
         }
     }
 }

@@ -99,6 +99,17 @@ pub enum GrainSource {
     /// Grains loaded from a checkpoint or grain file written by esker (path relative to
     /// the scenario file).
     File(String),
+    /// Grains read from a LAMMPS / LIGGGHTS data file (`read_data` format, `atom_style
+    /// sphere`: id type diameter density x y z, optional `Velocities` with v and ω; SI
+    /// units), path relative to the scenario file: `LammpsData("bed.data")`, or
+    /// `LammpsData((file: "bed.data", fixed_types: [2]))`. Without a `domain`, the box
+    /// is the file's (`xlo xhi` ...), with no periodic axis. See [`crate::interop`].
+    LammpsData(ImportSpec),
+    /// Grains read from a CSV table with a header naming its columns (x, y, z, radius
+    /// required; id, type, density, fixed, vx vy vz, wx wy wz optional; SI units), path
+    /// relative to the scenario file: `Csv("grains.csv")`, or `Csv((file: "grains.csv",
+    /// density: 2500.0))`. Needs a `domain`. See [`crate::interop::csv`].
+    Csv(ImportSpec),
     /// The final grains (and box) of another scenario, run once and cached (see
     /// [`crate::build`]): preparation stages that sweeps and reruns share.
     Prepared(PreparedSpec),
@@ -106,6 +117,77 @@ pub enum GrainSource {
     /// times, the top `flank_rows` rows only over the first `flank_columns` columns; the
     /// rest is the open channel on the +x side.
     Tiled(TiledSpec),
+}
+
+/// A grain file of another code ([`GrainSource::LammpsData`], [`GrainSource::Csv`]).
+///
+/// Written as the path alone (`Csv("grains.csv")`) or as a struct with the options
+/// (`Csv((file: "grains.csv", density: 2500.0, fixed_types: [2]))`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportSpec {
+    /// The file, relative to the scenario file.
+    pub file: String,
+    /// Density ρ_g of grains whose row gives none (a CSV table without a `density`
+    /// column), kg/m³; a LAMMPS data file gives every grain's density.
+    pub density: f64,
+    /// Grain types (the file's `type` column, 1, 2, ...) whose grains are fixed: they
+    /// never move or rotate, as LAMMPS `fix freeze` on `group base type 2` holds them.
+    pub fixed_types: Vec<u32>,
+}
+
+impl ImportSpec {
+    /// The options written out, as the struct form lists them.
+    const FIELDS: &'static [&'static str] = &["file", "density", "fixed_types"];
+}
+
+impl Serialize for ImportSpec {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        if self.density == default_density() && self.fixed_types.is_empty() {
+            return serializer.serialize_str(&self.file);
+        }
+        let mut m = serializer.serialize_map(Some(3))?;
+        m.serialize_entry("file", &self.file)?;
+        m.serialize_entry("density", &self.density)?;
+        m.serialize_entry("fixed_types", &self.fixed_types)?;
+        m.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for ImportSpec {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct SpecVisitor;
+        impl<'de> Visitor<'de> for SpecVisitor {
+            type Value = ImportSpec;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a file name (\"grains.csv\") or `(file: \"grains.csv\", density: 2600.0, fixed_types: [2])`")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<ImportSpec, E> {
+                Ok(ImportSpec { file: v.to_string(), density: default_density(), fixed_types: Vec::new() })
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<ImportSpec, A::Error> {
+                let mut file: Option<String> = None;
+                let mut density: Option<f64> = None;
+                let mut fixed_types: Option<Vec<u32>> = None;
+                while let Some(key) = map.next_key_seed(KeySeed)? {
+                    match key.as_str() {
+                        "file" if file.is_none() => file = Some(map.next_value()?),
+                        "density" if density.is_none() => density = Some(map.next_value()?),
+                        "fixed_types" if fixed_types.is_none() => fixed_types = Some(map.next_value()?),
+                        "file" | "density" | "fixed_types" => {
+                            return Err(de::Error::custom(format!("field `{key}` is given twice")));
+                        }
+                        other => return Err(de::Error::unknown_field(other, ImportSpec::FIELDS)),
+                    }
+                }
+                Ok(ImportSpec {
+                    file: file.ok_or_else(|| de::Error::missing_field("file"))?,
+                    density: density.unwrap_or_else(default_density),
+                    fixed_types: fixed_types.unwrap_or_default(),
+                })
+            }
+        }
+        deserializer.deserialize_any(SpecVisitor)
+    }
 }
 
 /// A preparation scenario whose final state seeds this one.
@@ -229,7 +311,7 @@ pub struct ExplicitSpec {
 }
 
 /// One listed grain.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GrainSpec {
     /// Centre, m.
@@ -239,10 +321,21 @@ pub struct GrainSpec {
     /// Initial velocity, m/s.
     #[serde(default)]
     pub velocity: DVec3,
-    /// Whether the grain never moves.
+    /// Initial angular velocity ω, rad/s.
+    #[serde(default)]
+    pub angular_velocity: DVec3,
+    /// Density ρ_g of this grain, kg/m³ (None: the list's `density`).
+    #[serde(default)]
+    pub density: Option<f64>,
+    /// Type (1, 2, ...), as LAMMPS numbers its atom types: checked, and kept for the
+    /// user's bookkeeping only; esker's grains have no type (one contact law for all).
+    #[serde(default, rename = "type")]
+    pub kind: Option<u32>,
+    /// Whether the grain never moves (nor rotates).
     #[serde(default)]
     pub fixed: bool,
 }
+
 
 fn default_density() -> f64 {
     2600.0
@@ -1097,6 +1190,12 @@ impl LoadedScenario {
                     if !(g.radius > 0.0 && g.radius.is_finite()) {
                         bad(&format!("grains.grains[{k}].radius"), format!("radius {} m must be positive", g.radius));
                     }
+                    if let Some(rho) = g.density {
+                        check_density(&mut bad, &format!("grains.grains[{k}].density"), rho);
+                    }
+                    if g.kind == Some(0) {
+                        bad(&format!("grains.grains[{k}].type"), "type 0: types are numbered 1, 2, 3, ... as in LAMMPS".into());
+                    }
                 }
             }
             Some(GrainSource::Tiled(t)) => {
@@ -1123,6 +1222,15 @@ impl LoadedScenario {
                     }
                 }
             }
+            Some(GrainSource::LammpsData(spec)) | Some(GrainSource::Csv(spec)) => {
+                if spec.file.trim().is_empty() {
+                    bad("grains.file", "the file name is empty".into());
+                }
+                check_density(&mut bad, "grains.density", spec.density);
+                if spec.fixed_types.contains(&0) {
+                    bad("grains.fixed_types", "type 0: types are numbered 1, 2, 3, ... as in LAMMPS".into());
+                }
+            }
             Some(GrainSource::File(_)) | None => {}
         }
         if let Some(d) = &s.domain {
@@ -1130,9 +1238,11 @@ impl LoadedScenario {
                 bad("domain.hi", "the box's upper corner must lie above its lower corner on every axis".into());
             }
         }
-        let derives_domain = matches!(s.grains, Some(GrainSource::Prepared(_)) | Some(GrainSource::Tiled(_)));
+        let derives_domain =
+            matches!(s.grains, Some(GrainSource::Prepared(_)) | Some(GrainSource::Tiled(_)) | Some(GrainSource::LammpsData(_)));
         if s.grains.is_some() && s.domain.is_none() && !derives_domain {
-            bad("domain", "a scene with grains needs a `domain`".into());
+            let why = if matches!(s.grains, Some(GrainSource::Csv(_))) { " (a CSV table has no box)" } else { "" };
+            bad("domain", format!("a scene with grains needs a `domain`{why}"));
         }
         for (k, m) in s.modules.iter().enumerate() {
             if let Some(j) = s.modules[..k].iter().position(|o| o.plugin == m.plugin) {

@@ -1,5 +1,7 @@
 //! `esker export`: a run's final state (or any checkpoint or shipped packing) as a LAMMPS
 //! data file or a CSV table, so a scene can be continued or compared in another code.
+//! Reading the file back as a `LammpsData` or `Csv` grain source gives the same grains bit
+//! for bit (the writers are `esker_core::interop`'s).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -11,10 +13,12 @@ use crate::CmdResult;
 /// Output formats of `esker export`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExportFormat {
-    /// LAMMPS `read_data` file, `atom_style sphere` (id type diameter density x y z), with
-    /// a Velocities section (v and ω).
+    /// LAMMPS `read_data` file, `atom_style sphere` (id type diameter density x y z;
+    /// type 1 free, 2 fixed), with a Velocities section (v and ω), SI units.
     LammpsData,
-    /// CSV with a header: id, x, y, z, radius, density, vx, vy, vz, wx, wy, wz, fixed.
+    /// CSV with a header: id, type, x, y, z, radius, density, vx, vy, vz, wx, wy, wz,
+    /// fixed, contacts, normal_force_sum, contact_pressure (see
+    /// `esker_core::interop::write_csv`).
     Csv,
 }
 
@@ -41,51 +45,15 @@ pub fn export(source: &Path, format: ExportFormat, out: &Path) -> CmdResult {
     {
         let f = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
         let mut w = std::io::BufWriter::new(f);
-        let density = |k: usize| g.mass[k] / (4.0 / 3.0 * std::f64::consts::PI * g.radius[k].powi(3));
-        match format {
-            ExportFormat::LammpsData => {
-                let (lo, hi) = (world.domain.lo, world.domain.hi);
-                writeln!(w, "LAMMPS data file written by esker export from {}\n", file.display())?;
-                writeln!(w, "{} atoms\n1 atom types\n", g.len())?;
-                writeln!(w, "{:.17e} {:.17e} xlo xhi", lo.x, hi.x)?;
-                writeln!(w, "{:.17e} {:.17e} ylo yhi", lo.y, hi.y)?;
-                writeln!(w, "{:.17e} {:.17e} zlo zhi\n", lo.z, hi.z)?;
-                writeln!(w, "Atoms # sphere\n")?;
-                for k in 0..g.len() {
-                    let x = g.position[k];
-                    writeln!(w, "{} 1 {:.17e} {:.17e} {:.17e} {:.17e} {:.17e}", g.id[k] + 1, 2.0 * g.radius[k], density(k), x.x, x.y, x.z)?;
-                }
-                writeln!(w, "\nVelocities\n")?;
-                for k in 0..g.len() {
-                    let (v, o) = (g.velocity[k], g.angular_velocity[k]);
-                    writeln!(w, "{} {:.17e} {:.17e} {:.17e} {:.17e} {:.17e} {:.17e}", g.id[k] + 1, v.x, v.y, v.z, o.x, o.y, o.z)?;
-                }
-            }
-            ExportFormat::Csv => {
-                writeln!(w, "id,x,y,z,radius,density,vx,vy,vz,wx,wy,wz,fixed")?;
-                for k in 0..g.len() {
-                    let (x, v, o) = (g.position[k], g.velocity[k], g.angular_velocity[k]);
-                    writeln!(
-                        w,
-                        "{},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{:.17e},{}",
-                        g.id[k],
-                        x.x,
-                        x.y,
-                        x.z,
-                        g.radius[k],
-                        density(k),
-                        v.x,
-                        v.y,
-                        v.z,
-                        o.x,
-                        o.y,
-                        o.z,
-                        g.flags[k].has(esker_core::grains::GrainFlags::FIXED) as u8
-                    )?;
-                }
-            }
+        let written = match format {
+            ExportFormat::LammpsData => esker_core::interop::write_lammps_data(&world, &file.display().to_string(), &mut w),
+            ExportFormat::Csv => esker_core::interop::write_csv(&world, &mut w),
+        };
+        if let Err(e) = written.and_then(|()| w.flush()) {
+            drop(w);
+            let _ = std::fs::remove_file(&tmp);
+            return Err(anyhow!("cannot write {}: {e}", tmp.display()));
         }
-        w.flush().with_context(|| format!("cannot write {}", tmp.display()))?;
     }
     std::fs::rename(&tmp, out).with_context(|| format!("cannot move {} to {}", tmp.display(), out.display()))?;
     eprintln!("esker export: {} grains from {} to {}", g.len(), file.display(), out.display());

@@ -6,9 +6,22 @@
 //! v_t Δt; f_t = −k_t δ_t − γ_t v_t, capped at μ|f_n|; when capped, the spring is reset
 //! to the Coulomb length μ|f_n|/k_t (Luding 2008).
 //!
-//! Stiffness k_n = k_t = π E (r_i + r_j) / 4 as in the authors' code (DESIGN §3: this
-//! reproduces the paper's Δt = 1.44e-6 s with Table 1; the printed Eq 11 is off by a
-//! factor 2). Grain-wall contacts are frictionless with k = π E r_i / 2.
+//! Stiffness k_n = k_t, by default π E (r_i + r_j) / 4 as in the authors' code (DESIGN §3:
+//! this reproduces the paper's Δt = 1.44e-6 s with Table 1; the printed Eq 11 is off by a
+//! factor 2). Grain-wall contacts are frictionless with the stiffness of a pair of two
+//! equal grains, π E r_i / 2.
+//!
+//! Other codes' stiffness settings ([`HookeanCoulombParams`]):
+//!
+//! - `normal_stiffness: Some(k_n)`: one constant k_n in N/m for every pair and wall
+//!   contact, as LAMMPS `pair_style gran/hooke/history kn ...` (`units si`) and LIGGGHTS
+//!   `model hooke/stiffness` take it. `youngs_modulus` is then not used.
+//! - `modulus_convention: HalfSum`: k = π E (r_i + r_j) / 2 (wall: π E r_i), the form in
+//!   which the same E gives twice the stiffness of the authors' (default `QuarterSum`,
+//!   also accepted as `Authors`).
+//!
+//! A tangential stiffness different from the normal one (LAMMPS `kt`, often 2/7 k_n) is
+//! not available: the pair law takes one stiffness for both springs.
 //!
 //! The law implements [`PairLaw`]: one branch-free function per pair
 //! ([`HookeanCoulomb::pair`]), which the core's block loop inlines and vectorises on its
@@ -24,12 +37,35 @@ use esker_core::plugin::{
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+/// How a Young's modulus E becomes a contact stiffness.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+pub enum ModulusConvention {
+    /// k = π E (r_i + r_j) / 4, wall π E r_i / 2: the authors' code (DESIGN §3), the
+    /// default. Also written `Authors`.
+    #[default]
+    #[serde(alias = "Authors")]
+    QuarterSum,
+    /// k = π E (r_i + r_j) / 2, wall π E r_i: twice the stiffness for the same E.
+    HalfSum,
+}
+
 /// Parameters of the Hookean-Coulomb law (defaults: the paper's Table 1).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct HookeanCoulombParams {
-    /// Young's modulus E, Pa (Table 1: 7e8).
+    /// Young's modulus E, Pa (Table 1: 7e8); the stiffness follows from it by
+    /// `modulus_convention` unless `normal_stiffness` is given.
     pub youngs_modulus: f64,
+    /// How E becomes a stiffness ([`ModulusConvention`]; default `QuarterSum`, the
+    /// authors' π E (r_i + r_j) / 4).
+    pub modulus_convention: ModulusConvention,
+    /// A constant normal stiffness k_n, N/m, for every grain pair and grain-wall contact
+    /// (LAMMPS `gran/hooke/history` `kn` in `units si`, LIGGGHTS `hooke/stiffness`),
+    /// instead of the one derived from `youngs_modulus`. None: derived.
+    pub normal_stiffness: Option<f64>,
+    /// The tangential stiffness k_t, N/m. The law has one stiffness for both springs, so
+    /// only k_t = k_n is accepted (None: k_t = k_n); a different value is refused.
+    pub tangential_stiffness: Option<f64>,
     /// Coulomb friction coefficient μ (Table 1: 0.5).
     pub friction: f64,
     /// Normal viscous damping γ_n, N s/m (0 in the paper).
@@ -40,7 +76,15 @@ pub struct HookeanCoulombParams {
 
 impl Default for HookeanCoulombParams {
     fn default() -> Self {
-        Self { youngs_modulus: 7.0e8, friction: 0.5, normal_damping: 0.0, tangential_damping: 0.0 }
+        Self {
+            youngs_modulus: 7.0e8,
+            modulus_convention: ModulusConvention::QuarterSum,
+            normal_stiffness: None,
+            tangential_stiffness: None,
+            friction: 0.5,
+            normal_damping: 0.0,
+            tangential_damping: 0.0,
+        }
     }
 }
 
@@ -49,6 +93,26 @@ impl PluginConfig for HookeanCoulombParams {
         let mut e = Vec::new();
         if !(self.youngs_modulus > 0.0 && self.youngs_modulus.is_finite()) {
             e.push(ParamError::new("youngs_modulus", format!("Young's modulus {} Pa must be positive", self.youngs_modulus)));
+        }
+        if let Some(k) = self.normal_stiffness {
+            if !(k > 0.0 && k.is_finite()) {
+                e.push(ParamError::new("normal_stiffness", format!("normal stiffness {k} N/m must be positive")));
+            }
+        }
+        if let Some(kt) = self.tangential_stiffness {
+            match self.normal_stiffness {
+                None => e.push(ParamError::new(
+                    "tangential_stiffness",
+                    format!("tangential stiffness {kt} N/m needs a constant `normal_stiffness`; with `youngs_modulus` k_t = k_n already"),
+                )),
+                Some(kn) if kt != kn => e.push(ParamError::new(
+                    "tangential_stiffness",
+                    format!(
+                        "tangential stiffness {kt} N/m differs from normal_stiffness {kn} N/m: this law has one stiffness for both springs (k_t = k_n); leave tangential_stiffness out or give it equal to normal_stiffness"
+                    ),
+                )),
+                Some(_) => {}
+            }
         }
         if !(self.friction >= 0.0 && self.friction.is_finite()) {
             e.push(ParamError::new("friction", format!("friction coefficient {} must be ≥ 0", self.friction)));
@@ -71,26 +135,39 @@ impl PluginConfig for HookeanCoulombParams {
 pub struct HookeanCoulomb {
     /// Its parameters.
     pub params: HookeanCoulombParams,
+    /// N/m per m of r_i + r_j (0 with a constant stiffness).
     stiffness_factor: f64,
+    /// Constant part of the stiffness, N/m (0 when derived from E).
+    stiffness_constant: f64,
 }
 
 impl HookeanCoulomb {
     /// A law with these parameters.
     pub fn new(params: HookeanCoulombParams) -> Self {
-        let stiffness_factor = std::f64::consts::PI * params.youngs_modulus / 4.0;
-        Self { params, stiffness_factor }
+        let (stiffness_factor, stiffness_constant) = match params.normal_stiffness {
+            Some(k) => (0.0, k),
+            None => match params.modulus_convention {
+                ModulusConvention::QuarterSum => (std::f64::consts::PI * params.youngs_modulus / 4.0, 0.0),
+                ModulusConvention::HalfSum => (std::f64::consts::PI * params.youngs_modulus / 2.0, 0.0),
+            },
+        };
+        Self { params, stiffness_factor, stiffness_constant }
     }
 
-    /// Pair stiffness k_n = k_t = π E (r_i + r_j)/4, N/m.
+    /// Pair stiffness k_n = k_t, N/m: π E (r_i + r_j)/4 by default, π E (r_i + r_j)/2
+    /// with `HalfSum`, or the constant `normal_stiffness`. (Adding the zero constant
+    /// leaves the derived value's bits as they are: x + 0 = x.)
     #[inline]
     pub fn pair_stiffness(&self, ri: f64, rj: f64) -> f64 {
-        self.stiffness_factor * (ri + rj)
+        self.stiffness_factor * (ri + rj) + self.stiffness_constant
     }
 
-    /// Grain-wall stiffness π E r / 2, N/m.
+    /// Grain-wall stiffness, N/m: that of a pair of two grains of radius r (π E r / 2 by
+    /// default), or the constant `normal_stiffness` (LAMMPS `fix wall/gran` takes the
+    /// pair style's `kn`).
     #[inline]
     pub fn wall_stiffness(&self, r: f64) -> f64 {
-        2.0 * self.stiffness_factor * r
+        2.0 * self.stiffness_factor * r + self.stiffness_constant
     }
 }
 
@@ -264,6 +341,9 @@ impl Plugin for HookeanCoulombPlugin {
             ModuleKind::Contact,
             "linear elastic contacts with Coulomb friction and tangential history (Eqs 9-11)",
             "youngs_modulus: Pa, E in k = πE(ri+rj)/4 (Table 1: 7e8)\n\
+             modulus_convention: QuarterSum (= Authors, k = πE(ri+rj)/4, wall πEr/2) or HalfSum (k = πE(ri+rj)/2, wall πEr)\n\
+             normal_stiffness: N/m, constant k_n for pairs and walls instead of E, as LAMMPS gran/hooke kn (None)\n\
+             tangential_stiffness: N/m, k_t; only k_t = k_n is supported (None: = k_n)\n\
              friction: 1, Coulomb coefficient μ (Table 1: 0.5)\n\
              normal_damping: N s/m, dashpot γ_n (0: the paper's runs)\n\
              tangential_damping: N s/m, dashpot γ_t (0)",

@@ -12,6 +12,16 @@
 //! `wall_stress` jumps between far below and far above N from one output sample to the
 //! next (aliased). `wall_stress_mean`, the mean over every step since the previous
 //! sample, is the stress the wall carries on the output's time scale.
+//!
+//! The optional `damping` c (N s/m, default 0: the paper's undamped wall, bit for bit) is
+//! a dashpot on the wall while grains push on it: it adds −c·v_w to the load, so the
+//! wall's equation of motion is m_w a_w = N(t)·A − c v_w − Σ grain forces (a wall that
+//! touches no grain falls freely as before). At rest (v_w = 0) the wall carries exactly
+//! N; while the bed compacts (or dilates) at v_w the stress on it is short (or over) by
+//! c·v_w/A, so a damped wall compacts a loose bed more slowly. Critical damping of the
+//! wall on an elastic bed is c = 2 √(k_bed m_w), k_bed ≈ E_bed A / H the bed's stiffness
+//! under the wall (E_bed its effective modulus, H its height); docs/interop.md works an
+//! example.
 
 use esker_core::error::{ModelError, ParamError};
 use esker_core::geometry::{Wall, WallMotion};
@@ -36,11 +46,15 @@ pub struct IceWallParams {
     pub frequency: f64,
     /// Wall mass m_w, kg (None: the total grain mass, as in the authors' setup).
     pub mass: Option<f64>,
+    /// Viscous damping c of the wall's motion, N s/m: a force −c·v_w along the wall's
+    /// normal (v_w the wall's velocity) while grains push on the wall (0: none, the
+    /// paper's wall, bit for bit).
+    pub damping: f64,
 }
 
 impl Default for IceWallParams {
     fn default() -> Self {
-        Self { normal_stress: 10.0e3, amplitude: 0.0, frequency: 0.0, mass: None }
+        Self { normal_stress: 10.0e3, amplitude: 0.0, frequency: 0.0, mass: None, damping: 0.0 }
     }
 }
 
@@ -66,6 +80,9 @@ impl PluginConfig for IceWallParams {
             if !(m > 0.0 && m.is_finite()) {
                 e.push(ParamError::new("mass", format!("wall mass {m} kg must be positive")));
             }
+        }
+        if !(self.damping >= 0.0 && self.damping.is_finite()) {
+            e.push(ParamError::new("damping", format!("wall damping {} N s/m must be ≥ 0 (0: no damper)", self.damping)));
         }
         e
     }
@@ -135,6 +152,12 @@ impl BoundaryCondition for IceWall {
         if let Some(k) = world.walls.find(ICE_WALL) {
             let w = &mut world.walls.walls[k];
             w.external_force = n * w.area;
+            // The damper: −c·v_w (v_w > 0 moves the wall along its normal, into the
+            // grains) while grains push on the wall. Skipped at c = 0, so the undamped
+            // wall keeps its bits.
+            if self.params.damping > 0.0 && w.grain_force > 0.0 {
+                w.external_force -= self.params.damping * w.velocity;
+            }
             // This step's grain forces on the wall are summed by now (contacts come first).
             if self.sampled.swap(false, Ordering::Relaxed) {
                 self.stress_sum = 0.0;
@@ -206,11 +229,12 @@ impl Plugin for IceWallPlugin {
         registry.register(TypedFactory::<IceWallParams>::new(
             "ice-wall",
             ModuleKind::Boundary,
-            "dynamic frictionless top wall under effective normal stress N (optionally sinusoidal)",
+            "dynamic frictionless top wall under effective normal stress N (optionally sinusoidal, optionally damped)",
             "normal_stress: Pa, N_0 ≥ 0 (10e3)\n\
              amplitude: Pa, N_a in N(t) = N_0 + N_a sin(2πft), ≤ N_0 (0)\n\
              frequency: Hz, f (0)\n\
-             mass: kg, wall mass (None: total grain mass)",
+             mass: kg, wall mass (None: total grain mass)\n\
+             damping: N s/m, dashpot c on the wall, force −c·v_w while grains touch it (0: none, the paper's wall)",
         ))
     }
 }

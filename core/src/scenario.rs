@@ -311,7 +311,7 @@ pub struct ExplicitSpec {
 }
 
 /// One listed grain.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GrainSpec {
     /// Centre, m.
@@ -327,10 +327,11 @@ pub struct GrainSpec {
     /// Density ρ_g of this grain, kg/m³ (None: the list's `density`).
     #[serde(default)]
     pub density: Option<f64>,
-    /// Type (1, 2, ...), as LAMMPS numbers its atom types: checked, and kept for the
-    /// user's bookkeeping only; esker's grains have no type (one contact law for all).
-    #[serde(default, rename = "type")]
-    pub kind: Option<u32>,
+    /// Type (1, 2, ...; default 1), as LAMMPS numbers its atom types: checked, and kept
+    /// for the user's bookkeeping only; esker's grains have no type (one contact law for
+    /// all).
+    #[serde(default = "default_type", rename = "type")]
+    pub kind: u32,
     /// Whether the grain never moves (nor rotates).
     #[serde(default)]
     pub fixed: bool,
@@ -339,6 +340,24 @@ pub struct GrainSpec {
 
 fn default_density() -> f64 {
     2600.0
+}
+
+fn default_type() -> u32 {
+    1
+}
+
+impl Default for GrainSpec {
+    fn default() -> Self {
+        Self {
+            position: DVec3::ZERO,
+            radius: 0.0,
+            velocity: DVec3::ZERO,
+            angular_velocity: DVec3::ZERO,
+            density: None,
+            kind: default_type(),
+            fixed: false,
+        }
+    }
 }
 
 /// The simulation box.
@@ -1193,7 +1212,7 @@ impl LoadedScenario {
                     if let Some(rho) = g.density {
                         check_density(&mut bad, &format!("grains.grains[{k}].density"), rho);
                     }
-                    if g.kind == Some(0) {
+                    if g.kind == 0 {
                         bad(&format!("grains.grains[{k}].type"), "type 0: types are numbered 1, 2, 3, ... as in LAMMPS".into());
                     }
                 }

@@ -260,10 +260,11 @@ fn header(
         }
         // Bonds, angles, extra per-atom storage, ...: not in atom_style sphere; a
         // nonzero count of bonds and the like belongs to a molecular style.
-        [kind] if ["bonds", "angles", "dihedrals", "impropers"].contains(kind) => {
-            if values.first().is_some_and(|v| v.parse::<f64>().ok() != Some(0.0)) {
-                return Err(format!("`{}`: {kind} belong to a molecular atom style; esker reads atom_style sphere", t.join(" ")));
-            }
+        [kind]
+            if ["bonds", "angles", "dihedrals", "impropers"].contains(kind)
+                && values.first().is_some_and(|v| v.parse::<f64>().ok() != Some(0.0)) =>
+        {
+            return Err(format!("`{}`: {kind} belong to a molecular atom style; esker reads atom_style sphere", t.join(" ")));
         }
         _ => {}
     }

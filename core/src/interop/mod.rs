@@ -97,7 +97,8 @@ pub struct Imported {
 /// centre must lie inside it along its non-periodic axes; the error names the grain's
 /// line.
 pub fn import(source: &GrainSource, dir: &Path, domain: Option<&Domain>) -> Option<Result<Imported, ImportError>> {
-    let (spec, read): (&ImportSpec, fn(&Path, &ImportSpec) -> Result<Imported, ImportError>) = match source {
+    type Reader = fn(&Path, &ImportSpec) -> Result<Imported, ImportError>;
+    let (spec, read): (&ImportSpec, Reader) = match source {
         GrainSource::LammpsData(spec) => (spec, |p, s| lammps_data::read(p, &s.fixed_types)),
         GrainSource::Csv(spec) => (spec, |p, s| csv::read(p, s.density, &s.fixed_types)),
         _ => return None,

@@ -375,6 +375,29 @@ impl Darcy {
         Ok(())
     }
 
+    /// A later stage began: when the grid's top moved discontinuously since the last
+    /// fluid step (the ice wall is removed at a stage's end and placed again on the
+    /// highest grain at the next one's start), the cells are re-sized to the new top and
+    /// the porosity is deposited again on them, so that the next fluid step's ∂φ/∂t holds
+    /// only what the grains do. Without this, the re-sizing would count as a porosity
+    /// change of ΔH/H within one grain step, a spurious source of order
+    /// V/(1−φ) · (1−φ) ΔH/(H Δt) per cell (m³/s for ΔH of a millimetre).
+    fn rebase_top(&mut self, world: &World) {
+        let top = self.top(world);
+        if top == self.state.top {
+            return;
+        }
+        let Some(grid) = self.state.grid.as_mut() else { return };
+        if !(top > grid.lo.z) {
+            return; // the next fluid step reports it
+        }
+        grid.h.z = (top - grid.lo.z) / grid.n[2] as f64;
+        self.state.top = top;
+        self.deposit(world);
+        let bc = Self::boundary(world);
+        self.update_gradient(&bc);
+    }
+
     fn ensure_links(&mut self) {
         let grid = self.state.grid.as_ref().expect("grid built");
         if self.links.len() != grid.len() {
@@ -526,6 +549,8 @@ impl FluidCoupling for Darcy {
         // in and carries its pressure over into later ones.
         if !self.state.initialized {
             self.initialize(world)?;
+        } else {
+            self.rebase_top(world);
         }
         Ok(())
     }

@@ -303,33 +303,119 @@ fn strong_pressure_gradients_towards_the_channel() {
     }
 }
 
-/// The bed's mean ∂p/∂x: least-squares slope of the pore pressure at the grains against
-/// their x.
-fn bed_gradient(scene: &DemScene) -> f64 {
+/// The exact steady pore pressure of a uniform bed of length `l` and height `h` under
+/// this scene's conditions: p = g (x − l) held at x = 0 and along the top, no flow
+/// through +x and the floor. p = g (x − l) + Σ a_n sinh(λ_n x) cos(λ_n z), λ_n =
+/// (n + ½) π/h, a_n = −2 g (−1)ⁿ/(h λ_n² cosh(λ_n l)) (plugins/darcy/tests/channel_bcs.rs
+/// checks the solver against it). Water turns up towards the top before the closed +x
+/// face, so the bed's mean slope is below the imposed g: −9.16 kPa/m at g = −10 kPa/m for
+/// this scene's rested bed (l = 0.302 m, h = 0.075 m).
+fn steady_exact(x: f64, z: f64, l: f64, h: f64, g: f64) -> f64 {
+    let mut q = 0.0;
+    for n in 0..2000 {
+        let lam = (n as f64 + 0.5) * std::f64::consts::PI / h;
+        let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
+        let ratio = (lam * (x - l)).exp() * (1.0 - (-2.0 * lam * x).exp()) / (1.0 + (-2.0 * lam * l).exp());
+        q += -2.0 * g * sign / (h * lam * lam) * ratio * (lam * z).cos();
+    }
+    g * (x - l) + q
+}
+
+/// The bed's pore pressure at the grains against the exact steady field of its geometry
+/// (the grid's height: floor to ice wall).
+struct BedPressure {
+    /// Least-squares slope of p at the grains against their x, Pa/m.
+    slope: f64,
+    /// The same of [`steady_exact`] at the grains, Pa/m.
+    slope_exact: f64,
+    /// Mean p at the grains and of the exact field there, Pa.
+    mean: f64,
+    mean_exact: f64,
+}
+
+fn bed_pressure(scene: &DemScene, g_imposed: f64) -> BedPressure {
     let g = &scene.world.grains;
     let f = scene.fluids.iter().find(|f| f.active).map(|f| f.module.grain_fields(&scene.world)).unwrap_or_default();
     let p = &f.iter().find(|(n, _)| n == "fluid_pressure").expect("darcy reports fluid_pressure at the grains").1;
+    let d = &scene.world.domain;
+    let wall = &scene.world.walls.walls[scene.world.walls.find("ice").expect("the ice wall")];
+    let (l, h) = (d.hi.x - d.lo.x, wall.offset / wall.normal.z - d.lo.z);
+    let exact: Vec<f64> = g.position.iter().map(|x| steady_exact(x.x - d.lo.x, x.z - d.lo.z, l, h, g_imposed)).collect();
     let n = g.len() as f64;
     let mx = g.position.iter().map(|x| x.x).sum::<f64>() / n;
-    let mp = p.iter().sum::<f64>() / n;
     let sxx: f64 = g.position.iter().map(|x| (x.x - mx).powi(2)).sum();
-    let sxp: f64 = (0..g.len()).map(|i| (g.position[i].x - mx) * (p[i] - mp)).sum();
-    sxp / sxx
+    let slope_of = |v: &[f64]| {
+        let mv = v.iter().sum::<f64>() / n;
+        ((0..g.len()).map(|i| (g.position[i].x - mx) * (v[i] - mv)).sum::<f64>() / sxx, mv)
+    };
+    let ((slope, mean), (slope_exact, mean_exact)) = (slope_of(p), slope_of(&exact));
+    BedPressure { slope, slope_exact, mean, mean_exact }
 }
 
+/// −10 kPa/m held on the x− and top faces: once the bed is consolidated and the wall
+/// rests, the bed's pore pressure is the steady Darcy field of its geometry: its mean
+/// slope within 10 % of the exact field's, its mean within 10 % of the imposed drop
+/// |g| L of the exact mean (no overpressure left).
+///
+/// The scene's bed starts as a loose lattice (porosity 0.72) that the wall compacts to
+/// 0.44. Wet from the start, that is drainage-limited consolidation: the water the
+/// collapse expels must leave through the top at Darcy speed, so the wall sinks at
+/// 2 cm/s at 0.3 s (0.1 m bed: 20 %/s) with the pore water carrying the load
+/// (15-20 kPa ≈ N/(1 − φ) under Eq 12's −V∇p), and it rests only after 3.2 s
+/// ([`the_wet_consolidating_bed_rests_after_3_s_and_then_carries_the_gradient`]).
+/// The consolidation coefficient is c_v = k/(μ_f m_v) with the skeleton's
+/// compressibility m_v ≈ 25 % strain / 10 kPa = 2.5e-5 1/Pa, 3500 times β_f φ: c_v ≈
+/// 4e-3 m²/s, H²/c_v ≈ 2 s, not the L²/D ≈ 0.015 s of the water's own storage. Here the
+/// bed is consolidated dry first (0.4 s; it collapses in 0.15 s), then the water is
+/// added and the wall rests.
 #[test]
-#[ignore = "bug?: after 0.3 s, with the ice wall at rest for 0.1 s (diffusion time L²/D ≈ 0.015 s), \
-            the bed's pore pressure stays 15-20 kPa above the held faces (0-3 kPa) and its mean \
-            dp/dx is +3.1e4 Pa/m against the imposed -1e4 Pa/m (at 0.08 s: -1.19e4): see issue 20"]
 fn the_bed_carries_the_imposed_pressure_gradient_once_the_wall_rests() {
-    // −10 kPa/m held on the x− and top faces; after consolidation the bed's pore pressure
-    // follows the prescribed field: its mean slope within 10 % of the imposed one.
     let g = -10e3f64;
     let set = format!("modules.channel-bc.gradient[0]={g:e}");
-    let (r, slope) = run_with("wet-gradient.ron", &[&set, "stages[0].duration=0.3"], bed_gradient);
-    assert_stable("dp/dx = -1e4 Pa/m, 0.3 s", &r);
-    eprintln!("the bed's mean dp/dx = {slope:.4e} Pa/m at the end");
-    assert!((slope - g).abs() <= 0.1 * g.abs(), "the bed's mean dp/dx {slope:.4e} Pa/m is not within 10 % of the imposed {g:e}");
+    let loaded = esker_core::scenario::load(&hard("wet-gradient.ron"), &esker_tests::registry(), &[]).expect("loads");
+    let names: Vec<&str> = loaded.scenario.modules.iter().map(|m| m.plugin.as_str()).collect();
+    assert_eq!((names[5], names[6]), ("channel-bc", "darcy"), "the stage sets below name modules by index: {names:?}");
+    let sets = [
+        set.as_str(),
+        r#"stages=[{"name":"dry","duration":0.4},{"name":"wet","duration":0.3}]"#,
+        r#"modules[5].stages=["wet"]"#,
+        r#"modules[6].stages=["wet"]"#,
+    ];
+    let (r, bed) = run_with("wet-gradient.ron", &sets, |s| bed_pressure(s, g));
+    assert_stable("dp/dx = -1e4 Pa/m after a dry consolidation", &r);
+    assert_rested_and_carries(&r, &bed, g, 0.5);
+}
+
+/// The same scene wet from the start: the bed consolidates through its pore water for
+/// 3.2 s (the mean overpressure falls from ~15 kPa at 0.3 s to ~6 kPa at 2.8 s while
+/// the wall sinks at 2 → 0.6 cm/s), then the wall rests and the bed carries the steady
+/// field (slope −8.57 vs exact −9.19 kPa/m, mean 1.62 vs 1.55 kPa at 3.5 s).
+#[test]
+#[ignore = "a minute or more of CPU; run with --ignored"]
+fn the_wet_consolidating_bed_rests_after_3_s_and_then_carries_the_gradient() {
+    let g = -10e3f64;
+    let set = format!("modules.channel-bc.gradient[0]={g:e}");
+    let (r, bed) = run_with("wet-gradient.ron", &[&set, "stages[0].duration=3.5"], |s| bed_pressure(s, g));
+    assert_stable("dp/dx = -1e4 Pa/m, 3.5 s", &r);
+    assert_rested_and_carries(&r, &bed, g, 3.3);
+}
+
+fn assert_rested_and_carries(r: &Run, bed: &BedPressure, g: f64, rest_from: f64) {
+    let v_max = r.series("wall_velocity").iter().filter(|p| p.0 >= rest_from).map(|p| p.1.abs()).fold(0.0, f64::max);
+    eprintln!(
+        "wall |v| ≤ {v_max:.2e} m/s from t = {rest_from} s; bed slope {:.4e} Pa/m (exact {:.4e}, imposed {g:e}); mean p {:.1} Pa (exact {:.1})",
+        bed.slope, bed.slope_exact, bed.mean, bed.mean_exact
+    );
+    // The premise: the wall rests (a compaction rate of 1e-3 m/s would leave ~1 kPa).
+    assert!(v_max < 1e-3, "the wall has not come to rest: |v| up to {v_max:e} m/s after {rest_from} s");
+    assert!(
+        (bed.slope - bed.slope_exact).abs() <= 0.1 * bed.slope_exact.abs(),
+        "the bed's mean dp/dx {:.4e} Pa/m is not within 10 % of the steady field's {:.4e} (imposed {g:e})",
+        bed.slope,
+        bed.slope_exact
+    );
+    let drop = g.abs() * 0.3024;
+    assert!((bed.mean - bed.mean_exact).abs() <= 0.1 * drop, "mean pore pressure {:.1} Pa vs the steady field's {:.1} Pa", bed.mean, bed.mean_exact);
 }
 
 // ---- guards: each scene below cannot be integrated; the run must stop with the cause

@@ -53,6 +53,57 @@ impl Stencil {
         }
     }
 
+    /// Adds `v` times this stencil's weights, times `m`, to each of its eight cells of a
+    /// four-component field: cell += (w v) · m. With m[0] = 1 the first component gets
+    /// w v itself; the products are taken in [`Stencil::for_each`]'s order, so the sums
+    /// are those of `for_each(|c, w| cell[c][k] += (w * v) * m[k])`, written so that
+    /// each cell update is one four-lane multiply and add.
+    #[inline(always)]
+    pub fn scatter4(&self, field: &mut [[f64; 4]], v: f64, m: [f64; 4]) {
+        let b = self.base as usize;
+        let [ux, uy, uz] = [self.up[0] as isize, self.up[1] as isize, self.up[2] as isize];
+        let [wx, wy, wz] = self.w;
+        #[inline(always)]
+        fn add(cell: &mut [f64; 4], wv: f64, m: [f64; 4]) {
+            for k in 0..4 {
+                cell[k] += wv * m[k];
+            }
+        }
+        for (dz, wk) in [(0, 1.0 - wz), (uz, wz)] {
+            for (dy, wj) in [(0, 1.0 - wy), (uy, wy)] {
+                let c = b.wrapping_add_signed(dz + dy);
+                let wjk = wj * wk;
+                add(&mut field[c], ((1.0 - wx) * wjk) * v, m);
+                add(&mut field[c.wrapping_add_signed(ux)], (wx * wjk) * v, m);
+            }
+        }
+    }
+
+    /// [`Stencil::gather`] of a vector field stored as four lanes (x, y, z, unused):
+    /// the same products and sums, one four-lane multiply and add per cell.
+    #[inline(always)]
+    pub fn gather4(&self, field: &[[f64; 4]]) -> DVec3 {
+        let b = self.base as usize;
+        let [ux, uy, uz] = [self.up[0] as isize, self.up[1] as isize, self.up[2] as isize];
+        let [wx, wy, wz] = self.w;
+        let mut acc = [0.0f64; 4];
+        #[inline(always)]
+        fn add(acc: &mut [f64; 4], cell: &[f64; 4], w: f64) {
+            for k in 0..4 {
+                acc[k] += cell[k] * w;
+            }
+        }
+        for (dz, wk) in [(0, 1.0 - wz), (uz, wz)] {
+            for (dy, wj) in [(0, 1.0 - wy), (uy, wy)] {
+                let c = b.wrapping_add_signed(dz + dy);
+                let wjk = wj * wk;
+                add(&mut acc, &field[c], (1.0 - wx) * wjk);
+                add(&mut acc, &field[c.wrapping_add_signed(ux)], wx * wjk);
+            }
+        }
+        DVec3::new(acc[0], acc[1], acc[2])
+    }
+
     /// The kernel-weighted value of a cell field (trilinear interpolation).
     #[inline(always)]
     pub fn gather<T>(&self, field: &[T]) -> T
@@ -149,22 +200,21 @@ impl Grid {
                 // cell index is off by at most one period
                 let t = s as i64;
                 let f = if (t as f64) > s { t - 1 } else { t };
+                // wrapped without an integer division (an idiv per grain and axis was
+                // a tenth of the deposit); the modulo only for a point beyond one period
                 let n = n as i64;
-                let i = if f < 0 {
-                    (f % n + n) % n
-                } else if f >= n {
-                    f % n
-                } else {
-                    f
-                };
+                let i = if f < 0 { f + n } else if f >= n { f - n } else { f };
+                let i = if i < 0 || i >= n { (f % n + n) % n } else { i };
                 (i, s - f as f64)
             } else {
-                let s = s.clamp(0.0, (n - 1) as f64);
-                let i0 = (s as usize).min(n - 2);
-                (i0 as i64, s - i0 as f64)
+                // signed conversions: one instruction each (the unsigned ones take a
+                // multi-instruction sequence on x86-64); the same values
+                let s = s.clamp(0.0, (n - 1) as i64 as f64);
+                let i0 = (s as i64).min(n as i64 - 2);
+                (i0, s - i0 as f64)
             };
             base += i0 * stride;
-            up[a] = if (i0 as usize) + 1 < n { stride as i32 } else { -((n as i64 - 1) * stride) as i32 };
+            up[a] = if i0 + 1 < n as i64 { stride as i32 } else { -((n as i64 - 1) * stride) as i32 };
             w[a] = wa;
         }
         Stencil { base: base as u32, up, w }

@@ -195,6 +195,8 @@ pub struct Darcy {
     porosity_prev: Vec<f64>,
     porosity_gradient: Vec<DVec3>,
     source: Vec<f64>,
+    /// `state.gradient` as four lanes (x, y, z, 0) for the per-grain gather.
+    gradient4: Vec<[f64; 4]>,
 }
 
 impl Darcy {
@@ -217,6 +219,7 @@ impl Darcy {
             porosity_prev: Vec::new(),
             porosity_gradient: Vec::new(),
             source: Vec::new(),
+            gradient4: Vec::new(),
         }
     }
 
@@ -286,14 +289,7 @@ impl Darcy {
                 let r = g.radius[i];
                 let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
                 let u = g.velocity[i];
-                st.for_each(|c, w| {
-                    let wv = w * v;
-                    let b = &mut buf[c];
-                    b[0] += wv;
-                    b[1] += wv * u.x;
-                    b[2] += wv * u.y;
-                    b[3] += wv * u.z;
-                });
+                st.scatter4(buf, v, [1.0, u.x, u.y, u.z]);
             }
         });
         self.state.stencil_ids.clear();
@@ -415,6 +411,12 @@ impl Darcy {
             Some((bc, &self.props, &self.state.porosity)),
             &mut self.state.gradient,
         );
+        self.refresh_gradient4();
+    }
+
+    fn refresh_gradient4(&mut self) {
+        self.gradient4.clear();
+        self.gradient4.extend(self.state.gradient.iter().map(|g| [g.x, g.y, g.z, 0.0]));
     }
 
     /// One fluid step of length `dt`.
@@ -571,6 +573,9 @@ impl FluidCoupling for Darcy {
     }
 
     fn apply_forces(&mut self, world: &mut World) {
+        if self.gradient4.len() != self.state.gradient.len() {
+            self.refresh_gradient4();
+        }
         let Some(grid) = self.state.grid.as_ref() else { return };
         // The fluid is evaluated at fluid steps: the force uses the kernel stencils of the
         // last deposit (the grains' positions at the last fluid step; exactly the current
@@ -580,7 +585,7 @@ impl FluidCoupling for Darcy {
         let reuse = self.state.stencil_ids == world.grains.id;
         let gravity = world.gravity;
         let rho = self.params.density;
-        let grad = &self.state.gradient;
+        let grad = &self.gradient4;
         let g = &mut world.grains;
         self.state.stencils.resize(g.len(), grid::Stencil::default());
         g.force
@@ -593,7 +598,7 @@ impl FluidCoupling for Darcy {
                     *st = grid.stencil(*x);
                 }
                 let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-                *f += -v * st.gather(grad) - rho * v * gravity;
+                *f += -v * st.gather4(grad) - rho * v * gravity;
             });
         if !reuse {
             self.state.stencil_ids.clear();
@@ -681,6 +686,7 @@ impl FluidCoupling for Darcy {
             return Ok(());
         }
         self.state = postcard::from_bytes(bytes).map_err(|e| ModelError::Checkpoint(format!("darcy state: {e}")))?;
+        self.refresh_gradient4();
         Ok(())
     }
 }

@@ -195,6 +195,8 @@ pub struct Darcy {
     porosity_prev: Vec<f64>,
     porosity_gradient: Vec<DVec3>,
     source: Vec<f64>,
+    /// `state.gradient` as four lanes (x, y, z, 0) for the per-grain gather.
+    gradient4: Vec<[f64; 4]>,
 }
 
 impl Darcy {
@@ -217,6 +219,7 @@ impl Darcy {
             porosity_prev: Vec::new(),
             porosity_gradient: Vec::new(),
             source: Vec::new(),
+            gradient4: Vec::new(),
         }
     }
 
@@ -286,14 +289,7 @@ impl Darcy {
                 let r = g.radius[i];
                 let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
                 let u = g.velocity[i];
-                st.for_each(|c, w| {
-                    let wv = w * v;
-                    let b = &mut buf[c];
-                    b[0] += wv;
-                    b[1] += wv * u.x;
-                    b[2] += wv * u.y;
-                    b[3] += wv * u.z;
-                });
+                st.scatter4(buf, v, [1.0, u.x, u.y, u.z]);
             }
         });
         self.state.stencil_ids.clear();
@@ -375,6 +371,29 @@ impl Darcy {
         Ok(())
     }
 
+    /// A later stage began: when the grid's top moved discontinuously since the last
+    /// fluid step (the ice wall is removed at a stage's end and placed again on the
+    /// highest grain at the next one's start), the cells are re-sized to the new top and
+    /// the porosity is deposited again on them, so that the next fluid step's ∂φ/∂t holds
+    /// only what the grains do. Without this, the re-sizing would count as a porosity
+    /// change of ΔH/H within one grain step, a spurious source of order
+    /// V/(1−φ) · (1−φ) ΔH/(H Δt) per cell (m³/s for ΔH of a millimetre).
+    fn rebase_top(&mut self, world: &World) {
+        let top = self.top(world);
+        if top == self.state.top {
+            return;
+        }
+        let Some(grid) = self.state.grid.as_mut() else { return };
+        if !(top > grid.lo.z) {
+            return; // the next fluid step reports it
+        }
+        grid.h.z = (top - grid.lo.z) / grid.n[2] as f64;
+        self.state.top = top;
+        self.deposit(world);
+        let bc = Self::boundary(world);
+        self.update_gradient(&bc);
+    }
+
     fn ensure_links(&mut self) {
         let grid = self.state.grid.as_ref().expect("grid built");
         if self.links.len() != grid.len() {
@@ -392,6 +411,12 @@ impl Darcy {
             Some((bc, &self.props, &self.state.porosity)),
             &mut self.state.gradient,
         );
+        self.refresh_gradient4();
+    }
+
+    fn refresh_gradient4(&mut self) {
+        self.gradient4.clear();
+        self.gradient4.extend(self.state.gradient.iter().map(|g| [g.x, g.y, g.z, 0.0]));
     }
 
     /// One fluid step of length `dt`.
@@ -526,6 +551,8 @@ impl FluidCoupling for Darcy {
         // in and carries its pressure over into later ones.
         if !self.state.initialized {
             self.initialize(world)?;
+        } else {
+            self.rebase_top(world);
         }
         Ok(())
     }
@@ -546,6 +573,9 @@ impl FluidCoupling for Darcy {
     }
 
     fn apply_forces(&mut self, world: &mut World) {
+        if self.gradient4.len() != self.state.gradient.len() {
+            self.refresh_gradient4();
+        }
         let Some(grid) = self.state.grid.as_ref() else { return };
         // The fluid is evaluated at fluid steps: the force uses the kernel stencils of the
         // last deposit (the grains' positions at the last fluid step; exactly the current
@@ -555,7 +585,7 @@ impl FluidCoupling for Darcy {
         let reuse = self.state.stencil_ids == world.grains.id;
         let gravity = world.gravity;
         let rho = self.params.density;
-        let grad = &self.state.gradient;
+        let grad = &self.gradient4;
         let g = &mut world.grains;
         self.state.stencils.resize(g.len(), grid::Stencil::default());
         g.force
@@ -568,7 +598,7 @@ impl FluidCoupling for Darcy {
                     *st = grid.stencil(*x);
                 }
                 let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-                *f += -v * st.gather(grad) - rho * v * gravity;
+                *f += -v * st.gather4(grad) - rho * v * gravity;
             });
         if !reuse {
             self.state.stencil_ids.clear();
@@ -656,6 +686,7 @@ impl FluidCoupling for Darcy {
             return Ok(());
         }
         self.state = postcard::from_bytes(bytes).map_err(|e| ModelError::Checkpoint(format!("darcy state: {e}")))?;
+        self.refresh_gradient4();
         Ok(())
     }
 }

@@ -103,7 +103,7 @@ pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError
         (None, Some(d)) => d,
         (None, None) => return Err(ModelError::Setup("a scene with grains needs a domain".into())),
     };
-    if crate::runner::stop_all_requested() {
+    if crate::stop::stop_all_requested() {
         return Err(ModelError::Stopped(format!("building the scene ({} grains made)", grains.len())));
     }
     let world = World { grains, domain, ..Default::default() };

@@ -208,15 +208,8 @@ struct Checkpoint {
 /// changes, so old files are refused with a clear message instead of misread.
 const CHECKPOINT_MAGIC: &[u8; 8] = b"ESKERCK3";
 
-/// FNV-1a 64-bit hash (checkpoint integrity).
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
+/// FNV-1a 64-bit hash (checkpoint integrity): the ABI crate's, the one copy esker has.
+pub use esker_plugin_abi::fnv1a;
 
 /// Wraps a payload as `magic | kind-len | kind | hash | payload`.
 pub fn encode_checkpoint(kind: &str, payload: &[u8]) -> Vec<u8> {

@@ -51,7 +51,7 @@ fn lattice(l: &LatticeSpec, rng: &mut Rng) -> Result<GrainSet, ModelError> {
     for k in 0..nz {
         for j in 0..ny {
             // One look per row (an atomic load): negligible beside a row of grains.
-            if crate::runner::stop_all_requested() {
+            if crate::stop::stop_all_requested() {
                 return Err(stopped("building the grain lattice", g.len(), total));
             }
             for i in 0..nx {
@@ -92,7 +92,7 @@ fn random(spec: &RandomSpec, rng: &mut Rng) -> Result<GrainSet, ModelError> {
     let mut attempts = 0;
     while g.len() < spec.count {
         attempts += 1;
-        if attempts % STOP_CHECK_EVERY == 0 && crate::runner::stop_all_requested() {
+        if attempts % STOP_CHECK_EVERY == 0 && crate::stop::stop_all_requested() {
             return Err(stopped("placing grains at random", g.len(), spec.count));
         }
         if attempts > max_attempts {

@@ -25,6 +25,8 @@ const LAYERS: &[&[&str]] = &[
     &["dynamic"],
     // The scenario schema, loading, `--set` overrides, validation.
     &["scenario"],
+    // Grain files of other codes (LAMMPS/LIGGGHTS data files, CSV tables): read and written.
+    &["interop"],
     // The events of a run.
     &["observer"],
     // The DEM scene; the file writers.
@@ -41,7 +43,6 @@ const LAYERS: &[&[&str]] = &[
 const KNOWN_UPWARD: &[(&str, &str, &str)] = &[
     ("kernel", "plugin", "the batch types (GrainArrays, PairBlock, PairContext, PairInput, PairLaw, PairResult, WallContact) move into kernel; plugin re-exports them"),
     ("model", "scenario", "StageSpec (and IntegrationParameters for dem) move to a schema module below model; scenario re-exports them"),
-    ("packing", "runner", "packing.rs calls crate::stop::stop_all_requested instead of crate::runner::stop_all_requested"),
     ("packing", "scenario", "the generators take their own spec structs (LatticeSpec, RandomSpec) from a module below packing; GrainSource stays in scenario"),
     ("admission", "build", "check_build (which builds a probe model) moves from admission.rs into build.rs, next to build_model"),
 ];

@@ -50,25 +50,21 @@ use crate::scenario::{IntegrationParameters, StageSpec};
 
 pub use crate::kernel::{GRAIN_CHUNK, PAIR_CHUNK};
 
-/// A boundary condition with the stages it is active in.
-pub struct ScheduledBoundary {
+/// A module with the stages it is active in.
+pub struct Scheduled<T: ?Sized> {
     /// Stages the module runs in (None: all).
     pub stages: Option<Vec<String>>,
     /// The module.
-    pub module: Box<dyn BoundaryCondition>,
+    pub module: Box<T>,
     /// Whether it is active in the current stage.
     pub active: bool,
 }
 
+/// A boundary condition with the stages it is active in.
+pub type ScheduledBoundary = Scheduled<dyn BoundaryCondition>;
+
 /// A fluid coupling with the stages it is active in.
-pub struct ScheduledFluid {
-    /// Stages the module runs in (None: all).
-    pub stages: Option<Vec<String>>,
-    /// The module.
-    pub module: Box<dyn FluidCoupling>,
-    /// Whether it is active in the current stage.
-    pub active: bool,
-}
+pub type ScheduledFluid = Scheduled<dyn FluidCoupling>;
 
 /// Deterministic sum over fixed-size chunks.
 pub fn det_sum<T: Sync>(items: &[T], f: impl Fn(&T) -> f64 + Sync) -> f64 {

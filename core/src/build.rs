@@ -7,7 +7,9 @@ use crate::geometry::Domain;
 use crate::model::Model;
 use crate::packing;
 use crate::plugin::{BuildContext, ContactLaw, ModuleInstance, World};
-use crate::scenario::{GrainSource, LoadedScenario};
+use crate::error::{ScenarioError, SourceLocation};
+use crate::scenario::{DomainSpec, ExplicitSpec, Expectation, GrainSource, GrainSpec, LoadedScenario};
+use glam::DVec3;
 use std::path::{Path, PathBuf};
 
 /// Builds the model a scenario describes.
@@ -597,6 +599,67 @@ impl crate::runner::Observer for PrepProgress {
         ));
         Ok(())
     }
+}
+
+
+/// Builds the scene's modules around a single grain, so that what building refuses is
+/// refused now, without placing grains or running a preparation; then checks that every
+/// observable an expectation or a steady test names exists in the scene. Continuum-model
+/// scenes are built as they are (after [`crate::admission::admit`]).
+pub fn check_build(loaded: &LoadedScenario) -> Result<(), ScenarioError> {
+    let s = &loaded.scenario;
+    let mut probe = loaded.clone();
+    if let Some(source) = &s.grains {
+        let radius = match source {
+            GrainSource::Lattice(l) => l.radius.0,
+            GrainSource::Random(r) => r.radius.0,
+            GrainSource::Explicit(e) => e.grains.first().map_or(0.01, |g| g.radius),
+            _ => 0.01,
+        };
+        let domain = s.domain.clone().unwrap_or(DomainSpec { lo: DVec3::ZERO, hi: DVec3::ONE, periodic: (false, false, false) });
+        let centre = 0.5 * (domain.lo + domain.hi);
+        let size = domain.hi - domain.lo;
+        let radius = radius.min(0.25 * size.min_element());
+        probe.scenario.grains = Some(GrainSource::Explicit(ExplicitSpec {
+            density: 2600.0,
+            grains: vec![GrainSpec { position: centre, radius, velocity: DVec3::ZERO, ..Default::default() }],
+        }));
+        probe.scenario.domain = Some(domain);
+    }
+    let model = build_model(&probe).map_err(|e| ScenarioError::Invalid {
+        location: SourceLocation { file: loaded.path.clone(), line_col: loaded.locate("modules"), field: Some("modules".into()) },
+        message: e.to_string(),
+    })?;
+    let names: Vec<String> = model.observable_names().into_iter().map(|o| o.name).collect();
+    let missing = |field: String, name: &str| {
+        // The observable's own text in the file, after the section that names it.
+        let section = if field.starts_with("expect") { "expect" } else { "stages" };
+        let at = loaded.text.find(&format!("{section}:")).unwrap_or(0);
+        let pos = loaded.text[at..].find(&format!("\"{name}\"")).map(|p| crate::scenario::line_col_of(&loaded.text, at + p));
+        ScenarioError::Invalid {
+            location: SourceLocation { file: loaded.path.clone(), line_col: pos.or_else(|| loaded.locate(&field)), field: Some(field) },
+            message: format!("no observable `{name}` in this scene; it has: {}", names.join(", ")),
+        }
+    };
+    for (k, e) in s.expect.iter().enumerate() {
+        let name = match e {
+            Expectation::Final { observable, .. } | Expectation::FinalMean { observable, .. } | Expectation::Always { observable, .. } => observable,
+            Expectation::Finite | Expectation::Completes => continue,
+        };
+        if !names.contains(name) {
+            return Err(missing(format!("expect[{k}].observable"), name));
+        }
+    }
+    for (k, st) in s.stages.iter().enumerate() {
+        if let Some(ss) = &st.steady {
+            for (j, (name, _)) in ss.tolerances.iter().enumerate() {
+                if !names.contains(name) {
+                    return Err(missing(format!("stages[{k}].steady.tolerances[{j}]"), name));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

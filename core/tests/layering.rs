@@ -44,7 +44,6 @@ const KNOWN_UPWARD: &[(&str, &str, &str)] = &[
     ("kernel", "plugin", "the batch types (GrainArrays, PairBlock, PairContext, PairInput, PairLaw, PairResult, WallContact) move into kernel; plugin re-exports them"),
     ("model", "scenario", "StageSpec (and IntegrationParameters for dem) move to a schema module below model; scenario re-exports them"),
     ("packing", "scenario", "the generators take their own spec structs (LatticeSpec, RandomSpec) from a module below packing; GrainSource stays in scenario"),
-    ("admission", "build", "check_build (which builds a probe model) moves from admission.rs into build.rs, next to build_model"),
 ];
 
 fn layer_of(module: &str) -> Option<usize> {

@@ -31,7 +31,7 @@ fn load(text: &str, sets: &[&str]) -> Result<LoadedScenario, ScenarioError> {
 fn validate(text: &str, sets: &[&str]) -> Result<(), ScenarioError> {
     let l = load(text, sets)?;
     esker_core::admission::admit(&l)?;
-    esker_core::admission::check_build(&l)
+    esker_core::build::check_build(&l)
 }
 
 fn refusal(text: &str, sets: &[&str]) -> String {
@@ -254,7 +254,7 @@ fn fuzzed_scenarios_never_panic_or_hang_and_every_refusal_names_a_position() {
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             load_str(&mutated, path, &registry, &[]).and_then(|l| {
                 esker_core::admission::admit(&l)?;
-                esker_core::admission::check_build(&l)
+                esker_core::build::check_build(&l)
             })
         }));
         let took = t0.elapsed();

@@ -691,7 +691,7 @@ impl DemScene {
             + p.row.capacity() * 4
             + p.as_j_start.capacity() * 4
             + p.as_j.capacity() * 4
-            + p.result.capacity() * std::mem::size_of::<crate::plugin::PairResult>()
+            + p.result.capacity_bytes()
             + p.sums.capacity() * std::mem::size_of::<crate::kernel::sweep::GrainSum>()
             + (p.normal_force.capacity() + p.overlap.capacity()) * 8
             + self.wall_contacts.capacity() * size_of::<WallContact>()

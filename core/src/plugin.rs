@@ -132,9 +132,9 @@ pub struct PairBlock<'a> {
     /// Tangential spring δ_t of each pair as seen from grain `i`, m (x, y, z); updated in
     /// place.
     pub history: [&'a mut [f64]; 3],
-    /// Output: each pair's forces and torques (one record per pair, so the gather onto
-    /// grains reads one or two cache lines per pair).
-    pub result: &'a mut [PairResult],
+    /// Output: each pair's force and torques, per component (so that a vectorised law
+    /// stores whole vectors).
+    pub result: PairResults<'a>,
     /// Output, only on sampled steps (empty slices otherwise): magnitude of the normal
     /// force, N (0 when not touching), for the contact pressure of Fig 9.
     pub normal_force: &'a mut [f64],
@@ -158,6 +158,58 @@ impl PairBlock<'_> {
     #[inline]
     pub fn diagnostics(&self) -> bool {
         !self.normal_force.is_empty()
+    }
+}
+
+/// The per-component output slots of a [`PairBlock`]: force on `i` (N), torque on `i`
+/// and torque on `j` (N m), one slice per component, each as long as the block.
+pub struct PairResults<'a> {
+    /// Force on grain `i` (x, y, z), N.
+    pub force: [&'a mut [f64]; 3],
+    /// Torque on grain `i` (x, y, z), N m.
+    pub torque_i: [&'a mut [f64]; 3],
+    /// Torque on grain `j` (x, y, z), N m.
+    pub torque_j: [&'a mut [f64]; 3],
+}
+
+impl PairResults<'_> {
+    /// Number of slots.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.force[0].len()
+    }
+    /// Whether there are none.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Whether all nine slices have `n` entries.
+    pub fn all_len(&self, n: usize) -> bool {
+        self.force.iter().chain(&self.torque_i).chain(&self.torque_j).all(|s| s.len() == n)
+    }
+    /// Writes pair `k`'s result.
+    #[inline]
+    pub fn set(&mut self, k: usize, r: PairResult) {
+        for a in 0..3 {
+            self.force[a][k] = r.force[a];
+            self.torque_i[a][k] = r.torque_i[a];
+            self.torque_j[a][k] = r.torque_j[a];
+        }
+    }
+    /// Pair `k`'s result.
+    #[inline]
+    pub fn get(&self, k: usize) -> PairResult {
+        PairResult {
+            force: [self.force[0][k], self.force[1][k], self.force[2][k]],
+            torque_i: [self.torque_i[0][k], self.torque_i[1][k], self.torque_i[2][k]],
+            torque_j: [self.torque_j[0][k], self.torque_j[1][k], self.torque_j[2][k]],
+        }
+    }
+    /// Sets every slot to zero.
+    pub fn fill_zero(&mut self) {
+        for s in self.force.iter_mut().chain(self.torque_i.iter_mut()).chain(self.torque_j.iter_mut()) {
+            s.fill(0.0);
+        }
     }
 }
 

@@ -664,7 +664,7 @@ impl ContactLaw for DynamicContactLaw {
     fn pair_block(&self, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
         let n = b.len();
         let zero = |b: &mut PairBlock<'_>| {
-            b.result.fill(crate::plugin::PairResult::default());
+            b.result.fill_zero();
             b.normal_force.fill(0.0);
             b.overlap.fill(0.0);
         };
@@ -698,11 +698,14 @@ impl ContactLaw for DynamicContactLaw {
             for a in 0..3 {
                 b.history[a][k] = h[a];
             }
-            b.result[k] = crate::plugin::PairResult {
-                force: o.force.to_array(),
-                torque_i: o.torque_i.to_array(),
-                torque_j: o.torque_j.to_array(),
-            };
+            b.result.set(
+                k,
+                crate::plugin::PairResult {
+                    force: o.force.to_array(),
+                    torque_i: o.torque_i.to_array(),
+                    torque_j: o.torque_j.to_array(),
+                },
+            );
             if diag {
                 b.normal_force[k] = o.normal_force;
                 b.overlap[k] = o.overlap;

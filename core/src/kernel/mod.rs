@@ -13,9 +13,9 @@
 //!   spring, the row starts of each grain's pairs as `i` and the list of its pairs as
 //!   `j`, and per grain the sums (force, torque, normal-force sum: one 64-byte line) that
 //!   the fused step adds the pair results onto; the normal force and overlap per pair
-//!   only on sampled steps. The per-pair result (force on `i`, torques on `i` and `j`)
-//!   lives only in a per-thread scratch of one block's rows (the two-pass reference keeps
-//!   one per pair).
+//!   only on sampled steps. The per-pair result (force on `i`, torques on `i` and `j`,
+//!   one array per component: [`ResultArrays`]) lives only in a per-thread scratch of one
+//!   block's rows (the two-pass reference keeps one per pair).
 //!
 //! [`crate::grains::GrainSet`] (in [`crate::plugin::World`]) is the view that modules,
 //! observers, writers and checkpoints see. The scene brings it up to date when someone
@@ -48,7 +48,7 @@ use rayon::prelude::*;
 use crate::geometry::Domain;
 use crate::grains::GrainSet;
 use crate::neighbors::{NeighborList, Pair, AS_J};
-use crate::plugin::{GrainArrays, PairResult};
+use crate::plugin::{GrainArrays, PairResults};
 
 /// Pairs per contact-law call (and per parallel task of the pair pass).
 pub const PAIR_CHUNK: usize = 1024;
@@ -295,7 +295,7 @@ pub struct HotPairs {
     pub reach: Vec<u32>,
     /// Result of each pair (force on `i`, torques on `i` and `j`): only the two-pass
     /// step keeps them (the fused one adds each chunk's results onto the grains at once).
-    pub result: Vec<PairResult>,
+    pub result: ResultArrays,
     /// Per grain: the force, torque and normal-force sum the fused step's rows add up.
     pub(crate) sums: Vec<sweep::GrainSum>,
     /// Normal force of each pair on the last sampled step, N.
@@ -415,6 +415,47 @@ impl HotPairs {
     pub fn bytes_per_grain() -> usize {
         3 * 4 + std::mem::size_of::<sweep::GrainSum>()
     }
+}
+
+/// Pair results per component: force on `i` (x, y, z; N), torque on `i`, torque on `j`
+/// (N m): nine arrays of one length.
+#[derive(Debug, Clone, Default)]
+pub struct ResultArrays {
+    /// The components, in the order force, torque on `i`, torque on `j`, each x, y, z.
+    pub v: [Vec<f64>; 9],
+}
+
+impl ResultArrays {
+    /// Resizes every component to `n` (new entries zero).
+    pub fn resize(&mut self, n: usize) {
+        for c in &mut self.v {
+            c.resize(n, 0.0);
+        }
+    }
+    /// Frees them.
+    pub fn clear(&mut self) {
+        self.v = Default::default();
+    }
+    /// Bytes of heap memory.
+    pub fn capacity_bytes(&self) -> usize {
+        self.v.iter().map(|c| c.capacity() * 8).sum()
+    }
+    /// Read-only views of the components.
+    pub fn slices(&self) -> [&[f64]; 9] {
+        std::array::from_fn(|k| &self.v[k][..])
+    }
+    /// Raw pointers for parallel tasks that write disjoint ranges.
+    pub(crate) fn ptrs(&mut self) -> [SharedMut<f64>; 9] {
+        std::array::from_fn(|k| SharedMut(self.v[k].as_mut_ptr()))
+    }
+}
+
+/// The output slots of pairs `lo..hi` in nine component arrays. Safety: in bounds, and
+/// no other live reference overlaps these ranges.
+pub(crate) unsafe fn result_slots<'a>(p: &[SharedMut<f64>; 9], lo: usize, hi: usize) -> PairResults<'a> {
+    // SAFETY: the caller's contract.
+    let s = |k: usize| unsafe { p[k].slice(lo, hi) };
+    PairResults { force: [s(0), s(1), s(2)], torque_i: [s(3), s(4), s(5)], torque_j: [s(6), s(7), s(8)] }
 }
 
 /// Raw pointers to disjoint parts of arrays written by parallel blocks.

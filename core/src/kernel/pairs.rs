@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 use glam::DVec3;
 
-use crate::plugin::{PairBlock, PairContext, PairInput, PairLaw, PairResult};
+use crate::plugin::{PairBlock, PairContext, PairInput, PairLaw};
 
 /// Which compiled version of the pair loop runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -113,7 +113,7 @@ pub fn run_block_on<L: PairLaw>(path: VectorPath, law: &L, ctx: &PairContext<'_>
     for s in b.history.iter() {
         assert!(s.len() == n, "pair block: a spring slice of {} for {n} pairs", s.len());
     }
-    assert!(b.result.len() == n, "pair block: {} results for {n} pairs", b.result.len());
+    assert!(b.result.all_len(n), "pair block: {} results for {n} pairs", b.result.len());
     let diag = !b.normal_force.is_empty();
     assert!(!diag || (b.normal_force.len() == n && b.overlap.len() == n), "pair block: diagnostics of another length");
     for s in g.position.iter().chain(&g.velocity).chain(&g.angular_velocity) {
@@ -181,6 +181,9 @@ unsafe fn block_body<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_
     let half = |a: usize| if per[a] { 0.5 * size[a] } else { f64::INFINITY };
     let box_ = Box3 { half: [half(0), half(1), half(2)], len: [size.x, size.y, size.z] };
     let [shx, shy, shz] = &mut b.history;
+    let [fx, fy, fz] = &mut b.result.force;
+    let [tix, tiy, tiz] = &mut b.result.torque_i;
+    let [tjx, tjy, tjz] = &mut b.result.torque_j;
     // SAFETY: the caller's contract. Each array is its own parameter, so the compiler
     // knows they do not alias (without that it would not vectorise the loop).
     unsafe {
@@ -197,7 +200,15 @@ unsafe fn block_body<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_
             shx,
             shy,
             shz,
-            b.result,
+            fx,
+            fy,
+            fz,
+            tix,
+            tiy,
+            tiz,
+            tjx,
+            tjy,
+            tjz,
             b.normal_force,
             b.overlap,
         )
@@ -225,7 +236,15 @@ unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
     shx: &mut [f64],
     shy: &mut [f64],
     shz: &mut [f64],
-    res: &mut [PairResult],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+    tix: &mut [f64],
+    tiy: &mut [f64],
+    tiz: &mut [f64],
+    tjx: &mut [f64],
+    tjy: &mut [f64],
+    tjz: &mut [f64],
     nf: &mut [f64],
     ov: &mut [f64],
 ) -> f64 {
@@ -260,11 +279,15 @@ unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
             *shx.get_unchecked_mut(k) = h.x;
             *shy.get_unchecked_mut(k) = h.y;
             *shz.get_unchecked_mut(k) = h.z;
-            *res.get_unchecked_mut(k) = PairResult {
-                force: out.force.to_array(),
-                torque_i: out.torque_i.to_array(),
-                torque_j: out.torque_j.to_array(),
-            };
+            *fx.get_unchecked_mut(k) = out.force.x;
+            *fy.get_unchecked_mut(k) = out.force.y;
+            *fz.get_unchecked_mut(k) = out.force.z;
+            *tix.get_unchecked_mut(k) = out.torque_i.x;
+            *tiy.get_unchecked_mut(k) = out.torque_i.y;
+            *tiz.get_unchecked_mut(k) = out.torque_i.z;
+            *tjx.get_unchecked_mut(k) = out.torque_j.x;
+            *tjy.get_unchecked_mut(k) = out.torque_j.y;
+            *tjz.get_unchecked_mut(k) = out.torque_j.z;
             if DIAG {
                 *nf.get_unchecked_mut(k) = out.normal_force;
                 *ov.get_unchecked_mut(k) = out.overlap;

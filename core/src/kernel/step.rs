@@ -22,9 +22,9 @@
 use rayon::prelude::*;
 
 use super::sweep::{ForceStart, GrainPass, GrainSum, Sampled, SweepMaxima, SweepParams};
-use super::{HotGrains, HotPairs, SharedMut, GRAIN_CHUNK, PAIR_CHUNK};
+use super::{result_slots, HotGrains, HotPairs, ResultArrays, SharedMut, GRAIN_CHUNK, PAIR_CHUNK};
 use crate::geometry::Domain;
-use crate::plugin::{ContactLaw, GrainArrays, PairBlock, PairContext, PairResult};
+use crate::plugin::{ContactLaw, GrainArrays, PairBlock, PairContext};
 
 /// How the two passes of a step are scheduled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -42,7 +42,7 @@ struct PairPass<'a> {
     i: &'a [u32],
     j: &'a [u32],
     history: [SharedMut<f64>; 3],
-    result: SharedMut<PairResult>,
+    result: [SharedMut<f64>; 9],
     normal_force: SharedMut<f64>,
     overlap: SharedMut<f64>,
     sampled: bool,
@@ -63,7 +63,7 @@ impl PairPass<'_> {
 
     /// As [`PairPass::rows`], the results into `scratch` (`hi - lo` entries) when given.
     /// Safety: as [`PairPass::rows`].
-    unsafe fn rows_into(&self, law: &dyn ContactLaw, lo: usize, hi: usize, scratch: Option<&mut [PairResult]>) -> f64 {
+    unsafe fn rows_into(&self, law: &dyn ContactLaw, lo: usize, hi: usize, scratch: Option<&mut ResultArrays>) -> f64 {
         if lo >= hi {
             return 0.0;
         }
@@ -75,9 +75,10 @@ impl PairPass<'_> {
         // SAFETY: as above (empty ranges when not sampled).
         let (normal_force, overlap) = unsafe { (self.normal_force.slice(dlo, dhi), self.overlap.slice(dlo, dhi)) };
         let result = match scratch {
-            Some(s) => s,
+            // SAFETY: the scratch is ours and has `hi - lo` entries per component.
+            Some(s) => unsafe { result_slots(&s.ptrs(), 0, hi - lo) },
             // SAFETY: as above.
-            None => unsafe { self.result.slice(lo, hi) },
+            None => unsafe { result_slots(&self.result, lo, hi) },
         };
         let mut block =
             PairBlock { i: &self.i[lo..hi], j: &self.j[lo..hi], history: three(&self.history), result, normal_force, overlap };
@@ -86,7 +87,7 @@ impl PairPass<'_> {
 }
 
 /// Grains per block of the fused step: the block's rows go through the contact law in
-/// one call, their results (about 500 records, 36 KB) stay in a per-thread scratch
+/// one call, their results (about 500 pairs, 36 KB) stay in a per-thread scratch
 /// while they are added onto the grains.
 const FUSED_BLOCK: usize = 128;
 
@@ -116,46 +117,50 @@ unsafe fn scatter<const DIAG: bool>(
     sums: SharedMut<GrainSum>,
     ii: &[u32],
     jj: &[u32],
-    res: &[PairResult],
+    res: &[&[f64]; 9],
     nf: &[f64],
     wait: usize,
     hi: usize,
     deferred: &mut Vec<Deferred>,
 ) {
-    for k in 0..jj.len() {
+    let n = jj.len();
+    let [fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz] = *res;
+    assert!(ii.len() == n && res.iter().all(|c| c.len() == n) && (!DIAG || nf.len() == n), "scatter: slices of other lengths");
+    for k in 0..n {
         let (a, c) = (ii[k] as usize, jj[k] as usize);
-        let q = &res[k];
-        let n = if DIAG { nf[k] } else { 0.0 };
+        let f = [fx[k], fy[k], fz[k]];
+        let ti = [tix[k], tiy[k], tiz[k]];
+        let tj = [tjx[k], tjy[k], tjz[k]];
+        let w = if DIAG { nf[k] } else { 0.0 };
         if a >= wait {
             // SAFETY: the function's contract (a < hi: the block is ours).
             let s = unsafe { &mut *sums.0.add(a) };
-            s.f[0] += q.force[0];
-            s.f[1] += q.force[1];
-            s.f[2] += q.force[2];
-            s.t[0] += q.torque_i[0];
-            s.t[1] += q.torque_i[1];
-            s.t[2] += q.torque_i[2];
+            s.f[0] += f[0];
+            s.f[1] += f[1];
+            s.f[2] += f[2];
+            s.t[0] += ti[0];
+            s.t[1] += ti[1];
+            s.t[2] += ti[2];
             if DIAG {
-                s.nsum += n;
+                s.nsum += w;
             }
         } else {
-            deferred.push(Deferred { grain: a as u32, f: q.force, t: q.torque_i, nf: n });
+            deferred.push(Deferred { grain: a as u32, f, t: ti, nf: w });
         }
         if c >= wait && c < hi {
             // SAFETY: the function's contract.
             let s = unsafe { &mut *sums.0.add(c) };
-            s.f[0] -= q.force[0];
-            s.f[1] -= q.force[1];
-            s.f[2] -= q.force[2];
-            s.t[0] += q.torque_j[0];
-            s.t[1] += q.torque_j[1];
-            s.t[2] += q.torque_j[2];
+            s.f[0] -= f[0];
+            s.f[1] -= f[1];
+            s.f[2] -= f[2];
+            s.t[0] += tj[0];
+            s.t[1] += tj[1];
+            s.t[2] += tj[2];
             if DIAG {
-                s.nsum += n;
+                s.nsum += w;
             }
         } else {
-            let f = [-q.force[0], -q.force[1], -q.force[2]];
-            deferred.push(Deferred { grain: c as u32, f, t: q.torque_j, nf: n });
+            deferred.push(Deferred { grain: c as u32, f: [-f[0], -f[1], -f[2]], t: tj, nf: w });
         }
     }
 }
@@ -184,14 +189,14 @@ pub fn run(
         p.overlap.clear();
     }
     if mode == StepMode::TwoPass {
-        p.result.resize(npairs, PairResult::default());
+        p.result.resize(npairs);
     } else {
-        p.result = Vec::new();
+        p.result.clear();
     }
     let mut sums = std::mem::take(&mut p.sums);
     let ptr = |v: &mut Vec<f64>| SharedMut(v.as_mut_ptr());
     let history = [ptr(&mut p.history.x), ptr(&mut p.history.y), ptr(&mut p.history.z)];
-    let result = SharedMut(p.result.as_mut_ptr());
+    let result = p.result.ptrs();
     let (normal_force, overlap) = (ptr(&mut p.normal_force), ptr(&mut p.overlap));
     // The rows read the grains through these views while the grain pass writes other
     // grains through raw pointers; a row never reads a grain that is written before all
@@ -282,7 +287,7 @@ pub fn run(
                     let mut top = 0.0f64;
                     let mut m = (0.0, 0.0);
                     let mut deferred = Vec::new();
-                    let mut scratch = Vec::new();
+                    let mut scratch = ResultArrays::default();
                     let mut ready = lo;
                     let mut b = lo;
                     while b < hi {
@@ -297,17 +302,18 @@ pub fn run(
                             grains.init_sums(ready, need);
                             ready = ready.max(need);
                             let (plo, phi) = (row[b] as usize, row[e] as usize);
-                            scratch.resize(phi - plo, PairResult::default());
-                            top = top.max(pairs.rows_into(law, plo, phi, Some(&mut scratch[..])));
+                            scratch.resize(phi - plo);
+                            top = top.max(pairs.rows_into(law, plo, phi, Some(&mut scratch)));
+                            let res = scratch.slices();
                             let (ii, jj) = (&pairs.i[plo..phi], &pairs.j[plo..phi]);
                             let nf = nf_all(plo, phi);
                             if pairs.sampled {
-                                scatter::<true>(sums_ptr, ii, jj, &scratch, nf, wait, hi, &mut deferred);
+                                scatter::<true>(sums_ptr, ii, jj, &res, nf, wait, hi, &mut deferred);
                             } else {
-                                scatter::<false>(sums_ptr, ii, jj, &scratch, nf, wait, hi, &mut deferred);
+                                scatter::<false>(sums_ptr, ii, jj, &res, nf, wait, hi, &mut deferred);
                             }
                             let done = if pairs.sampled {
-                                grains.range_rows(b.max(wait), e, None)
+                                grains.range_rows(b.max(wait), e)
                             } else {
                                 grains.update_block(b.max(wait), e)
                             };

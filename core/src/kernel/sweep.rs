@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use super::{HotGrains, HotPairs, SharedMut, GRAIN_CHUNK};
 use crate::geometry::{Domain, Wall};
 use crate::grains::GrainFlags;
-use crate::plugin::{PairResult, WallContact};
+use crate::plugin::WallContact;
 
 /// Where each grain's force starts before the pair forces are added.
 pub enum ForceStart<'a> {
@@ -104,7 +104,7 @@ pub(crate) struct GrainPass<'a> {
     row: &'a [u32],
     as_j_start: &'a [u32],
     as_j: &'a [u32],
-    result: &'a [PairResult],
+    result: [&'a [f64]; 9],
     normal_force: &'a [f64],
     diag: bool,
     /// The sums the rows scattered (the fused step); None: gather the pair results.
@@ -179,7 +179,7 @@ impl<'a> GrainPass<'a> {
             // SAFETY: a read-only view of the results that the rows fill in while the
             // pass runs; entries are read only after their row has been written (the
             // order of `super::step`).
-            result: unsafe { std::slice::from_raw_parts(p.result.as_ptr(), p.result.len()) },
+            result: std::array::from_fn(|k| unsafe { std::slice::from_raw_parts(p.result.v[k].as_ptr(), p.result.v[k].len()) }),
             // SAFETY: as `view`.
             normal_force: unsafe { std::slice::from_raw_parts(p.normal_force.as_ptr(), p.normal_force.len()) },
             diag,
@@ -282,15 +282,13 @@ impl<'a> GrainPass<'a> {
     /// be computed reads one of these grains.
     pub(crate) unsafe fn range(&self, lo: usize, hi: usize) -> (f64, f64) {
         // SAFETY: the caller's contract.
-        unsafe { self.range_rows(lo, hi, None) }
+        unsafe { self.range_rows(lo, hi) }
     }
 
-    /// [`GrainPass::range`] for the fused step: with [`GrainPass::use_sums`], each grain
-    /// starts from its sums; `rows` = (results of pairs `base..`, their normal forces on a
-    /// sampled step) holds the rows of these grains still to add, None when the sums
-    /// hold them already. Safety: as [`GrainPass::range`], and `rows` covers the rows of
-    /// `lo..hi` when given.
-    pub(crate) unsafe fn range_rows(&self, lo: usize, hi: usize, rows: Option<(&[PairResult], usize, &[f64])>) -> (f64, f64) {
+    /// [`GrainPass::range`]; with [`GrainPass::use_sums`] each grain takes its force,
+    /// torque and normal-force sum from its (complete) sums instead of gathering.
+    /// Safety: as [`GrainPass::range`].
+    pub(crate) unsafe fn range_rows(&self, lo: usize, hi: usize) -> (f64, f64) {
         if lo >= hi {
             return (0.0, 0.0);
         }
@@ -323,34 +321,22 @@ impl<'a> GrainPass<'a> {
             let (mut f, t, nsum) = if let Some(sums) = self.sums {
                 // SAFETY: the caller's contract: grain `i` is ours and its rows are done.
                 let q = unsafe { &*sums.0.add(i) };
-                let (mut f, mut t, mut nsum) = (DVec3::from_array(q.f), DVec3::from_array(q.t), q.nsum);
-                if let Some((rr, base, rnf)) = rows {
-                    for e in row[i] as usize..row[i + 1] as usize {
-                        let q = &rr[e - base];
-                        f += DVec3::from_array(q.force);
-                        t += DVec3::from_array(q.torque_i);
-                        if diag {
-                            nsum += rnf[e - base];
-                        }
-                    }
-                }
+                let (f, t, nsum) = (DVec3::from_array(q.f), DVec3::from_array(q.t), q.nsum);
                 (f, t, nsum)
             } else {
                 let (mut f, mut t, mut nsum) = self.start_of(i, &mut wc);
                 // The pairs the grain is `j` of, then its row: the pair order.
                 for &e in &aj[ajs[i] as usize..ajs[i + 1] as usize] {
                     let e = e as usize;
-                    let q = &res[e];
-                    f -= DVec3::from_array(q.force);
-                    t += DVec3::from_array(q.torque_j);
+                    f -= DVec3::new(res[0][e], res[1][e], res[2][e]);
+                    t += DVec3::new(res[6][e], res[7][e], res[8][e]);
                     if diag {
                         nsum += nf[e];
                     }
                 }
                 for e in row[i] as usize..row[i + 1] as usize {
-                    let q = &res[e];
-                    f += DVec3::from_array(q.force);
-                    t += DVec3::from_array(q.torque_i);
+                    f += DVec3::new(res[0][e], res[1][e], res[2][e]);
+                    t += DVec3::new(res[3][e], res[4][e], res[5][e]);
                     if diag {
                         nsum += nf[e];
                     }

@@ -313,7 +313,7 @@ pub fn run(
                                 scatter::<false>(sums_ptr, ii, jj, &res, nf, wait, hi, &mut deferred);
                             }
                             let done = if pairs.sampled {
-                                grains.range_rows(b.max(wait), e)
+                                grains.range(b.max(wait), e)
                             } else {
                                 grains.update_block(b.max(wait), e)
                             };

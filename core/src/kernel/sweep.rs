@@ -279,16 +279,10 @@ impl<'a> GrainPass<'a> {
     ///
     /// Safety: no other task integrates an overlapping range at the same time, every
     /// pair row that contains one of these grains is complete, and no pair row still to
-    /// be computed reads one of these grains.
+    /// be computed reads one of these grains. With [`GrainPass::use_sums`] each grain
+    /// takes its force, torque and normal-force sum from its (complete) sums instead of
+    /// gathering its pairs.
     pub(crate) unsafe fn range(&self, lo: usize, hi: usize) -> (f64, f64) {
-        // SAFETY: the caller's contract.
-        unsafe { self.range_rows(lo, hi) }
-    }
-
-    /// [`GrainPass::range`]; with [`GrainPass::use_sums`] each grain takes its force,
-    /// torque and normal-force sum from its (complete) sums instead of gathering.
-    /// Safety: as [`GrainPass::range`].
-    pub(crate) unsafe fn range_rows(&self, lo: usize, hi: usize) -> (f64, f64) {
         if lo >= hi {
             return (0.0, 0.0);
         }

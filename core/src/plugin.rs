@@ -332,6 +332,26 @@ pub trait PairLaw: Send + Sync + 'static {
     fn pair(&self, dt: f64, input: &PairInput, history: &mut DVec3) -> PairForce;
     /// Normal forces of a chunk of grain-wall contacts (walls are frictionless).
     fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]);
+    /// The block loop itself; returns the block's largest
+    /// [`overlap_fraction_bits`](crate::kernel::pairs::overlap_fraction_bits) as a
+    /// double. The default calls [`PairLaw::pair`] pair by pair
+    /// ([`pair_rows_each`](crate::kernel::pairs::pair_rows_each)). A law may replace it
+    /// with a loop of its own that gives the same bits, for instance split into phases
+    /// so that fewer values are live at once (Hookean-Coulomb does). It is inlined into
+    /// the core's per-CPU versions of the loop, so mark it `#[inline(always)]` and keep
+    /// it branch-free.
+    ///
+    /// # Safety
+    /// The caller keeps the [`PairRows`](crate::kernel::pairs::PairRows) contract
+    /// (lengths and indices checked), so the loop may read without bounds checks.
+    #[inline(always)]
+    unsafe fn pair_rows<const DIAG: bool>(&self, rows: crate::kernel::pairs::PairRows<'_>) -> f64
+    where
+        Self: Sized,
+    {
+        // SAFETY: the caller's contract.
+        unsafe { crate::kernel::pairs::pair_rows_each::<Self, DIAG>(self, rows) }
+    }
 }
 
 impl<L: PairLaw> ContactLaw for L {

@@ -15,6 +15,7 @@ use glam::DVec3;
 
 use crate::plugin::{PairBlock, PairContext, PairInput, PairLaw};
 
+
 /// Which compiled version of the pair loop runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VectorPath {
@@ -176,27 +177,140 @@ fn min_image_select(d: f64, half: f64, l: f64) -> f64 {
 #[inline(always)]
 unsafe fn block_body<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_>, b: &mut PairBlock<'_>) -> f64 {
     let g = &ctx.grains;
-    let size = ctx.domain.size();
-    let per = ctx.domain.periodic;
-    let half = |a: usize| if per[a] { 0.5 * size[a] } else { f64::INFINITY };
-    let box_ = Box3 { half: [half(0), half(1), half(2)], len: [size.x, size.y, size.z] };
     let [shx, shy, shz] = &mut b.history;
     let [fx, fy, fz] = &mut b.result.force;
     let [tix, tiy, tiz] = &mut b.result.torque_i;
     let [tjx, tjy, tjz] = &mut b.result.torque_j;
+    let rows = PairRows {
+        dt: ctx.dt,
+        min_image: MinImageBox::new(ctx.domain),
+        i: b.i,
+        j: b.j,
+        position: g.position,
+        velocity: g.velocity,
+        angular_velocity: g.angular_velocity,
+        radius: g.radius,
+        history: [shx, shy, shz],
+        force: [fx, fy, fz],
+        torque_i: [tix, tiy, tiz],
+        torque_j: [tjx, tjy, tjz],
+        normal_force: b.normal_force,
+        overlap: b.overlap,
+    };
+    // SAFETY: the caller's contract is the one of `PairRows`.
+    unsafe { law.pair_rows::<DIAG>(rows) }
+}
+
+/// The minimum-image box of a pair loop: half the box length along periodic axes (+∞
+/// along the others, so that [`MinImageBox::apply`] leaves them alone) and the lengths.
+#[derive(Debug, Clone, Copy)]
+pub struct MinImageBox {
+    /// Half the box length along periodic axes, +∞ along the others, m.
+    pub half: [f64; 3],
+    /// Box lengths, m.
+    pub len: [f64; 3],
+}
+
+impl MinImageBox {
+    /// The box of `domain`.
+    pub fn new(domain: &crate::geometry::Domain) -> Self {
+        let size = domain.size();
+        let half = |a: usize| if domain.periodic[a] { 0.5 * size[a] } else { f64::INFINITY };
+        Self { half: [half(0), half(1), half(2)], len: [size.x, size.y, size.z] }
+    }
+    /// Minimum image of separation component `d` along `axis` (branch-free; the same
+    /// bits as [`crate::geometry::Domain::min_image`] for wrapped positions).
+    #[inline(always)]
+    pub fn apply(&self, axis: usize, d: f64) -> f64 {
+        min_image_select(d, self.half[axis], self.len[axis])
+    }
+}
+
+/// One block of pairs as a vector loop sees it, every array per component: what
+/// [`PairLaw::pair_rows`] gets. The contract, checked by [`run_block_on`] before any
+/// law runs: `i`, `j`, the three `history` slices and the nine result slices have one
+/// length `n`; `normal_force` and `overlap` have `n` entries on sampled steps (`DIAG`)
+/// and are empty otherwise; the grain slices share one length and every index in `i`
+/// and `j` is below it. So a law's loop may read without bounds checks.
+pub struct PairRows<'a> {
+    /// Time step, s.
+    pub dt: f64,
+    /// The box for minimum-image separations.
+    pub min_image: MinImageBox,
+    /// First grain of each pair.
+    pub i: &'a [u32],
+    /// Second grain of each pair.
+    pub j: &'a [u32],
+    /// Grain centres x, y, z, m.
+    pub position: [&'a [f64]; 3],
+    /// Grain velocities, m/s.
+    pub velocity: [&'a [f64]; 3],
+    /// Grain angular velocities, rad/s.
+    pub angular_velocity: [&'a [f64]; 3],
+    /// Grain radii, m.
+    pub radius: &'a [f64],
+    /// Tangential springs as seen from `i`, m; updated in place.
+    pub history: [&'a mut [f64]; 3],
+    /// Output: force on `i`, N.
+    pub force: [&'a mut [f64]; 3],
+    /// Output: torque on `i`, N m.
+    pub torque_i: [&'a mut [f64]; 3],
+    /// Output: torque on `j`, N m.
+    pub torque_j: [&'a mut [f64]; 3],
+    /// Output on sampled steps: normal-force magnitude, N (0 when not touching).
+    pub normal_force: &'a mut [f64],
+    /// Output on sampled steps: overlap δ_n, m (≤ 0 when not touching).
+    pub overlap: &'a mut [f64],
+}
+
+/// A pair's overlap as a fraction of its smaller radius, max(0, δ_n · (1 / min(r_i,
+/// r_j))), as the bits of a non-negative double: the value every loop returns the
+/// maximum of (integer maxima vectorise where floating-point ones would need
+/// fast-math). `f64::from_bits` of the maximum is the fraction.
+#[inline(always)]
+pub fn overlap_fraction_bits(overlap: f64, ri: f64, rj: f64) -> u64 {
+    // max over pairs of δ/min(r_i, r_j) = max over grains of δ/r (the overlap
+    // observable), with the same rounding: δ · (1/r).
+    let rel = overlap * (1.0 / ri.min(rj));
+    let rel = if rel > 0.0 { rel } else { 0.0 };
+    rel.to_bits()
+}
+
+/// The default [`PairLaw::pair_rows`]: [`PairLaw::pair`] on each pair in turn.
+///
+/// # Safety
+/// The [`PairRows`] contract.
+#[inline(always)]
+pub unsafe fn pair_rows_each<L: PairLaw, const DIAG: bool>(law: &L, rows: PairRows<'_>) -> f64 {
+    let PairRows {
+        dt,
+        min_image,
+        i,
+        j,
+        position,
+        velocity,
+        angular_velocity,
+        radius,
+        history: [shx, shy, shz],
+        force: [fx, fy, fz],
+        torque_i: [tix, tiy, tiz],
+        torque_j: [tjx, tjy, tjz],
+        normal_force,
+        overlap,
+    } = rows;
     // SAFETY: the caller's contract. Each array is its own parameter, so the compiler
     // knows they do not alias (without that it would not vectorise the loop).
     unsafe {
         pair_loop::<L, DIAG>(
             law,
-            ctx.dt,
-            &box_,
-            b.i,
-            b.j,
-            [g.position[0], g.position[1], g.position[2]],
-            [g.velocity[0], g.velocity[1], g.velocity[2]],
-            [g.angular_velocity[0], g.angular_velocity[1], g.angular_velocity[2]],
-            g.radius,
+            dt,
+            &min_image,
+            i,
+            j,
+            position,
+            velocity,
+            angular_velocity,
+            radius,
             shx,
             shy,
             shz,
@@ -209,16 +323,10 @@ unsafe fn block_body<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_
             tjx,
             tjy,
             tjz,
-            b.normal_force,
-            b.overlap,
+            normal_force,
+            overlap,
         )
     }
-}
-
-/// The minimum-image box of the pair loop.
-struct Box3 {
-    half: [f64; 3],
-    len: [f64; 3],
 }
 
 #[inline(always)]
@@ -226,7 +334,7 @@ struct Box3 {
 unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
     law: &L,
     dt: f64,
-    bx: &Box3,
+    bx: &MinImageBox,
     ii: &[u32],
     jj: &[u32],
     [px, py, pz]: [&[f64]; 3],
@@ -249,10 +357,6 @@ unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
     ov: &mut [f64],
 ) -> f64 {
     let n = ii.len();
-    let [hx, hy, hz] = bx.half;
-    let [lx, ly, lz] = bx.len;
-    // Largest relative overlap as the bits of a non-negative double: integer maxima
-    // vectorise where floating-point ones would need fast-math.
     let mut top: u64 = 0;
     for k in 0..n {
         // SAFETY: the function's contract.
@@ -260,9 +364,9 @@ unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
             let a = *ii.get_unchecked(k) as usize;
             let c = *jj.get_unchecked(k) as usize;
             let d = DVec3::new(
-                min_image_select(*px.get_unchecked(c) - *px.get_unchecked(a), hx, lx),
-                min_image_select(*py.get_unchecked(c) - *py.get_unchecked(a), hy, ly),
-                min_image_select(*pz.get_unchecked(c) - *pz.get_unchecked(a), hz, lz),
+                bx.apply(0, *px.get_unchecked(c) - *px.get_unchecked(a)),
+                bx.apply(1, *py.get_unchecked(c) - *py.get_unchecked(a)),
+                bx.apply(2, *pz.get_unchecked(c) - *pz.get_unchecked(a)),
             );
             let (ri, rj) = (*r.get_unchecked(a), *r.get_unchecked(c));
             let input = PairInput {
@@ -292,11 +396,7 @@ unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
                 *nf.get_unchecked_mut(k) = out.normal_force;
                 *ov.get_unchecked_mut(k) = out.overlap;
             }
-            // max over pairs of δ/min(r_i, r_j) = max over grains of δ/r (the overlap
-            // observable), with the same rounding: δ · (1/r).
-            let rel = out.overlap * (1.0 / ri.min(rj));
-            let rel = if rel > 0.0 { rel } else { 0.0 };
-            top = top.max(rel.to_bits());
+            top = top.max(overlap_fraction_bits(out.overlap, ri, rj));
         }
     }
     f64::from_bits(top)

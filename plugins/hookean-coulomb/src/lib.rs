@@ -24,15 +24,21 @@
 //! not available: the pair law takes one stiffness for both springs.
 //!
 //! The law implements [`PairLaw`]: one branch-free function per pair
-//! ([`HookeanCoulomb::pair`]), which the core's block loop inlines and vectorises on its
-//! per-component arrays. It gives the same bits as the branching reference
-//! [`hookean_coulomb_pair`] (tested), which the dynamic-plugin example shares.
+//! ([`HookeanCoulomb::pair`]), which gives the same bits as the branching reference
+//! [`hookean_coulomb_pair`] (tested), which the dynamic-plugin example shares. Its block
+//! loop is its own ([`PairLaw::pair_rows`], module `rows`): the same operations split
+//! into three phases (contact, spring rotation, friction) over chunks of 64 pairs, so
+//! that AVX2's sixteen registers hold what each phase needs; 1.18× the core's one-pass
+//! loop on AVX2 (`cargo bench -p esker-hookean-coulomb --bench pair_block`), the same bits
+//! on every vector path (tests/tests/kernel_rows.rs).
+
+mod rows;
 
 use esker_core::error::{ModelError, ParamError};
 use esker_core::grains::GrainSet;
 use esker_core::plugin::{
-    BuildContext, ModuleInstance, ModuleKind, PairForce, PairInput, PairLaw, Plugin, PluginConfig, Registry, RegistryError,
-    TypedFactory, WallContact, WallContext,
+    BuildContext, ModuleInstance, ModuleKind, PairForce, PairInput, PairLaw, Plugin, PluginConfig,
+    Registry, RegistryError, TypedFactory, WallContact, WallContext,
 };
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -92,11 +98,20 @@ impl PluginConfig for HookeanCoulombParams {
     fn validate(&self) -> Vec<ParamError> {
         let mut e = Vec::new();
         if !(self.youngs_modulus > 0.0 && self.youngs_modulus.is_finite()) {
-            e.push(ParamError::new("youngs_modulus", format!("Young's modulus {} Pa must be positive", self.youngs_modulus)));
+            e.push(ParamError::new(
+                "youngs_modulus",
+                format!(
+                    "Young's modulus {} Pa must be positive",
+                    self.youngs_modulus
+                ),
+            ));
         }
         if let Some(k) = self.normal_stiffness {
             if !(k > 0.0 && k.is_finite()) {
-                e.push(ParamError::new("normal_stiffness", format!("normal stiffness {k} N/m must be positive")));
+                e.push(ParamError::new(
+                    "normal_stiffness",
+                    format!("normal stiffness {k} N/m must be positive"),
+                ));
             }
         }
         if let Some(kt) = self.tangential_stiffness {
@@ -115,18 +130,29 @@ impl PluginConfig for HookeanCoulombParams {
             }
         }
         if !(self.friction >= 0.0 && self.friction.is_finite()) {
-            e.push(ParamError::new("friction", format!("friction coefficient {} must be ≥ 0", self.friction)));
+            e.push(ParamError::new(
+                "friction",
+                format!("friction coefficient {} must be ≥ 0", self.friction),
+            ));
         }
         if !(self.normal_damping >= 0.0) {
-            e.push(ParamError::new("normal_damping", format!("damping {} N s/m must be ≥ 0", self.normal_damping)));
+            e.push(ParamError::new(
+                "normal_damping",
+                format!("damping {} N s/m must be ≥ 0", self.normal_damping),
+            ));
         }
         if !(self.tangential_damping >= 0.0) {
-            e.push(ParamError::new("tangential_damping", format!("damping {} N s/m must be ≥ 0", self.tangential_damping)));
+            e.push(ParamError::new(
+                "tangential_damping",
+                format!("damping {} N s/m must be ≥ 0", self.tangential_damping),
+            ));
         }
         e
     }
     fn build(&self, _ctx: &BuildContext) -> Result<ModuleInstance, ModelError> {
-        Ok(ModuleInstance::Contact(Box::new(HookeanCoulomb::new(self.clone()))))
+        Ok(ModuleInstance::Contact(Box::new(HookeanCoulomb::new(
+            self.clone(),
+        ))))
     }
 }
 
@@ -147,11 +173,19 @@ impl HookeanCoulomb {
         let (stiffness_factor, stiffness_constant) = match params.normal_stiffness {
             Some(k) => (0.0, k),
             None => match params.modulus_convention {
-                ModulusConvention::QuarterSum => (std::f64::consts::PI * params.youngs_modulus / 4.0, 0.0),
-                ModulusConvention::HalfSum => (std::f64::consts::PI * params.youngs_modulus / 2.0, 0.0),
+                ModulusConvention::QuarterSum => {
+                    (std::f64::consts::PI * params.youngs_modulus / 4.0, 0.0)
+                }
+                ModulusConvention::HalfSum => {
+                    (std::f64::consts::PI * params.youngs_modulus / 2.0, 0.0)
+                }
             },
         };
-        Self { params, stiffness_factor, stiffness_constant }
+        Self {
+            params,
+            stiffness_factor,
+            stiffness_constant,
+        }
     }
 
     /// Pair stiffness k_n = k_t, N/m: π E (r_i + r_j)/4 by default, π E (r_i + r_j)/2
@@ -194,7 +228,10 @@ pub fn hookean_coulomb_pair(
     let reach = ri + rj;
     if dist2 >= reach * reach {
         *history = DVec3::ZERO;
-        return PairForce { overlap: reach - dist2.sqrt(), ..Default::default() };
+        return PairForce {
+            overlap: reach - dist2.sqrt(),
+            ..Default::default()
+        };
     }
     let dist = dist2.sqrt();
     let n = d * (1.0 / dist); // from i to j (one division, not three)
@@ -231,7 +268,13 @@ pub fn hookean_coulomb_pair(
     let force = -n * fn_mag + ft;
     let torque = (n * ri).cross(ft);
     let torque_j = (n * rj).cross(ft);
-    PairForce { force, torque_i: torque, torque_j, normal_force: fn_mag, overlap }
+    PairForce {
+        force,
+        torque_i: torque,
+        torque_j,
+        normal_force: fn_mag,
+        overlap,
+    }
 }
 
 /// [`hookean_coulomb_pair`] without branches: both sides of each condition are computed
@@ -294,7 +337,11 @@ pub fn hookean_coulomb_pair_select(
 
 #[inline(always)]
 fn select3(c: bool, a: DVec3, b: DVec3) -> DVec3 {
-    DVec3::new(if c { a.x } else { b.x }, if c { a.y } else { b.y }, if c { a.z } else { b.z })
+    DVec3::new(
+        if c { a.x } else { b.x },
+        if c { a.y } else { b.y },
+        if c { a.z } else { b.z },
+    )
 }
 
 impl PairLaw for HookeanCoulomb {
@@ -305,7 +352,8 @@ impl PairLaw for HookeanCoulomb {
     fn max_stiffness(&self, grains: &GrainSet) -> f64 {
         let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
         // Largest pair (two largest grains) and largest wall contact coincide: π E r_max / 2.
-        self.pair_stiffness(r_max, r_max).max(self.wall_stiffness(r_max))
+        self.pair_stiffness(r_max, r_max)
+            .max(self.wall_stiffness(r_max))
     }
 
     #[inline(always)]
@@ -322,11 +370,32 @@ impl PairLaw for HookeanCoulomb {
         )
     }
 
+    /// The three-phase loop of [`rows`]: the same bits as [`PairLaw::pair`] on each
+    /// pair, with fewer values live at once.
+    #[inline(always)]
+    unsafe fn pair_rows<const DIAG: bool>(
+        &self,
+        rows: esker_core::kernel::pairs::PairRows<'_>,
+    ) -> f64 {
+        let p = &self.params;
+        let c = rows::Constants {
+            stiffness_factor: self.stiffness_factor,
+            stiffness_constant: self.stiffness_constant,
+            friction: p.friction,
+            normal_damping: p.normal_damping,
+            tangential_damping: p.tangential_damping,
+        };
+        // SAFETY: the caller's contract.
+        unsafe { rows::pair_rows::<DIAG>(c, rows) }
+    }
+
     fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]) {
         let r = ctx.grains.radius;
         for c in contacts.iter_mut() {
             let r = r[c.grain as usize];
-            c.force = (self.wall_stiffness(r) * c.overlap + self.params.normal_damping * c.approach_speed).max(0.0);
+            c.force = (self.wall_stiffness(r) * c.overlap
+                + self.params.normal_damping * c.approach_speed)
+                .max(0.0);
         }
     }
 }

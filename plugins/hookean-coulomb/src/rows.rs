@@ -1,0 +1,428 @@
+//! The Hookean-Coulomb block loop in three phases, the same bits as
+//! [`hookean_coulomb_pair_select`](crate::hookean_coulomb_pair_select) pair by pair.
+//!
+//! Written as one loop body, the law keeps about thirty vectors live at once (normal,
+//! relative velocity, spring, forces, masks); AVX2 has sixteen registers, so LLVM spills
+//! about two hundred values per four pairs, and the chain of square roots and divisions
+//! (normal, spring rotation, Coulomb cap) runs end to end inside one iteration. Split
+//! into phases over chunks of [`CHUNK`] pairs, each loop is short and keeps few values
+//! live, and the core overlaps the chains of consecutive iterations:
+//!
+//! 1. **contact**: gather the two grains, separation (minimum image), normal, overlap,
+//!    relative velocity, tangential velocity, normal force (Eq 9) and the overlap
+//!    fraction the core watches;
+//! 2. **rotation**: the spring rotated onto the current tangent plane, length kept, and
+//!    extended by v_t Δt (Eq 10), written back in place;
+//! 3. **friction**: the elastic tangential force capped at μ f_n, the spring reset to the
+//!    Coulomb length when sliding, and the pair's force and torques.
+//!
+//! The intermediate values pass through per-chunk arrays on the stack (11 × [`CHUNK`]
+//! doubles, in L1). Every operation is the one of the per-pair law in the same order,
+//! so the bits are the same (tests compare them on every vector path).
+
+use esker_core::kernel::pairs::{overlap_fraction_bits, MinImageBox, PairRows};
+use glam::DVec3;
+
+/// Pairs per chunk: the scratch (11 arrays) stays in L1 and each loop runs long enough
+/// to amortise its set-up.
+pub const CHUNK: usize = 64;
+
+#[inline(always)]
+fn select(c: bool, a: f64, b: f64) -> f64 {
+    if c {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn select3(c: bool, a: DVec3, b: DVec3) -> DVec3 {
+    DVec3::new(
+        select(c, a.x, b.x),
+        select(c, a.y, b.y),
+        select(c, a.z, b.z),
+    )
+}
+
+/// The law's constants for one block.
+#[derive(Clone, Copy)]
+pub(crate) struct Constants {
+    /// N/m per m of r_i + r_j.
+    pub stiffness_factor: f64,
+    /// Constant part of the stiffness, N/m.
+    pub stiffness_constant: f64,
+    /// μ.
+    pub friction: f64,
+    /// γ_n, N s/m.
+    pub normal_damping: f64,
+    /// γ_t, N s/m.
+    pub tangential_damping: f64,
+}
+
+/// Per-chunk intermediate values of the contact phase.
+struct Scratch {
+    n: [[f64; CHUNK]; 3],
+    vt: [[f64; CHUNK]; 3],
+    normal_force: [f64; CHUNK],
+    stiffness: [f64; CHUNK],
+    touching: [f64; CHUNK],
+    ri: [f64; CHUNK],
+    rj: [f64; CHUNK],
+}
+
+/// The three phases over `rows`, chunk by chunk.
+///
+/// # Safety
+/// The [`PairRows`] contract.
+#[inline(always)]
+pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_>) -> f64 {
+    let PairRows {
+        dt,
+        min_image,
+        i,
+        j,
+        position,
+        velocity,
+        angular_velocity,
+        radius,
+        history: [hx, hy, hz],
+        force: [fx, fy, fz],
+        torque_i: [tix, tiy, tiz],
+        torque_j: [tjx, tjy, tjz],
+        normal_force,
+        overlap,
+    } = rows;
+    let n = i.len();
+    let mut s = Scratch {
+        n: [[0.0; CHUNK]; 3],
+        vt: [[0.0; CHUNK]; 3],
+        normal_force: [0.0; CHUNK],
+        stiffness: [0.0; CHUNK],
+        touching: [0.0; CHUNK],
+        ri: [0.0; CHUNK],
+        rj: [0.0; CHUNK],
+    };
+    let mut top = 0u64;
+    let mut lo = 0;
+    while lo < n {
+        let hi = n.min(lo + CHUNK);
+        let m = hi - lo;
+        let Scratch {
+            n: [nx, ny, nz],
+            vt: [vtx, vty, vtz],
+            normal_force: fnm,
+            stiffness: kk,
+            touching: tt,
+            ri,
+            rj,
+        } = &mut s;
+        let (nf, ov): (&mut [f64], &mut [f64]) = if DIAG {
+            (&mut normal_force[lo..hi], &mut overlap[lo..hi])
+        } else {
+            (&mut [], &mut [])
+        };
+        // SAFETY: the caller's contract (indices below the grain count, lengths equal).
+        let t = unsafe {
+            contact::<DIAG>(
+                c,
+                &min_image,
+                &i[lo..hi],
+                &j[lo..hi],
+                position[0],
+                position[1],
+                position[2],
+                velocity[0],
+                velocity[1],
+                velocity[2],
+                angular_velocity[0],
+                angular_velocity[1],
+                angular_velocity[2],
+                radius,
+                &mut nx[..m],
+                &mut ny[..m],
+                &mut nz[..m],
+                &mut vtx[..m],
+                &mut vty[..m],
+                &mut vtz[..m],
+                &mut fnm[..m],
+                &mut kk[..m],
+                &mut tt[..m],
+                &mut ri[..m],
+                &mut rj[..m],
+                nf,
+                ov,
+            )
+        };
+        top = top.max(t);
+        rotation(
+            dt,
+            &nx[..m],
+            &ny[..m],
+            &nz[..m],
+            &vtx[..m],
+            &vty[..m],
+            &vtz[..m],
+            &mut hx[lo..hi],
+            &mut hy[lo..hi],
+            &mut hz[lo..hi],
+        );
+        friction(
+            c,
+            &nx[..m],
+            &ny[..m],
+            &nz[..m],
+            &vtx[..m],
+            &vty[..m],
+            &vtz[..m],
+            &fnm[..m],
+            &kk[..m],
+            &tt[..m],
+            &ri[..m],
+            &rj[..m],
+            &mut hx[lo..hi],
+            &mut hy[lo..hi],
+            &mut hz[lo..hi],
+            &mut fx[lo..hi],
+            &mut fy[lo..hi],
+            &mut fz[lo..hi],
+            &mut tix[lo..hi],
+            &mut tiy[lo..hi],
+            &mut tiz[lo..hi],
+            &mut tjx[lo..hi],
+            &mut tjy[lo..hi],
+            &mut tjz[lo..hi],
+        );
+        lo = hi;
+    }
+    f64::from_bits(top)
+}
+
+/// Phase 1. Safety: `ii`, `jj` and every output have one length (the diagnostics too
+/// when `DIAG`); the indices are below the grain slices' common length.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn contact<const DIAG: bool>(
+    c: Constants,
+    bx: &MinImageBox,
+    ii: &[u32],
+    jj: &[u32],
+    px: &[f64],
+    py: &[f64],
+    pz: &[f64],
+    vx: &[f64],
+    vy: &[f64],
+    vz: &[f64],
+    wx: &[f64],
+    wy: &[f64],
+    wz: &[f64],
+    r: &[f64],
+    onx: &mut [f64],
+    ony: &mut [f64],
+    onz: &mut [f64],
+    ovtx: &mut [f64],
+    ovty: &mut [f64],
+    ovtz: &mut [f64],
+    ofn: &mut [f64],
+    ok: &mut [f64],
+    ot: &mut [f64],
+    ori: &mut [f64],
+    orj: &mut [f64],
+    nf: &mut [f64],
+    ov: &mut [f64],
+) -> u64 {
+    let mut top = 0u64;
+    for q in 0..ii.len() {
+        // SAFETY: the function's contract.
+        unsafe {
+            let a = *ii.get_unchecked(q) as usize;
+            let b = *jj.get_unchecked(q) as usize;
+            let d = DVec3::new(
+                bx.apply(0, *px.get_unchecked(b) - *px.get_unchecked(a)),
+                bx.apply(1, *py.get_unchecked(b) - *py.get_unchecked(a)),
+                bx.apply(2, *pz.get_unchecked(b) - *pz.get_unchecked(a)),
+            );
+            let (ri, rj) = (*r.get_unchecked(a), *r.get_unchecked(b));
+            let vi = DVec3::new(
+                *vx.get_unchecked(a),
+                *vy.get_unchecked(a),
+                *vz.get_unchecked(a),
+            );
+            let vj = DVec3::new(
+                *vx.get_unchecked(b),
+                *vy.get_unchecked(b),
+                *vz.get_unchecked(b),
+            );
+            let wi = DVec3::new(
+                *wx.get_unchecked(a),
+                *wy.get_unchecked(a),
+                *wz.get_unchecked(a),
+            );
+            let wj = DVec3::new(
+                *wx.get_unchecked(b),
+                *wy.get_unchecked(b),
+                *wz.get_unchecked(b),
+            );
+            // The per-pair law's operations, in its order.
+            let k = c.stiffness_factor * (ri + rj) + c.stiffness_constant;
+            let dist2 = d.length_squared();
+            let reach = ri + rj;
+            let touching = dist2 < reach * reach;
+            let dist = dist2.sqrt();
+            let n = d * (1.0 / dist);
+            let overlap = reach - dist;
+            let v_rel = vi - vj + (wi * ri + wj * rj).cross(n);
+            let vn = v_rel.dot(n);
+            let vt = v_rel - n * vn;
+            let fn_mag = (k * overlap + c.normal_damping * vn).max(0.0);
+            *onx.get_unchecked_mut(q) = n.x;
+            *ony.get_unchecked_mut(q) = n.y;
+            *onz.get_unchecked_mut(q) = n.z;
+            *ovtx.get_unchecked_mut(q) = vt.x;
+            *ovty.get_unchecked_mut(q) = vt.y;
+            *ovtz.get_unchecked_mut(q) = vt.z;
+            *ofn.get_unchecked_mut(q) = fn_mag;
+            *ok.get_unchecked_mut(q) = k;
+            *ot.get_unchecked_mut(q) = select(touching, 1.0, 0.0);
+            *ori.get_unchecked_mut(q) = ri;
+            *orj.get_unchecked_mut(q) = rj;
+            if DIAG {
+                *nf.get_unchecked_mut(q) = select(touching, fn_mag, 0.0);
+                *ov.get_unchecked_mut(q) = overlap;
+            }
+            top = top.max(overlap_fraction_bits(overlap, ri, rj));
+        }
+    }
+    top
+}
+
+/// Phase 2: the spring rotated onto the tangent plane (length kept; a zero spring stays
+/// as it is, a spring along n is only projected), then extended by v_t Δt.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn rotation(
+    dt: f64,
+    nx: &[f64],
+    ny: &[f64],
+    nz: &[f64],
+    vtx: &[f64],
+    vty: &[f64],
+    vtz: &[f64],
+    hx: &mut [f64],
+    hy: &mut [f64],
+    hz: &mut [f64],
+) {
+    let m = nx
+        .len()
+        .min(ny.len())
+        .min(nz.len())
+        .min(vtx.len())
+        .min(vty.len())
+        .min(vtz.len());
+    let m = m.min(hx.len()).min(hy.len()).min(hz.len());
+    for q in 0..m {
+        let n = DVec3::new(nx[q], ny[q], nz[q]);
+        let vt = DVec3::new(vtx[q], vty[q], vtz[q]);
+        let s0 = DVec3::new(hx[q], hy[q], hz[q]);
+        let len2 = s0.length_squared();
+        let projected = s0 - n * s0.dot(n);
+        let l2 = projected.length_squared();
+        let scaled = projected * (len2 / l2).sqrt();
+        let rotated = select3(l2 > 0.0, scaled, projected);
+        let s1 = select3(len2 > 0.0, rotated, s0) + vt * dt;
+        hx[q] = s1.x;
+        hy[q] = s1.y;
+        hz[q] = s1.z;
+    }
+}
+
+/// Phase 3: Coulomb cap, the spring's final state (zero when the grains do not touch)
+/// and the pair's force and torques (zero when they do not touch).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn friction(
+    c: Constants,
+    nx: &[f64],
+    ny: &[f64],
+    nz: &[f64],
+    vtx: &[f64],
+    vty: &[f64],
+    vtz: &[f64],
+    fnm: &[f64],
+    kk: &[f64],
+    tt: &[f64],
+    rri: &[f64],
+    rrj: &[f64],
+    hx: &mut [f64],
+    hy: &mut [f64],
+    hz: &mut [f64],
+    fx: &mut [f64],
+    fy: &mut [f64],
+    fz: &mut [f64],
+    tix: &mut [f64],
+    tiy: &mut [f64],
+    tiz: &mut [f64],
+    tjx: &mut [f64],
+    tjy: &mut [f64],
+    tjz: &mut [f64],
+) {
+    let m = nx
+        .len()
+        .min(ny.len())
+        .min(nz.len())
+        .min(vtx.len())
+        .min(vty.len())
+        .min(vtz.len());
+    let m = m
+        .min(fnm.len())
+        .min(kk.len())
+        .min(tt.len())
+        .min(rri.len())
+        .min(rrj.len());
+    let m = m
+        .min(hx.len())
+        .min(hy.len())
+        .min(hz.len())
+        .min(fx.len())
+        .min(fy.len())
+        .min(fz.len());
+    let m = m
+        .min(tix.len())
+        .min(tiy.len())
+        .min(tiz.len())
+        .min(tjx.len())
+        .min(tjy.len())
+        .min(tjz.len());
+    let (mu, gamma_t) = (c.friction, c.tangential_damping);
+    for q in 0..m {
+        let n = DVec3::new(nx[q], ny[q], nz[q]);
+        let vt = DVec3::new(vtx[q], vty[q], vtz[q]);
+        let (fn_mag, k, touching, ri, rj) = (fnm[q], kk[q], tt[q] != 0.0, rri[q], rrj[q]);
+        let s1 = DVec3::new(hx[q], hy[q], hz[q]);
+        let ft_elastic = -(s1 * k) - vt * gamma_t;
+        let ft2 = ft_elastic.length_squared();
+        let cap = mu * fn_mag;
+        let sliding = ft2 > cap * cap;
+        let ft_len = ft2.sqrt();
+        let ft_capped = select3(ft_len > 0.0, ft_elastic * (cap / ft_len), ft_elastic);
+        let ft = select3(sliding, ft_capped, ft_elastic);
+        let s_coulomb = -(ft + vt * gamma_t) * (1.0 / k);
+        let s2 = select3(sliding, s_coulomb, s1);
+        let h = select3(touching, s2, DVec3::ZERO);
+        let force = select3(touching, -n * fn_mag + ft, DVec3::ZERO);
+        let torque_i = select3(touching, (n * ri).cross(ft), DVec3::ZERO);
+        let torque_j = select3(touching, (n * rj).cross(ft), DVec3::ZERO);
+        hx[q] = h.x;
+        hy[q] = h.y;
+        hz[q] = h.z;
+        fx[q] = force.x;
+        fy[q] = force.y;
+        fz[q] = force.z;
+        tix[q] = torque_i.x;
+        tiy[q] = torque_i.y;
+        tiz[q] = torque_i.z;
+        tjx[q] = torque_j.x;
+        tjy[q] = torque_j.y;
+        tjz[q] = torque_j.z;
+    }
+}

@@ -82,6 +82,29 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Draw a run's channel cross-section as a PNG (Fig 6): grains as discs of their
+    /// radius seen along y (back to front), coloured by a frame field, with a colour bar
+    /// and the ice wall. A sweep folder gives one panel per run.
+    Render {
+        /// A run folder (`esker run --out`) or a sweep folder (`esker sweep --out`).
+        dir: PathBuf,
+        /// Frame number K (`snapshots/grains_K.vtu`; default: the last).
+        #[arg(long)]
+        frame: Option<usize>,
+        /// Point field of the frame that colours the grains (a vector field: its length).
+        #[arg(long, default_value = "vertical_displacement")]
+        field: String,
+        /// The PNG file (default: DIR/section_FIELD.png).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Image width in pixels (the height follows from the scene, equal scales).
+        #[arg(long, default_value_t = 1400)]
+        width: u32,
+        /// Field values at the ends of the colour map, `LO,HI` (default: the smallest
+        /// and largest over all panels).
+        #[arg(long, value_parser = crate::cmd::render::parse_range, allow_hyphen_values = true)]
+        range: Option<(f64, f64)>,
+    },
     /// Prepare a preparation scenario (or read it from the cache) and, with --ship,
     /// write its final grains as a shipped packing (PREP_DIR/packings/NAME-KEY.packing)
     /// that a fresh clone reads instead of preparing again.

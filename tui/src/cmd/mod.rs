@@ -1,11 +1,12 @@
-//! The subcommands, one file each: `run`, `validate`, `plugins`, `plot`, `prepare`,
-//! `test`, `sweep` and `study` (`bench`, `export` and `tui` have theirs beside `cmd/`).
+//! The subcommands, one file each: `run`, `validate`, `plugins`, `plot`, `render`,
+//! `prepare`, `test`, `sweep` and `study` (`bench`, `export` and `tui` have theirs beside `cmd/`).
 //! This file holds what several of them share: the registry, loading and admitting a
 //! scenario, the worker pool.
 
 pub mod plot;
 pub mod plugins;
 pub mod prepare;
+pub mod render;
 pub mod run;
 pub mod study;
 pub mod sweep;

@@ -1,11 +1,13 @@
 //! `esker plot RUN_DIR OBSERVABLE... [--out DIR]`: a run's observables against time as
-//! PNG figures.
+//! PNG figures, the y axis labelled with the observable's unit
+//! (`esker_analysis::units`; the bare name for an observable of a plugin library).
 
 use std::path::Path;
 
 use anyhow::{anyhow, Context};
 use esker_analysis::run_folder::read_summary;
 use esker_analysis::table::read_observable_columns;
+use esker_analysis::units::{axis_label, observable_unit};
 
 use crate::CmdResult;
 
@@ -28,7 +30,7 @@ pub fn plot(run: &Path, observables: &[String], out: Option<&Path>) -> CmdResult
         }
         let file = dir.join(format!("{o}.png"));
         let series = [crate::figures::Series { label: o.clone(), points: cols[c].clone(), style: crate::figures::Style::Line }];
-        crate::figures::chart(&file, &format!("{name}: {o}"), "time [s]", o, &series, false)?;
+        crate::figures::chart(&file, &format!("{name}: {o}"), "time [s]", &axis_label(o, observable_unit(o)), &series, false)?;
         println!("{} ({} points)", file.display(), cols[c].len());
     }
     Ok(0)

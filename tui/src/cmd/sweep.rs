@@ -14,6 +14,7 @@ use std::sync::Mutex;
 use anyhow::{anyhow, bail, Context, Result};
 use esker_analysis::linear_fit;
 use esker_analysis::sweep::{self, parse_shard, RunResult, SweepSpec};
+use esker_analysis::units::{axis_label, observable_unit};
 use esker_core::scenario::LoadedScenario;
 
 use super::{load, pool};
@@ -113,6 +114,9 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
             r.status
         );
     }
+    // Units: the sweep file's, else those the modules declare for the observable.
+    let obs_unit =
+        if spec.observable_unit.is_empty() { observable_unit(&spec.observable).unwrap_or("") } else { spec.observable_unit.as_str() };
     let pts: Vec<(f64, f64)> = results.iter().map(|r| (r.parameter, r.value)).collect();
     let mut figure = vec![Series { label: format!("{} (runs)", spec.observable), points: pts.clone(), style: Style::Points }];
     if spec.fit {
@@ -123,7 +127,7 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
         let doc = serde_json::json!({
             "a": fit.a, "b": fit.b, "a_std": fit.a_std, "b_std": fit.b_std,
             "model": format!("{} = a * {} + b", spec.observable, spec.label),
-            "a_unit": format!("{}/{}", spec.observable_unit, spec.unit), "b_unit": spec.observable_unit,
+            "a_unit": format!("{obs_unit}/{}", spec.unit), "b_unit": obs_unit,
             "points": open.len(),
             "excluded": format!("{} runs with {} <= 0 (closed)", pts.len() - open.len(), spec.observable),
             "all_runs": all.map(|f| serde_json::json!({"a": f.a, "b": f.b, "a_std": f.a_std, "b_std": f.b_std, "points": pts.len()})),
@@ -137,18 +141,28 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
             spec.label,
             fit.a,
             fit.a_std,
-            spec.observable_unit,
+            obs_unit,
             spec.unit,
             fit.b,
             fit.b_std,
-            spec.observable_unit
+            obs_unit
         );
         if let Some(f) = all {
             println!("fit over all {} runs: a = {:.4e} ± {:.2e}, b = {:.4} ± {:.3}", pts.len(), f.a, f.a_std, f.b, f.b_std);
         }
         let (lo, hi) = open.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.0), h.max(p.0)));
+        let unit = |u: &str| if u.is_empty() { String::new() } else { format!(" {u}") };
+        let a_unit = if spec.unit.is_empty() { unit(obs_unit) } else { unit(&format!("{obs_unit}/{}", spec.unit)) };
         figure.push(Series {
-            label: format!("fit (W > 0) a = {:.3e}, b = {:.3}", fit.a, fit.b),
+            label: format!(
+                "fit over {} > 0: a = {:.3e} ± {:.1e}{a_unit}, b = {:.3} ± {:.2}{}",
+                spec.observable,
+                fit.a,
+                fit.a_std,
+                fit.b,
+                fit.b_std,
+                unit(obs_unit)
+            ),
             points: vec![(lo, fit.a * lo + fit.b), (hi, fit.a * hi + fit.b)],
             style: Style::Line,
         });
@@ -156,8 +170,8 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
     chart(
         &out.join(format!("{}.png", spec.observable)),
         &format!("{}: {} against {}", spec.name, spec.observable, spec.label),
-        &format!("{} [{}]", spec.label, spec.unit),
-        &format!("{} [{}]", spec.observable, spec.observable_unit),
+        &axis_label(&spec.label, Some(&spec.unit)),
+        &axis_label(&spec.observable, Some(obs_unit)),
         &figure,
         true,
     )?;
@@ -170,7 +184,7 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
             &out.join(format!("{series}.png")),
             &format!("{}: {series} against time", spec.name),
             "time since the stage began [s]",
-            &if spec.series_unit.is_empty() { series.clone() } else { format!("{series} [{}]", spec.series_unit) },
+            &axis_label(series, if spec.series_unit.is_empty() { observable_unit(series) } else { Some(&spec.series_unit) }),
             &lines,
             true,
         )?;

@@ -487,7 +487,10 @@ pub fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
     let first = (lo / step).ceil() as i64;
     let last = (hi / step).floor() as i64;
-    (first..=last).map(|k| k as f64 * step).map(|v| if v.abs() < 1e-12 * step { 0.0 } else { v }).collect()
+    // k / (1/step) is exact for the round steps below 1 (-6 / 20 is -0.3, -6 × 0.05 is not).
+    let inv = (1.0 / step).round();
+    let value = |k: i64| if step < 1.0 { k as f64 / inv } else { k as f64 * step };
+    (first..=last).map(value).collect()
 }
 
 /// Draws a cross-section figure as a PNG at `path`; returns its size and the panels'
@@ -506,8 +509,10 @@ mod tests {
 
     #[test]
     fn ticks_and_labels_are_round() {
-        assert_eq!(nice_ticks(-0.31, 0.02, 6), vec![-0.3, -0.25, -0.2, -0.15, -0.1, -0.05, 0.0]);
-        assert_eq!(nice_ticks(0.0, 1.0, 5), vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]);
+        assert_eq!(nice_ticks(-0.31, 0.02, 6), vec![-0.3, -0.2, -0.1, 0.0]);
+        assert_eq!(nice_ticks(-0.31, 0.02, 8), vec![-0.3, -0.25, -0.2, -0.15, -0.1, -0.05, 0.0]);
+        assert_eq!(nice_ticks(0.0, 1.0, 5), vec![0.0, 0.2, 0.4, 0.6, 0.8, 1.0]);
+        assert_eq!(nice_ticks(0.0, 4e4, 4), vec![0.0, 1e4, 2e4, 3e4, 4e4]);
         assert_eq!(tick_label(0.6000000000000001, 0.0, 1.0), "0.6");
         assert_eq!(tick_label(2.5e-6, 0.0, 1e-5), "2.50e-6");
         assert_eq!(tick_label(12000.0, 0.0, 40000.0), "12000");
@@ -521,6 +526,27 @@ mod tests {
         assert_eq!(places[0], (0, 0));
         assert!(places.iter().all(|&(_, x)| x + 40 + 93 + 24 <= 800));
         assert_eq!(legend_layout(&[], 800).1, 0);
+    }
+
+    /// With several series the legend is a strip under the plot: the figure grows by it,
+    /// the series' colours are there, and the plot area keeps only the curves' pixels.
+    #[test]
+    fn a_legend_is_drawn_below_the_plot() {
+        let path = std::env::temp_dir().join(format!("esker-legend-{}.png", std::process::id()));
+        let line = |k: f64| Series { label: format!("N = {k} kPa"), points: vec![(0.0, 0.0), (1.0, k)], style: Style::Line };
+        chart(&path, "t", "time [s]", "mean_displacement [m]", &[line(1.0), line(2.0), line(3.0)], true).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        let _ = std::fs::remove_file(&path);
+        let (_, rows) = legend_layout(&["N = 1 kPa"; 3], 900 - 85 - 15);
+        assert_eq!((img.width(), img.height()), (900, 600 + rows * LEGEND_ROW + 12));
+        let has = |c: RGBColor, rows: std::ops::Range<u32>| {
+            rows.into_iter().any(|y| (0..img.width()).any(|x| img.get_pixel(x, y).0 == [c.0, c.1, c.2]))
+        };
+        for c in &PALETTE[..3] {
+            assert!(has(*c, 600..img.height()), "{c:?} not in the legend");
+        }
+        // The legend's sample lines start at the plot's left edge, below the x axis.
+        assert!(!has(PALETTE[0], 585..600));
     }
 
     /// Three grains side by side: each one's centre pixel has the colour map's colour for
@@ -563,7 +589,7 @@ mod tests {
         assert_eq!(pixel(0.5 + 0.035, 0.1), expect(0.5));
         // Between grains: white; above the wall: ice; the wall itself.
         assert_eq!(pixel(0.2, 0.22), WHITE);
-        assert_eq!(pixel(0.2, 0.33), ICE);
+        assert_eq!(pixel(0.2, 0.31), ICE);
         assert_eq!(pixel(0.2, 0.3), WALL);
     }
 }

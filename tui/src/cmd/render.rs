@@ -130,7 +130,8 @@ fn panel(run: &Run, frame: Option<usize>, field: &str) -> Result<(GrainPanel, St
     let wall = time.and_then(|t| wall_at(&run.dir, t));
     let when = time.map(|t| format!(", t = {} s", if t == 0.0 || t >= 0.01 { format!("{t:.3}") } else { format!("{t:.2e}") })).unwrap_or_default();
     let note = format!(
-        "{}: frame {k}{when}, {} grains{}",
+        "{} ({}): frame {k}{when}, {} grains{}",
+        run.title,
         run.dir.display(),
         f.len(),
         match (wall, time) {
@@ -163,10 +164,20 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
         std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
     }
     let draw = Instant::now();
-    let ((w, h), _) = sections_png(&out, &fig)?;
+    let ((w, h), layouts) = sections_png(&out, &fig)?;
     let (lo, hi) = fig.value_range();
-    for n in &notes {
+    // Where each panel's plot lies in the image, for whoever annotates the figure.
+    for (n, lay) in notes.iter().zip(&layouts) {
+        let (l, t, r, b) = lay.pixels;
         println!("{n}");
+        println!(
+            "  plot pixels x {l}..{r}, y {t}..{b}: x {:.4} to {:.4} m, z {:.4} to {:.4} m ({:.1} px/m)",
+            lay.x.0,
+            lay.x.1,
+            lay.z.0,
+            lay.z.1,
+            lay.scale()
+        );
     }
     println!(
         "{} ({w} × {h} px, {} panel{}): {} from {lo:.4e} to {hi:.4e}; read in {read_s:.2} s, drawn in {:.2} s",

@@ -75,7 +75,7 @@ pub fn tick_label(v: f64, lo: f64, hi: f64) -> String {
     if v == 0.0 {
         return "0".into();
     }
-    if big >= 1e5 || big < 1e-3 {
+    if !(1e-3..1e5).contains(&big) {
         return format!("{v:.2e}");
     }
     let decimals = if step > 0.0 { (-step.log10().floor()).max(0.0) as usize } else { 2 };
@@ -246,7 +246,7 @@ pub struct PanelLayout {
 
 impl PanelLayout {
     /// The image position (continuous, px) of the point (x, z).
-    pub fn to_pixel(&self, x: f64, z: f64) -> (f64, f64) {
+    pub fn pixel_of(&self, x: f64, z: f64) -> (f64, f64) {
         let (l, t, r, b) = self.pixels;
         let px = l as f64 + (x - self.x.0) / (self.x.1 - self.x.0) * (r - l) as f64;
         let py = b as f64 - (z - self.z.0) / (self.z.1 - self.z.0) * (b - t) as f64;
@@ -418,7 +418,7 @@ where
             .draw()
             .map_err(err)?;
         area.draw_text(&p.title, &(FAMILY, 18).into_font().color(&BLACK), (SEC_LEFT as i32, 8)).map_err(err)?;
-        let wall_px = p.wall.filter(|w| w.is_finite()).map(|w| lay.to_pixel(lay.x.0, w).1);
+        let wall_px = p.wall.filter(|w| w.is_finite()).map(|w| lay.pixel_of(lay.x.0, w).1);
         if let Some(wy) = wall_px {
             let wy = (wy.round() as i32).clamp(t, b);
             root.draw(&Rectangle::new([(l, t), (r, wy)], ICE.filled())).map_err(err)?;
@@ -431,7 +431,7 @@ where
             discs: order
                 .iter()
                 .map(|&i| {
-                    let (px, py) = lay.to_pixel(p.centres[i][0], p.centres[i][2]);
+                    let (px, py) = lay.pixel_of(p.centres[i][0], p.centres[i][2]);
                     (px, py, p.radius[i] * s, colour(p.value[i]))
                 })
                 .collect(),
@@ -479,7 +479,7 @@ where
 
 /// About `n` round values between `lo` and `hi` (steps of 1, 2 or 5 × 10^k).
 pub fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
-    if !(hi > lo) || n == 0 {
+    if hi <= lo || hi.is_nan() || lo.is_nan() || n == 0 {
         return vec![lo];
     }
     let raw = (hi - lo) / n as f64;
@@ -576,7 +576,7 @@ mod tests {
         let (l, t, r, b) = lay.pixels;
         assert!((((r - l) as f64 / (lay.x.1 - lay.x.0)) - ((b - t) as f64 / (lay.z.1 - lay.z.0))).abs() < 1e-9);
         let pixel = |x: f64, z: f64| {
-            let (px, py) = lay.to_pixel(x, z);
+            let (px, py) = lay.pixel_of(x, z);
             let k = ((py as u32 * w + px as u32) * 3) as usize;
             RGBColor(buf[k], buf[k + 1], buf[k + 2])
         };

@@ -55,9 +55,12 @@ fn render(args: &[&std::ffi::OsStr]) -> String {
     String::from_utf8(o.stdout).unwrap()
 }
 
-/// The plot rectangles and data ranges `esker render` reports, one per panel:
-/// (left, top, right, bottom) px and (x0, x1, z0, z1) m.
-fn layouts(stdout: &str) -> Vec<((f64, f64, f64, f64), (f64, f64, f64, f64))> {
+/// A panel's plot as `esker render` reports it: (left, top, right, bottom) px and
+/// (x0, x1, z0, z1) m.
+type Layout = ((f64, f64, f64, f64), (f64, f64, f64, f64));
+
+/// The plot rectangles and data ranges `esker render` reports, one per panel.
+fn layouts(stdout: &str) -> Vec<Layout> {
     let num = |s: &str| s.trim_matches(|c: char| !c.is_ascii_digit() && c != '-' && c != '.').parse::<f64>().unwrap();
     stdout
         .lines()
@@ -71,7 +74,7 @@ fn layouts(stdout: &str) -> Vec<((f64, f64, f64, f64), (f64, f64, f64, f64))> {
         .collect()
 }
 
-fn pixel_at(img: &image::RgbImage, lay: ((f64, f64, f64, f64), (f64, f64, f64, f64)), x: f64, z: f64) -> [u8; 3] {
+fn pixel_at(img: &image::RgbImage, lay: Layout, x: f64, z: f64) -> [u8; 3] {
     let ((l, t, r, b), (x0, x1, z0, z1)) = lay;
     let px = l + (x - x0) / (x1 - x0) * (r - l);
     let py = b - (z - z0) / (z1 - z0) * (b - t);

@@ -194,7 +194,7 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
 pub fn parse_range(s: &str) -> Result<(f64, f64), String> {
     let (a, b) = s.split_once(',').ok_or_else(|| format!("`{s}`: expected LO,HI, e.g. -0.3,0"))?;
     let (a, b): (f64, f64) = (a.trim().parse().map_err(|_| format!("`{a}` is not a number"))?, b.trim().parse().map_err(|_| format!("`{b}` is not a number"))?);
-    if !(b > a) {
+    if b <= a || a.is_nan() || b.is_nan() {
         return Err(format!("`{s}`: HI must be larger than LO"));
     }
     Ok((a, b))

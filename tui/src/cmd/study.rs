@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use esker_analysis::study::{self, knob_rows, markdown, run_dir, KnobSpec, Row, StudySpec};
+use esker_analysis::study::{self, knob_rows, markdown, run_dir, KnobSpec, Quantity, Row, StudySpec};
+use esker_analysis::units::{axis_label, observable_unit};
 use esker_core::scenario::LoadedScenario;
 
 use super::load;
@@ -54,7 +55,15 @@ fn write_outputs(out: &Path, spec: &StudySpec, rows: &[Row], total_wall_s: f64) 
             continue;
         }
         let path = out.join(format!("pareto_{}.png", q.file_stem()));
-        chart(&path, &format!("{}: error of {name} against cost", spec.name), "wall time [s]", &format!("error of {name}"), &series, true)?;
+        // The errors are absolute, in the quantity's unit (a profile's columns have none
+        // in the table).
+        let unit = match q {
+            Quantity::Steady(o) | Quantity::Final(o) | Quantity::Curve(o) => observable_unit(o),
+            Quantity::TimeToSteady => Some("s"),
+            Quantity::Profile(_) => None,
+        };
+        let y = axis_label(&format!("error of {name}"), unit);
+        chart(&path, &format!("{}: error of {name} against cost", spec.name), "wall time [s]", &y, &series, true)?;
         figures.push(path);
     }
     Ok(figures)

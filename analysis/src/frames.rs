@@ -175,7 +175,11 @@ pub fn parse_frame(text: &str, path: &Path, fields: Fields<'_>) -> Result<Frame>
         if section == "Points" && components != 3 {
             bail!("{}: the points have {components} components, not 3", at(lt));
         }
-        let values = parse_values(text, body, n * components).map_err(|e| anyhow!("{file}: {label}: {e}"))?;
+        let expected = n
+            .checked_mul(components)
+            .filter(|_| components > 0)
+            .ok_or_else(|| anyhow!("{}: {label}: {components} components of {n} points", at(lt)))?;
+        let values = parse_values(text, body, expected).map_err(|e| anyhow!("{file}: {label}: {e}"))?;
         if section == "Points" {
             frame.points = values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
             have_points = true;
@@ -201,7 +205,8 @@ pub fn parse_frame(text: &str, path: &Path, fields: Fields<'_>) -> Result<Frame>
 
 /// The `expected` numbers of a DataArray's text `body` (its byte offset in `text`).
 fn parse_values(text: &str, (offset, body): (usize, &str), expected: usize) -> Result<Vec<f64>> {
-    let mut values = Vec::with_capacity(expected);
+    // A number takes two bytes at least: an absurd NumberOfPoints allocates nothing.
+    let mut values = Vec::with_capacity(expected.min(body.len() / 2 + 1));
     for token in body.split_ascii_whitespace() {
         let v = token.parse::<f64>().map_err(|_| {
             let pos = offset + (token.as_ptr() as usize - body.as_ptr() as usize);
@@ -322,6 +327,12 @@ mod tests {
         assert!(e.ends_with("line 4: the points: format `binary` is not read (only ascii, as esker writes it)"), "{e}");
         let e = err(&good.replace("NumberOfPoints=\"5\"", "NumberOfPoints=\"6\""), Fields::All);
         assert!(e.contains("the points: line") && e.contains("15 values where 18"), "{e}");
+        let e = err(&good.replace("NumberOfPoints=\"5\"", "NumberOfPoints=\"99999999999999999\""), Fields::All);
+        assert!(e.contains("15 values where 299999999999999997 were expected"), "{e}");
+        let e = err(&good.replace("NumberOfPoints=\"5\"", "NumberOfPoints=\"9999999999999999999\""), Fields::All);
+        assert!(e.contains("components of 9999999999999999999 points"), "{e}");
+        let e = err(&good.replacen("Name=\"radius\"", "Name=\"radius\" NumberOfComponents=\"0\"", 1), Fields::All);
+        assert!(e.contains("field `radius`: 0 components of 5 points"), "{e}");
     }
 
     #[test]

@@ -337,6 +337,9 @@ impl Sections {
 struct Discs {
     discs: Vec<(f64, f64, f64, RGBColor)>,
     clip: (i32, i32, i32, i32),
+    /// Whether discs get a darker rim of one pixel (so touching grains of one colour
+    /// stay apart): when the smallest is 4 px or more, so that every grain looks alike.
+    rims: bool,
 }
 
 impl<'a> PointCollection<'a, (i32, i32)> for &'a Discs {
@@ -352,10 +355,9 @@ impl<DB: DrawingBackend> Drawable<DB> for Discs {
         let (l, t, r, b) = self.clip;
         for &(cx, cy, rad, col) in &self.discs {
             // A pixel belongs to the disc when its centre does; a grain smaller than a
-            // pixel still gets the pixel under its centre. Discs of 4 px and more get a
-            // darker rim of one pixel, so touching grains of one colour stay apart.
+            // pixel still gets the pixel under its centre.
             let rad = rad.max(0.5);
-            let rim = if rad >= 4.0 { (rad - 1.0) * (rad - 1.0) } else { f64::INFINITY };
+            let rim = if self.rims { (rad - 1.0) * (rad - 1.0) } else { f64::INFINITY };
             let dark = RGBColor((col.0 as f64 * 0.7) as u8, (col.1 as f64 * 0.7) as u8, (col.2 as f64 * 0.7) as u8);
             let j0 = ((cy - rad - 0.5).ceil() as i32).max(t);
             let j1 = ((cy + rad - 0.5).floor() as i32).min(b - 1);
@@ -427,7 +429,9 @@ where
         let mut order: Vec<usize> = (0..p.centres.len()).collect();
         order.sort_by(|&i, &j| p.centres[j][1].total_cmp(&p.centres[i][1]));
         let s = lay.scale();
+        let smallest = p.radius.iter().copied().filter(|r| r.is_finite()).fold(f64::INFINITY, f64::min) * s;
         let discs = Discs {
+            rims: smallest >= 4.0,
             discs: order
                 .iter()
                 .map(|&i| {

@@ -297,6 +297,7 @@ pub fn run(
                         // rest deferred); a block's rows are computed before its grains,
                         // which their rows and the earlier blocks' rows complete; grains
                         // below `wait` are left to the second pass.
+                        grains.prefetch(b.max(wait), e);
                         unsafe {
                             let need = (reach[e] as usize).clamp(e, hi);
                             grains.init_sums(ready, need);

@@ -234,6 +234,47 @@ impl<'a> GrainPass<'a> {
         }
     }
 
+    /// Asks the CPU to bring the grain arrays that only the update reads (masses,
+    /// flags, previous accelerations, displacements, reference positions) of grains
+    /// `lo..hi` into cache, so that they arrive while the block's rows run. (Positions,
+    /// velocities and spins the rows read anyway.) A hint: no effect on any value.
+    pub(crate) fn prefetch(&self, lo: usize, hi: usize) {
+        if lo >= hi {
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let lines = |p: *const f64| {
+                let mut k = lo & !7;
+                while k < hi {
+                    // SAFETY: a prefetch never faults; `k < hi <= len` anyway.
+                    unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(k).cast()) };
+                    k += 8;
+                }
+            };
+            for a in [self.radius, self.mass, self.inv_m, self.inv_i] {
+                lines(a.as_ptr());
+            }
+            for a in [&self.acceleration, &self.angular_acceleration, &self.displacement] {
+                for c in a {
+                    lines(c.0.cast_const());
+                }
+            }
+            if let Some(r) = self.reference {
+                for c in r {
+                    lines(c.as_ptr());
+                }
+            }
+            let mut k = lo & !63;
+            while k < hi {
+                // SAFETY: as above.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(self.flags.as_ptr().wrapping_add(k).cast()) };
+                k += 64;
+            }
+        }
+    }
+
     /// Integrates grains `lo..hi` from their complete sums with the vectorised update
     /// ([`super::update`]), which gives the bits of [`GrainPass::range`]; for steps that
     /// are not sampled. Safety: as [`GrainPass::range`], and [`GrainPass::use_sums`] was

@@ -22,9 +22,9 @@
 use rayon::prelude::*;
 
 use super::sweep::{ForceStart, GrainPass, GrainSum, Sampled, SweepMaxima, SweepParams};
-use super::{result_slots, HotGrains, HotPairs, ResultArrays, SharedMut, GRAIN_CHUNK, PAIR_CHUNK};
+use super::{result_slots, HotGrains, HotPairs, SharedMut, GRAIN_CHUNK, PAIR_CHUNK};
 use crate::geometry::Domain;
-use crate::plugin::{ContactLaw, GrainArrays, PairBlock, PairContext};
+use crate::plugin::{ContactLaw, GrainArrays, PairBlock, PairContext, PairResults};
 
 /// How the two passes of a step are scheduled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -63,7 +63,7 @@ impl PairPass<'_> {
 
     /// As [`PairPass::rows`], the results into `scratch` (`hi - lo` entries) when given.
     /// Safety: as [`PairPass::rows`].
-    unsafe fn rows_into(&self, law: &dyn ContactLaw, lo: usize, hi: usize, scratch: Option<&mut ResultArrays>) -> f64 {
+    unsafe fn rows_into(&self, law: &dyn ContactLaw, lo: usize, hi: usize, scratch: Option<&mut Scratch>) -> f64 {
         if lo >= hi {
             return 0.0;
         }
@@ -75,8 +75,15 @@ impl PairPass<'_> {
         // SAFETY: as above (empty ranges when not sampled).
         let (normal_force, overlap) = unsafe { (self.normal_force.slice(dlo, dhi), self.overlap.slice(dlo, dhi)) };
         let result = match scratch {
-            // SAFETY: the scratch is ours and has `hi - lo` entries per component.
-            Some(s) => unsafe { result_slots(&s.ptrs(), 0, hi - lo) },
+            Some(s) => {
+                let [fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz] = &mut *s.0;
+                let m = hi - lo;
+                PairResults {
+                    force: [&mut fx[..m], &mut fy[..m], &mut fz[..m]],
+                    torque_i: [&mut tix[..m], &mut tiy[..m], &mut tiz[..m]],
+                    torque_j: [&mut tjx[..m], &mut tjy[..m], &mut tjz[..m]],
+                }
+            }
             // SAFETY: as above.
             None => unsafe { result_slots(&self.result, lo, hi) },
         };
@@ -87,9 +94,23 @@ impl PairPass<'_> {
 }
 
 /// Grains per block of the fused step: the block's rows go through the contact law in
-/// one call, their results (about 500 pairs, 36 KB) stay in a per-thread scratch
-/// while they are added onto the grains.
+/// one call ([`SCRATCH_PAIRS`] pairs at a time), their results (about 500 pairs, 36 KB)
+/// stay in a per-thread scratch while they are added onto the grains.
 const FUSED_BLOCK: usize = 128;
+
+/// Pairs per law call of the fused step (a block with more runs in several calls).
+const SCRATCH_PAIRS: usize = 768;
+
+/// A thread's scratch for the results of one law call: nine components of
+/// [`SCRATCH_PAIRS`] each, at fixed offsets from one pointer (so the scatter's loop
+/// needs one register for all nine, not nine spilled ones).
+struct Scratch(Box<[[f64; SCRATCH_PAIRS]; 9]>);
+
+impl Scratch {
+    fn new() -> Self {
+        Self(Box::new([[0.0; SCRATCH_PAIRS]; 9]))
+    }
+}
 
 /// A pair result kept for a grain whose sums other ranges' rows also reach (the fused
 /// step's second pass adds these in pair order).
@@ -117,15 +138,15 @@ unsafe fn scatter<const DIAG: bool>(
     sums: SharedMut<GrainSum>,
     ii: &[u32],
     jj: &[u32],
-    res: &[&[f64]; 9],
+    res: &[[f64; SCRATCH_PAIRS]; 9],
     nf: &[f64],
     wait: usize,
     hi: usize,
     deferred: &mut Vec<Deferred>,
 ) {
     let n = jj.len();
-    let [fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz] = *res;
-    assert!(ii.len() == n && res.iter().all(|c| c.len() == n) && (!DIAG || nf.len() == n), "scatter: slices of other lengths");
+    let [fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz] = res;
+    assert!(ii.len() == n && n <= SCRATCH_PAIRS && (!DIAG || nf.len() == n), "scatter: slices of other lengths");
     for k in 0..n {
         let (a, c) = (ii[k] as usize, jj[k] as usize);
         let f = [fx[k], fy[k], fz[k]];
@@ -287,7 +308,7 @@ pub fn run(
                     let mut top = 0.0f64;
                     let mut m = (0.0, 0.0);
                     let mut deferred = Vec::new();
-                    let mut scratch = ResultArrays::default();
+                    let mut scratch = Scratch::new();
                     let mut ready = lo;
                     let mut b = lo;
                     while b < hi {
@@ -302,16 +323,18 @@ pub fn run(
                             let need = (reach[e] as usize).clamp(e, hi);
                             grains.init_sums(ready, need);
                             ready = ready.max(need);
-                            let (plo, phi) = (row[b] as usize, row[e] as usize);
-                            scratch.resize(phi - plo);
-                            top = top.max(pairs.rows_into(law, plo, phi, Some(&mut scratch)));
-                            let res = scratch.slices();
-                            let (ii, jj) = (&pairs.i[plo..phi], &pairs.j[plo..phi]);
-                            let nf = nf_all(plo, phi);
-                            if pairs.sampled {
-                                scatter::<true>(sums_ptr, ii, jj, &res, nf, wait, hi, &mut deferred);
-                            } else {
-                                scatter::<false>(sums_ptr, ii, jj, &res, nf, wait, hi, &mut deferred);
+                            let (mut plo, phi) = (row[b] as usize, row[e] as usize);
+                            while plo < phi {
+                                let pe = phi.min(plo + SCRATCH_PAIRS);
+                                top = top.max(pairs.rows_into(law, plo, pe, Some(&mut scratch)));
+                                let (ii, jj) = (&pairs.i[plo..pe], &pairs.j[plo..pe]);
+                                let nf = nf_all(plo, pe);
+                                if pairs.sampled {
+                                    scatter::<true>(sums_ptr, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
+                                } else {
+                                    scatter::<false>(sums_ptr, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
+                                }
+                                plo = pe;
                             }
                             let done = if pairs.sampled {
                                 grains.range(b.max(wait), e)

@@ -37,8 +37,8 @@ mod rows;
 use esker_core::error::{ModelError, ParamError};
 use esker_core::grains::GrainSet;
 use esker_core::plugin::{
-    BuildContext, ModuleInstance, ModuleKind, PairForce, PairInput, PairLaw, Plugin, PluginConfig,
-    Registry, RegistryError, TypedFactory, WallContact, WallContext,
+    BuildContext, ModuleInstance, ModuleKind, PairForce, PairInput, PairLaw, Plugin, PluginConfig, Registry, RegistryError,
+    TypedFactory, WallContact, WallContext,
 };
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -98,20 +98,11 @@ impl PluginConfig for HookeanCoulombParams {
     fn validate(&self) -> Vec<ParamError> {
         let mut e = Vec::new();
         if !(self.youngs_modulus > 0.0 && self.youngs_modulus.is_finite()) {
-            e.push(ParamError::new(
-                "youngs_modulus",
-                format!(
-                    "Young's modulus {} Pa must be positive",
-                    self.youngs_modulus
-                ),
-            ));
+            e.push(ParamError::new("youngs_modulus", format!("Young's modulus {} Pa must be positive", self.youngs_modulus)));
         }
         if let Some(k) = self.normal_stiffness {
             if !(k > 0.0 && k.is_finite()) {
-                e.push(ParamError::new(
-                    "normal_stiffness",
-                    format!("normal stiffness {k} N/m must be positive"),
-                ));
+                e.push(ParamError::new("normal_stiffness", format!("normal stiffness {k} N/m must be positive")));
             }
         }
         if let Some(kt) = self.tangential_stiffness {
@@ -130,29 +121,18 @@ impl PluginConfig for HookeanCoulombParams {
             }
         }
         if !(self.friction >= 0.0 && self.friction.is_finite()) {
-            e.push(ParamError::new(
-                "friction",
-                format!("friction coefficient {} must be ≥ 0", self.friction),
-            ));
+            e.push(ParamError::new("friction", format!("friction coefficient {} must be ≥ 0", self.friction)));
         }
         if !(self.normal_damping >= 0.0) {
-            e.push(ParamError::new(
-                "normal_damping",
-                format!("damping {} N s/m must be ≥ 0", self.normal_damping),
-            ));
+            e.push(ParamError::new("normal_damping", format!("damping {} N s/m must be ≥ 0", self.normal_damping)));
         }
         if !(self.tangential_damping >= 0.0) {
-            e.push(ParamError::new(
-                "tangential_damping",
-                format!("damping {} N s/m must be ≥ 0", self.tangential_damping),
-            ));
+            e.push(ParamError::new("tangential_damping", format!("damping {} N s/m must be ≥ 0", self.tangential_damping)));
         }
         e
     }
     fn build(&self, _ctx: &BuildContext) -> Result<ModuleInstance, ModelError> {
-        Ok(ModuleInstance::Contact(Box::new(HookeanCoulomb::new(
-            self.clone(),
-        ))))
+        Ok(ModuleInstance::Contact(Box::new(HookeanCoulomb::new(self.clone()))))
     }
 }
 
@@ -173,19 +153,11 @@ impl HookeanCoulomb {
         let (stiffness_factor, stiffness_constant) = match params.normal_stiffness {
             Some(k) => (0.0, k),
             None => match params.modulus_convention {
-                ModulusConvention::QuarterSum => {
-                    (std::f64::consts::PI * params.youngs_modulus / 4.0, 0.0)
-                }
-                ModulusConvention::HalfSum => {
-                    (std::f64::consts::PI * params.youngs_modulus / 2.0, 0.0)
-                }
+                ModulusConvention::QuarterSum => (std::f64::consts::PI * params.youngs_modulus / 4.0, 0.0),
+                ModulusConvention::HalfSum => (std::f64::consts::PI * params.youngs_modulus / 2.0, 0.0),
             },
         };
-        Self {
-            params,
-            stiffness_factor,
-            stiffness_constant,
-        }
+        Self { params, stiffness_factor, stiffness_constant }
     }
 
     /// Pair stiffness k_n = k_t, N/m: π E (r_i + r_j)/4 by default, π E (r_i + r_j)/2
@@ -228,10 +200,7 @@ pub fn hookean_coulomb_pair(
     let reach = ri + rj;
     if dist2 >= reach * reach {
         *history = DVec3::ZERO;
-        return PairForce {
-            overlap: reach - dist2.sqrt(),
-            ..Default::default()
-        };
+        return PairForce { overlap: reach - dist2.sqrt(), ..Default::default() };
     }
     let dist = dist2.sqrt();
     let n = d * (1.0 / dist); // from i to j (one division, not three)
@@ -268,13 +237,7 @@ pub fn hookean_coulomb_pair(
     let force = -n * fn_mag + ft;
     let torque = (n * ri).cross(ft);
     let torque_j = (n * rj).cross(ft);
-    PairForce {
-        force,
-        torque_i: torque,
-        torque_j,
-        normal_force: fn_mag,
-        overlap,
-    }
+    PairForce { force, torque_i: torque, torque_j, normal_force: fn_mag, overlap }
 }
 
 /// [`hookean_coulomb_pair`] without branches: both sides of each condition are computed
@@ -337,11 +300,7 @@ pub fn hookean_coulomb_pair_select(
 
 #[inline(always)]
 fn select3(c: bool, a: DVec3, b: DVec3) -> DVec3 {
-    DVec3::new(
-        if c { a.x } else { b.x },
-        if c { a.y } else { b.y },
-        if c { a.z } else { b.z },
-    )
+    DVec3::new(if c { a.x } else { b.x }, if c { a.y } else { b.y }, if c { a.z } else { b.z })
 }
 
 impl PairLaw for HookeanCoulomb {
@@ -352,8 +311,7 @@ impl PairLaw for HookeanCoulomb {
     fn max_stiffness(&self, grains: &GrainSet) -> f64 {
         let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
         // Largest pair (two largest grains) and largest wall contact coincide: π E r_max / 2.
-        self.pair_stiffness(r_max, r_max)
-            .max(self.wall_stiffness(r_max))
+        self.pair_stiffness(r_max, r_max).max(self.wall_stiffness(r_max))
     }
 
     #[inline(always)]
@@ -373,10 +331,7 @@ impl PairLaw for HookeanCoulomb {
     /// The three-phase loop of [`rows`]: the same bits as [`PairLaw::pair`] on each
     /// pair, with fewer values live at once.
     #[inline(always)]
-    unsafe fn pair_rows<const DIAG: bool>(
-        &self,
-        rows: esker_core::kernel::pairs::PairRows<'_>,
-    ) -> f64 {
+    unsafe fn pair_rows<const DIAG: bool>(&self, rows: esker_core::kernel::pairs::PairRows<'_>) -> f64 {
         let p = &self.params;
         let c = rows::Constants {
             stiffness_factor: self.stiffness_factor,
@@ -393,9 +348,7 @@ impl PairLaw for HookeanCoulomb {
         let r = ctx.grains.radius;
         for c in contacts.iter_mut() {
             let r = r[c.grain as usize];
-            c.force = (self.wall_stiffness(r) * c.overlap
-                + self.params.normal_damping * c.approach_speed)
-                .max(0.0);
+            c.force = (self.wall_stiffness(r) * c.overlap + self.params.normal_damping * c.approach_speed).max(0.0);
         }
     }
 }

@@ -7,7 +7,7 @@
 //! - [`admit`] refuses a scene whose estimate exceeds the memory the machine (or its
 //!   cgroup, its address-space limit, or `ESKER_MEMORY_LIMIT`) allows, naming the
 //!   number and the field that sets it.
-//! - [`crate::build::check_build`] builds the scene's modules around a single grain (cheap: no
+//! - [`crate::assemble::check_build`] builds the scene's modules around a single grain (cheap: no
 //!   placement, no preparation) and so refuses what building would refuse (two contact
 //!   laws, grains without a contact law...) and expectations or steady tests on
 //!   observables that the scene does not have.

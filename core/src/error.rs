@@ -169,7 +169,7 @@ pub enum ModelError {
     #[error("stopped while {0}")]
     Stopped(String),
     /// A finished run cannot be adopted as a preparation's state
-    /// ([`crate::build::adopt_run`]); the message names the file and field.
+    /// ([`crate::prepare::adopt_run`]); the message names the file and field.
     #[error("{0}")]
     Adopt(String),
 }

@@ -16,12 +16,15 @@
 //!   and the step's passes: the vectorised pair loop and the grain sweep.
 //! - [`dem`]: the grain scene, a [`model::Model`] with the third-order Taylor integrator.
 //! - [`model`]: the trait every model implements (DEM, continuum channel).
-//! - [`scenario`]: RON scenario schema, errors with file:line:column and field path,
-//!   `--set` overrides, validation.
-//! - [`build`]: scenario → model, building only what the scene declares.
+//! - [`scenario`]: RON scenario schema, loading with errors at file:line:column and field
+//!   path, `--set` overrides, validation. Parsing loads no library.
+//! - [`assemble`]: scenario → model, building only what the scene declares (and running
+//!   the preparations its grains come from); [`prepare`]: the preparation cache (keys,
+//!   entries, shipped packings).
 //! - [`interop`]: grains from and to LAMMPS / LIGGGHTS data files and CSV tables.
 //! - [`dynamic`]: contact laws from plugin libraries loaded at run time (C ABI of
-//!   `esker-plugin-abi`), listed in a scenario's `plugins`.
+//!   `esker-plugin-abi`), listed in a scenario's `plugins` and registered by the front
+//!   end before the scenario is parsed.
 //! - [`admission`]: what a scene will need (grains, memory) checked against the machine
 //!   before any work; [`lock`]: one writer per output folder.
 //! - [`observer`]: the events of a run ([`observer::Observer`]); [`output`]: the CSV and
@@ -34,7 +37,7 @@
 //! threads.
 
 pub mod admission;
-pub mod build;
+pub mod assemble;
 pub mod dem;
 pub mod dynamic;
 pub mod error;
@@ -52,9 +55,22 @@ pub mod observer;
 pub mod output;
 pub mod packing;
 pub mod plugin;
+pub mod prepare;
 pub mod rng;
 pub mod runner;
 pub mod scenario;
 pub mod stop;
 
 pub use glam::DVec3;
+
+/// The scene builder's old path: `build.rs` was split into [`assemble`] (scene assembly)
+/// and [`prepare`] (the preparation cache). Kept so that code written against
+/// `esker_core::build::...` still compiles.
+#[deprecated(note = "use `esker_core::assemble` (build_model, check_build, prepared_world, tile) or `esker_core::prepare` (keys, cache, packings)")]
+pub mod build {
+    pub use crate::assemble::{build_model, check_build, prepared_world, tile};
+    pub use crate::prepare::{
+        adopt_run, cache_dir, cache_key, cache_path, decode_packing, encode_packing, load_grains, load_world, packing_dir,
+        packing_path, run_key,
+    };
+}

@@ -31,7 +31,7 @@ pub fn generate(source: &GrainSource, seed: u64) -> Result<GrainSet, ModelError>
         | GrainSource::Csv(_)
         | GrainSource::Prepared(_)
         | GrainSource::Tiled(_) => {
-            Err(ModelError::Setup("file, imported, prepared and tiled grains are built by the scene builder (esker_core::build)".into()))
+            Err(ModelError::Setup("file, imported, prepared and tiled grains are built by the scene builder (esker_core::assemble)".into()))
         }
     }
 }

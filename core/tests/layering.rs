@@ -35,8 +35,10 @@ const LAYERS: &[&[&str]] = &[
     &["runner"],
     // What a scene will need, checked against the machine.
     &["admission"],
-    // Scene assembly and the preparation cache.
-    &["build"],
+    // The preparation cache: keys, entries, shipped packings.
+    &["prepare"],
+    // Scene assembly (scenario → model), running the preparations it needs.
+    &["assemble"],
 ];
 
 /// Upward imports that exist today, with the change that removes each.

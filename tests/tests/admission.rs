@@ -31,7 +31,7 @@ fn load(text: &str, sets: &[&str]) -> Result<LoadedScenario, ScenarioError> {
 fn validate(text: &str, sets: &[&str]) -> Result<(), ScenarioError> {
     let l = load(text, sets)?;
     esker_core::admission::admit(&l)?;
-    esker_core::build::check_build(&l)
+    esker_core::assemble::check_build(&l)
 }
 
 fn refusal(text: &str, sets: &[&str]) -> String {
@@ -120,7 +120,7 @@ fn ron_field_messages_have_their_space() {
 /// and a text without them hashes as before.
 #[test]
 fn checkpoint_settings_are_not_part_of_the_keys() {
-    use esker_core::build::{cache_key, run_key};
+    use esker_core::prepare::{cache_key, run_key};
     let base = load(GOOD, &[]).unwrap();
     for sets in [&["output.checkpoint_interval=10"][..], &["output.checkpoint_count=3", "output.checkpoint_interval=null"][..]] {
         let l = load(GOOD, sets).unwrap();
@@ -254,7 +254,7 @@ fn fuzzed_scenarios_never_panic_or_hang_and_every_refusal_names_a_position() {
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             load_str(&mutated, path, &registry, &[]).and_then(|l| {
                 esker_core::admission::admit(&l)?;
-                esker_core::build::check_build(&l)
+                esker_core::assemble::check_build(&l)
             })
         }));
         let took = t0.elapsed();

@@ -8,7 +8,7 @@
 //! The wet scenario starts from the final state of the dry run at the same N, so the
 //! first sample's `channel_width` and `channel_area` are the dry steady state's.
 
-use esker_core::build::build_model;
+use esker_core::assemble::build_model;
 use esker_core::runner::{Executor, Observer, RunStatus, Sample};
 use std::sync::{Arc, Mutex};
 

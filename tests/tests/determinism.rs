@@ -54,7 +54,7 @@ fn wet_run(threads: usize) -> (Vec<u8>, u64) {
             .map(|s| s.to_string())
             .collect();
         let loaded = esker_core::scenario::load(&path, &registry(), &sets).expect("loads");
-        let model = esker_core::build::build_model(&loaded).expect("builds");
+        let model = esker_core::assemble::build_model(&loaded).expect("builds");
         let mut ex = esker_core::runner::Executor::new(model, loaded.scenario.clone(), None);
         let out = ex.run();
         assert_eq!(out.status, esker_core::runner::RunStatus::Completed, "{threads} thread(s)");

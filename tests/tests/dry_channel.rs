@@ -4,7 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use esker_channel_width::{ChannelWidth, ChannelWidthParams};
-use esker_core::build::{build_model, cache_path};
+use esker_core::assemble::build_model;
+use esker_core::prepare::cache_path;
 use esker_core::dem::DemScene;
 use esker_core::geometry::{Domain, Wall, WallMotion};
 use esker_core::grains::GrainSet;
@@ -293,11 +294,11 @@ fn a_shipped_packing_replaces_the_preparation_bit_for_bit() {
 
     // Ship the prepared grains, drop the cache: the scene reads the packing (the
     // preparation does not run again, so no cache appears) and steps to the same bits.
-    let world = esker_core::build::prepared_world(&dir.join("prep.ron"), &reg).unwrap();
-    let shipped = esker_core::build::packing_path(&dir.join("prep.ron"), &reg).unwrap();
+    let world = esker_core::assemble::prepared_world(&dir.join("prep.ron"), &reg).unwrap();
+    let shipped = esker_core::prepare::packing_path(&dir.join("prep.ron"), &reg).unwrap();
     assert_eq!(shipped.parent().unwrap(), dir.join("packings"));
     std::fs::create_dir_all(shipped.parent().unwrap()).unwrap();
-    let bytes = esker_core::build::encode_packing(&world).unwrap();
+    let bytes = esker_core::prepare::encode_packing(&world).unwrap();
     std::fs::write(&shipped, &bytes).unwrap();
     std::fs::remove_file(&cache).unwrap();
     assert!(run() == reference, "the shipped packing gave other bits than the preparation");
@@ -308,13 +309,13 @@ fn a_shipped_packing_replaces_the_preparation_bit_for_bit() {
     let k = bad.len() / 2;
     bad[k] ^= 0x40;
     std::fs::write(&shipped, &bad).unwrap();
-    assert!(esker_core::build::decode_packing(&bad).is_err());
+    assert!(esker_core::prepare::decode_packing(&bad).is_err());
     assert!(run() == reference);
     assert!(cache.exists(), "a corrupt shipped packing was used instead of preparing again");
 
     // A changed preparation has another key: the old packing no longer applies.
     std::fs::write(dir.join("prep.ron"), prep.replace("duration: 0.01", "duration: 0.011")).unwrap();
-    assert_ne!(esker_core::build::packing_path(&dir.join("prep.ron"), &reg).unwrap(), shipped);
+    assert_ne!(esker_core::prepare::packing_path(&dir.join("prep.ron"), &reg).unwrap(), shipped);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -338,7 +339,7 @@ fn shipped_packings_match_their_preparations() {
             let scenario_name = name.rsplit_once('-').unwrap().0;
             let scenario = dir.join(format!("{scenario_name}.ron"));
             assert!(scenario.exists(), "{name}: no preparation {} for this packing", scenario.display());
-            let expected = esker_core::build::packing_path(&scenario, &reg).unwrap();
+            let expected = esker_core::prepare::packing_path(&scenario, &reg).unwrap();
             assert_eq!(
                 expected.file_name().unwrap().to_str().unwrap(),
                 name,
@@ -346,7 +347,7 @@ fn shipped_packings_match_their_preparations() {
                 scenario.display(),
                 scenario.display()
             );
-            let world = esker_core::build::decode_packing(&std::fs::read(&path).unwrap()).unwrap();
+            let world = esker_core::prepare::decode_packing(&std::fs::read(&path).unwrap()).unwrap();
             assert!(!world.grains.is_empty(), "{name} holds no grains");
             checked.push(name);
         }
@@ -370,7 +371,7 @@ fn a_finished_run_is_adopted_as_the_preparation_bit_for_bit() {
     let reg = esker_tests::registry();
     // Preparing it: the reference bytes.
     let cache = cache_path(&path, &reg).unwrap();
-    esker_core::build::prepared_world(&path, &reg).unwrap();
+    esker_core::assemble::prepared_world(&path, &reg).unwrap();
     let reference = std::fs::read(&cache).unwrap();
     std::fs::remove_file(&cache).unwrap();
 
@@ -381,15 +382,15 @@ fn a_finished_run_is_adopted_as_the_preparation_bit_for_bit() {
         dir: run.clone(),
         interval_s: None,
         resume: false,
-        key: esker_core::build::run_key(&loaded).unwrap(),
-        scenario_key: esker_core::build::cache_key(&loaded).unwrap(),
+        key: esker_core::prepare::run_key(&loaded).unwrap(),
+        scenario_key: esker_core::prepare::cache_key(&loaded).unwrap(),
     };
     let mut ex = Executor::new(build_model(&loaded).unwrap(), loaded.scenario.clone(), Some(run.clone())).with_checkpoints(spec);
     assert_eq!(ex.run().status, RunStatus::Completed);
     let summary = std::fs::read_to_string(run.join("summary.json")).unwrap();
 
     let refused = |why: &str| {
-        let e = esker_core::build::adopt_run(&path, &run, &reg).expect_err(why).to_string();
+        let e = esker_core::prepare::adopt_run(&path, &run, &reg).expect_err(why).to_string();
         assert!(!cache.exists(), "{why}: a cache entry was written although adopting failed");
         e
     };
@@ -418,12 +419,12 @@ fn a_finished_run_is_adopted_as_the_preparation_bit_for_bit() {
     std::fs::write(run.join("restart.esk"), &good).unwrap();
     // The preparation's text changed since the run.
     std::fs::write(&path, prep.replace("duration: 0.01", "duration: 0.011")).unwrap();
-    let e = esker_core::build::adopt_run(&path, &run, &reg).expect_err("a changed preparation").to_string();
+    let e = esker_core::prepare::adopt_run(&path, &run, &reg).expect_err("a changed preparation").to_string();
     assert!(e.contains("`key`"), "{e}");
     std::fs::write(&path, prep).unwrap();
 
     // The real thing: the same bytes as preparing, and a scene reads it without preparing.
-    let file = esker_core::build::adopt_run(&path, &run, &reg).unwrap();
+    let file = esker_core::prepare::adopt_run(&path, &run, &reg).unwrap();
     assert_eq!(file, cache);
     assert!(std::fs::read(&cache).unwrap() == reference, "the adopted run differs from the prepared state");
     let _ = std::fs::remove_dir_all(&dir);

@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use esker_core::build::build_model;
+use esker_core::assemble::build_model;
 use esker_continuum_channel::ContinuumChannelModel;
 use esker_core::runner::{Executor, RunOutcome, RunStatus};
 

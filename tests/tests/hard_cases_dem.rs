@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use esker_core::build::build_model;
+use esker_core::assemble::build_model;
 use esker_core::dem::DemScene;
 use esker_core::runner::{Executor, Observer, RunInfo, RunOutcome, RunStatus, Sample};
 

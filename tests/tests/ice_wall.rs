@@ -1,7 +1,7 @@
 //! The ice wall holds the prescribed effective normal stress: after settling, the
 //! time-averaged stress the grains put on the wall is N within 1 %.
 
-use esker_core::build::build_model;
+use esker_core::assemble::build_model;
 use esker_core::runner::{Executor, Observer, RunStatus, Sample};
 use std::sync::{Arc, Mutex};
 

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use esker_core::build::build_model;
+use esker_core::assemble::build_model;
 use esker_core::dem::DemScene;
 use esker_core::grains::{GrainFlags, GrainSet};
 use esker_core::plugin::{PluginConfig, World};
@@ -77,7 +77,7 @@ fn run(path: &Path, overrides: &[&str]) -> Run {
     let out = ex.run();
     assert_eq!(out.status, RunStatus::Completed, "{}", path.display());
     let bytes = ex.model().checkpoint().expect("checkpoint");
-    let world = esker_core::build::load_world(&bytes).expect("reads back");
+    let world = esker_core::prepare::load_world(&bytes).expect("reads back");
     let samples = samples.lock().unwrap().clone();
     let names = names.lock().unwrap().clone();
     Run { world, names, samples }

@@ -108,7 +108,7 @@ fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &
         let mut samples = Vec::new();
         let mut facts = Facts::default();
         for _ in 0..repeats.max(1) {
-            let mut model = pool.install(|| esker_core::build::build_model(&loaded)).map_err(|e| anyhow!("{e}"))?;
+            let mut model = pool.install(|| esker_core::assemble::build_model(&loaded)).map_err(|e| anyhow!("{e}"))?;
             let rate = pool.install(|| -> Result<Sample> {
                 model.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;
                 let scene = dem_mut(model.as_mut()).ok_or_else(|| anyhow!("{} is not a grain scene", path.display()))?;

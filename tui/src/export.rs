@@ -36,7 +36,7 @@ fn source_file(source: &Path) -> PathBuf {
 pub fn export(source: &Path, format: ExportFormat, out: &Path) -> CmdResult {
     let file = source_file(source);
     let bytes = std::fs::read(&file).with_context(|| format!("cannot read {}", file.display()))?;
-    let world = esker_core::build::load_world(&bytes).map_err(|e| anyhow!("{}: {e}", file.display()))?;
+    let world = esker_core::prepare::load_world(&bytes).map_err(|e| anyhow!("{}: {e}", file.display()))?;
     let g = &world.grains;
     if g.is_empty() {
         bail!("{}: no grains to export", file.display());

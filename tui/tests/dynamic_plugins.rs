@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-use esker_core::build::build_model;
+use esker_core::assemble::build_model;
 use esker_core::dem::{DemScene, GRAIN_CHUNK, PAIR_CHUNK};
 use esker_core::scenario::{self, StageSpec};
 

@@ -17,11 +17,11 @@ pub struct CheckpointSpec {
     pub interval_s: Option<f64>,
     /// Continue from the checkpoint in `dir` instead of starting afresh.
     pub resume: bool,
-    /// Identity of the trajectory ([`crate::build::run_key`]: text, overrides other than
+    /// Identity of the trajectory ([`crate::prepare::run_key`]: text, overrides other than
     /// stop rules, plugins, preparations), stored in `restart.json`: a checkpoint of
     /// another is refused.
     pub key: u64,
-    /// Identity of the whole scenario, stop rules included ([`crate::build::cache_key`]),
+    /// Identity of the whole scenario, stop rules included ([`crate::prepare::cache_key`]),
     /// written into `summary.json` for `esker prepare --adopt`.
     pub scenario_key: u64,
 }

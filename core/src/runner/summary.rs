@@ -17,7 +17,7 @@ fn json_num(v: f64) -> serde_json::Value {
 }
 
 /// Writes `dir/summary.json`. `key` is the run's scenario key
-/// ([`crate::build::cache_key`]: its text, overrides and preparations), written as 16 hex
+/// ([`crate::prepare::cache_key`]: its text, overrides and preparations), written as 16 hex
 /// digits so that `esker prepare --adopt` can tell which scenario a finished run belongs to.
 pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome, key: Option<u64>) -> io::Result<()> {
     let mut fin = serde_json::Map::new();

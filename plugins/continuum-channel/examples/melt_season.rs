@@ -28,7 +28,7 @@ fn main() {
         let path = root.join("scenarios").join(file);
         let t0 = Instant::now();
         let loaded = esker_core::scenario::load(&path, &registry, &sets).unwrap_or_else(|e| panic!("{file}: {e}"));
-        let mut model = esker_core::build::build_model(&loaded).unwrap_or_else(|e| panic!("{file}: {e}"));
+        let mut model = esker_core::assemble::build_model(&loaded).unwrap_or_else(|e| panic!("{file}: {e}"));
         let end: f64 = loaded.scenario.stages.iter().map(|s| s.duration).sum();
         for (k, st) in loaded.scenario.stages.iter().enumerate() {
             model.begin_stage(st, k).unwrap();

@@ -26,7 +26,7 @@ fn registry() -> Registry {
 /// Runs a scenario file through the core's loader, builder and executor into `dir`.
 fn run(file: &str, dir: &Path) -> esker_core::runner::RunOutcome {
     let loaded = esker_core::scenario::load(&scenario(file), &registry(), &[]).unwrap_or_else(|e| panic!("{file}: {e}"));
-    let model = esker_core::build::build_model(&loaded).unwrap_or_else(|e| panic!("{file}: {e}"));
+    let model = esker_core::assemble::build_model(&loaded).unwrap_or_else(|e| panic!("{file}: {e}"));
     let mut ex = esker_core::runner::Executor::new(model, loaded.scenario.clone(), Some(dir.to_path_buf()));
     ex.run()
 }
@@ -166,7 +166,7 @@ fn fit_file_sets_the_plastic_limit() {
     let path = dir.join("fit-scenario.ron");
     std::fs::write(&path, &text).unwrap();
     let loaded = esker_core::scenario::load(&path, &registry(), &[]).unwrap();
-    let model = esker_core::build::build_model(&loaded).unwrap();
+    let model = esker_core::assemble::build_model(&loaded).unwrap();
     // S_max at the terminus (N = 0) is b² tanθ / 4 with the fitted b.
     let view = model.profile_view().unwrap();
     let smax = &view.series.iter().find(|(n, _)| n == "S_max").unwrap().1;
@@ -175,7 +175,7 @@ fn fit_file_sets_the_plastic_limit() {
     // A missing file is a setup error naming the field.
     std::fs::remove_file(dir.join("fit.json")).unwrap();
     let loaded = esker_core::scenario::load(&path, &registry(), &[]).unwrap();
-    let e = esker_core::build::build_model(&loaded).err().unwrap().to_string();
+    let e = esker_core::assemble::build_model(&loaded).err().unwrap().to_string();
     assert!(e.contains("fit_file"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -140,14 +140,14 @@ fn malformed_files_are_refused_with_file_line_and_column() {
             std::fs::copy(scenarios().join("continuum-melt-season-melt.csv"), dir.join("continuum-melt-season-melt.csv")).unwrap();
         }
         let loaded = esker_core::scenario::load(&path, &registry(), &[]).unwrap();
-        let e = esker_core::build::build_model(&loaded).err().expect("refused").to_string();
+        let e = esker_core::assemble::build_model(&loaded).err().expect("refused").to_string();
         assert!(e.contains(expect), "`{e}` should contain `{expect}`");
         assert!(e.contains(&dir.display().to_string()), "the full path: {e}");
     }
     // A missing file names itself.
     std::fs::remove_file(dir.join("continuum-melt-season-melt.csv")).unwrap();
     let loaded = esker_core::scenario::load(&path, &registry(), &[]).unwrap();
-    let e = esker_core::build::build_model(&loaded).err().unwrap().to_string();
+    let e = esker_core::assemble::build_model(&loaded).err().unwrap().to_string();
     assert!(e.contains("continuum-melt-season-melt.csv") && e.contains("cannot read"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -158,7 +158,7 @@ fn the_melt_season_scenarios_run_end_to_end() {
         let dir = tmp(file);
         // The first 3 days (the full 120 are the example's and the docs').
         let loaded = esker_core::scenario::load(&scenarios().join(file), &registry(), &["stages[0].duration=259200".into()]).unwrap();
-        let model = esker_core::build::build_model(&loaded).unwrap();
+        let model = esker_core::assemble::build_model(&loaded).unwrap();
         let out = esker_core::runner::Executor::new(model, loaded.scenario.clone(), Some(dir.clone())).run();
         assert_eq!(out.status, esker_core::runner::RunStatus::Completed, "{file}");
         assert_eq!(out.final_value("bound_violation"), Some(0.0));

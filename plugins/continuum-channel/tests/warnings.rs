@@ -25,7 +25,7 @@ fn run(tag: &str, sets: &[&str]) -> (serde_json::Value, String) {
     sets.push("stages[0].duration=21600".into());
     sets.push("modules.continuum-channel.figure.enabled=false".into());
     let loaded = esker_core::scenario::load(&scenario(), &r, &sets).unwrap_or_else(|e| panic!("{tag}: {e}"));
-    let model = esker_core::build::build_model(&loaded).unwrap();
+    let model = esker_core::assemble::build_model(&loaded).unwrap();
     let out = esker_core::runner::Executor::new(model, loaded.scenario.clone(), Some(dir.clone())).run();
     assert_eq!(out.status, RunStatus::Completed, "{tag}: a warning does not stop the run");
     assert!((out.time - 21600.0).abs() < 1e-6);

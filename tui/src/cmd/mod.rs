@@ -29,7 +29,7 @@ pub fn registry() -> esker_core::plugin::Registry {
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario> {
     let loaded = scenario::load(path, &registry(), overrides).map_err(|e| anyhow!("{e}"))?;
     esker_core::admission::admit(&loaded).map_err(|e| anyhow!("{e}"))?;
-    esker_core::build::check_build(&loaded).map_err(|e| anyhow!("{e}"))?;
+    esker_core::assemble::check_build(&loaded).map_err(|e| anyhow!("{e}"))?;
     Ok(loaded)
 }
 

@@ -19,23 +19,23 @@ pub fn prepare(path: &Path, ship: bool, adopt: Option<&Path>, threads: Option<us
     // Validate first, with the file and field in the message.
     load(path, &[])?;
     if let Some(run) = adopt {
-        let file = esker_core::build::adopt_run(path, run, &reg).map_err(|e| anyhow!("cannot adopt {}: {e}", run.display()))?;
+        let file = esker_core::prepare::adopt_run(path, run, &reg).map_err(|e| anyhow!("cannot adopt {}: {e}", run.display()))?;
         println!("adopted: the final state of {} is {}'s cache entry {}", run.display(), path.display(), file.display());
     }
     let started = Instant::now();
     let world = pool(threads)?
-        .install(|| esker_core::build::prepared_world(path, &reg))
+        .install(|| esker_core::assemble::prepared_world(path, &reg))
         .map_err(|e| anyhow!("{}: {e}", path.display()))?;
     println!(
         "prepared: {} grains from {} ({:.1} s; cache {})",
         world.grains.len(),
         path.display(),
         started.elapsed().as_secs_f64(),
-        esker_core::build::cache_path(path, &reg).map_err(|e| anyhow!("{e}"))?.display()
+        esker_core::prepare::cache_path(path, &reg).map_err(|e| anyhow!("{e}"))?.display()
     );
     if ship {
-        let file = esker_core::build::packing_path(path, &reg).map_err(|e| anyhow!("{e}"))?;
-        let bytes = esker_core::build::encode_packing(&world).map_err(|e| anyhow!("{e}"))?;
+        let file = esker_core::prepare::packing_path(path, &reg).map_err(|e| anyhow!("{e}"))?;
+        let bytes = esker_core::prepare::encode_packing(&world).map_err(|e| anyhow!("{e}"))?;
         let dir = file.parent().expect("packing path has a folder");
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let tmp = file.with_extension("packing.tmp");

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context, Result};
 use esker_analysis::run_folder::{describe_run, earlier_outputs};
-use esker_core::build::build_model;
+use esker_core::assemble::build_model;
 use esker_core::runner::{Executor, RunOutcome, RunStatus};
 use esker_core::scenario::LoadedScenario;
 
@@ -63,8 +63,8 @@ pub fn execute(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, prog
 /// simulated time, and when stopped (`restart.esk` + `restart.json`).
 fn execute_locked(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, progress: bool, resume: bool) -> Result<RunOutcome> {
     let pool = pool(threads)?;
-    let key = esker_core::build::run_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
-    let scenario_key = esker_core::build::cache_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
+    let key = esker_core::prepare::run_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
+    let scenario_key = esker_core::prepare::cache_key(loaded).map_err(|e| anyhow!("{}: {e}", loaded.path.display()))?;
     let model = pool.install(|| build_model(loaded)).map_err(|e| anyhow::Error::new(e).context(loaded.path.display().to_string()))?;
     let spec = esker_core::runner::CheckpointSpec {
         dir: out.to_path_buf(),

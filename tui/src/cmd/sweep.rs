@@ -74,7 +74,7 @@ pub fn run_parallel(runs: &[(String, PathBuf, &LoadedScenario)], jobs: Option<us
         if !prepared.contains(&l.path.as_path()) {
             prepared.push(&l.path);
             let pool = pool(Some(cores))?;
-            pool.install(|| esker_core::build::build_model(l)).map_err(|e| anyhow!("{e}"))?;
+            pool.install(|| esker_core::assemble::build_model(l)).map_err(|e| anyhow!("{e}"))?;
         }
     }
     let next = AtomicUsize::new(0);

@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use esker_core::build::build_model;
+use esker_core::assemble::build_model;
 use esker_core::model::{GrainView, Model, ProfileView};
 use esker_core::runner::{Control, Executor, Observer, RunInfo, RunOutcome, Sample};
 use esker_core::scenario::{LoadedScenario, StageSpec};
@@ -272,7 +272,7 @@ fn body(
     // can continue a run stopped in the TUI (or cut off with its SSH session).
     let writers = esker_core::output::run_writers(&out);
     let mut ex = Executor::with_writers(model, loaded.scenario.clone(), Some(out.clone()), writers);
-    if let (Ok(key), Ok(scenario_key)) = (esker_core::build::run_key(&loaded), esker_core::build::cache_key(&loaded)) {
+    if let (Ok(key), Ok(scenario_key)) = (esker_core::prepare::run_key(&loaded), esker_core::prepare::cache_key(&loaded)) {
         let spec = esker_core::runner::CheckpointSpec {
             dir: out,
             interval_s: loaded.scenario.output.checkpoint_interval,

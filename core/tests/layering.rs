@@ -21,10 +21,11 @@ const LAYERS: &[&[&str]] = &[
     &["model"],
     // Plugin traits and the registry of named factories.
     &["plugin"],
-    // Plugin libraries loaded at run time (feature `dynamic`).
-    &["dynamic"],
-    // The scenario schema, loading, `--set` overrides, validation.
+    // The scenario schema, loading, `--set` overrides, validation (no library loading).
     &["scenario"],
+    // Plugin libraries loaded at run time (feature `dynamic`), registered by the front end
+    // from a scenario's library list before the scenario is parsed.
+    &["dynamic"],
     // Grain files of other codes (LAMMPS/LIGGGHTS data files, CSV tables): read and written.
     &["interop"],
     // The events of a run.

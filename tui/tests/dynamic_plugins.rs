@@ -151,7 +151,9 @@ fn final_state(text: &str, dir: &Path, threads: usize) -> (Vec<u8>, Vec<f64>, (u
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
         let path = dir.join("scenario.ron");
-        let loaded = scenario::load_str(text, &path, &esker_plugins::builtin_registry(), &[]).unwrap_or_else(|e| panic!("{e}"));
+        let mut registry = esker_plugins::builtin_registry();
+        esker_core::dynamic::register_scenario_libraries(&mut registry, text, &path).unwrap_or_else(|e| panic!("{e}"));
+        let loaded = scenario::load_str(text, &path, &registry, &[]).unwrap_or_else(|e| panic!("{e}"));
         let mut model = build_model(&loaded).unwrap_or_else(|e| panic!("{e}"));
         model.begin_stage(&StageSpec { name: "main".into(), duration: 0.03, steady: None }, 0).unwrap();
         model.advance(0.03, u64::MAX).unwrap();
@@ -300,9 +302,11 @@ fn plugin_parameters_are_parsed_and_validated_by_the_plugin() {
         "(name: \"set\", plugins: [{path:?}], grains: Some(Explicit((grains: [(position: (0.1, 0.1, 0.1), radius: 0.01)]))), \
          domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.2, 0.2, 0.2))), modules: [(plugin: \"hertz-mindlin\")], stages: [(name: \"main\", duration: 0.001)])"
     );
-    let registry = esker_plugins::builtin_registry();
+    let path = tmp("set").join("s.ron");
+    let mut registry = esker_plugins::builtin_registry();
+    esker_core::dynamic::register_scenario_libraries(&mut registry, &text, &path).unwrap_or_else(|e| panic!("{e}"));
     let set = ["modules.hertz-mindlin.youngs_modulus=2.5e9".to_string()];
-    let loaded = scenario::load_str(&text, &tmp("set").join("s.ron"), &registry, &set).unwrap_or_else(|e| panic!("{e}"));
+    let loaded = scenario::load_str(&text, &path, &registry, &set).unwrap_or_else(|e| panic!("{e}"));
     let params = format!("{:?}", loaded.scenario.modules[0].params);
     assert!(params.contains("youngs_modulus: 2500000000.0") && params.contains("poisson_ratio: 0.3"), "{params}");
 }

@@ -14,7 +14,7 @@ use serde::de::{self, MapAccess, Visitor};
 use serde::{Deserialize, Deserializer};
 
 use super::overrides::{apply_overrides, split_path};
-use super::schema::{KeySeed, ModuleSpec, Scenario};
+use super::schema::{GrainSource, KeySeed, ModuleSpec, Scenario};
 use crate::error::{ScenarioError, SourceLocation};
 use crate::plugin::{ModuleConfig, Registry};
 
@@ -139,6 +139,10 @@ impl LoadedScenario {
 
 /// Reads, parses and validates a scenario file, then applies `--set` overrides
 /// (`path=value`, e.g. `modules.ice-wall.normal_stress=5e3` or `stages[1].duration=2`).
+///
+/// Parsing loads no shared library: the modules may name only plugins that `registry`
+/// holds, so the libraries a scenario lists ([`listed_libraries`]) are registered into it
+/// first (`esker_core::dynamic::register_scenario_libraries`, as the `esker` binary does).
 pub fn load(path: &Path, registry: &Registry, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
     let text = read_text(path)?;
     load_str(&text, path, registry, overrides)
@@ -191,8 +195,6 @@ fn too_large(path: &Path, len: u64) -> ScenarioError {
 
 /// Like [`load`] from text already read; `path` names it in messages.
 pub fn load_str(text: &str, path: &Path, registry: &Registry, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
-    let with_plugins = registry_with_scenario_plugins(text, path, registry)?;
-    let registry = with_plugins.as_ref().unwrap_or(registry);
     let _guard = RegistryGuard::set(registry);
     let mut scenario = parse_ron(text, path)?;
     if !overrides.is_empty() {
@@ -209,7 +211,19 @@ pub fn load_str(text: &str, path: &Path, registry: &Registry, overrides: &[Strin
     Ok(loaded)
 }
 
-/// The `plugins` field alone, read in a first lightweight pass: the libraries must be
+/// A plugin library that a scenario lists in its `plugins` field: the path resolved
+/// against the scenario's folder, and where the listing is (for messages about a library
+/// that does not load).
+#[derive(Debug, Clone)]
+pub struct ListedLibrary {
+    /// The library file.
+    pub path: PathBuf,
+    /// The scenario file, the line:column of its `plugins` field and the entry
+    /// (`plugins[k]`).
+    pub location: SourceLocation,
+}
+
+/// The `plugins` field alone, read in a first light pass: the libraries must be
 /// registered before the modules (which may name their plugins) are parsed.
 #[derive(Deserialize)]
 struct PluginsOnly {
@@ -217,26 +231,49 @@ struct PluginsOnly {
     plugins: Vec<String>,
 }
 
-/// `registry` plus the plugin libraries the scenario lists (None when it lists none).
-/// A file that does not parse here is left to the full parse to report.
-fn registry_with_scenario_plugins(text: &str, path: &Path, registry: &Registry) -> Result<Option<Registry>, ScenarioError> {
-    let plugins = match ron::from_str::<PluginsOnly>(text) {
-        Ok(p) if !p.plugins.is_empty() => p.plugins,
-        _ => return Ok(None),
-    };
+/// The `grains` field alone, read in a light pass for the preparations a scene starts
+/// from (their libraries are registered with the scene's).
+#[derive(Deserialize)]
+struct GrainsOnly {
+    #[serde(default)]
+    grains: Option<GrainSource>,
+}
+
+/// The plugin libraries the scenario `text` (read from `path`) lists, then those of the
+/// preparation scenarios its grains come from (`Prepared`, `Tiled`), and theirs in turn:
+/// what a front end registers (see `crate::dynamic`) before it parses the scenario with
+/// [`load_str`]. Only the `plugins` and `grains` fields are read, and nothing is loaded;
+/// a file that does not parse here, or cannot be read, is left to the full parse to
+/// report.
+pub fn listed_libraries(text: &str, path: &Path) -> Vec<ListedLibrary> {
+    let mut found = Vec::new();
+    let mut seen = vec![path.to_path_buf()];
+    list_libraries(text, path, &mut seen, &mut found);
+    found
+}
+
+fn list_libraries(text: &str, path: &Path, seen: &mut Vec<PathBuf>, found: &mut Vec<ListedLibrary>) {
     let dir = path.parent().unwrap_or(Path::new(""));
-    let mut reg = registry.clone();
-    for (k, lib) in plugins.iter().enumerate() {
-        crate::dynamic::register_library(&mut reg, &dir.join(lib)).map_err(|e| ScenarioError::Invalid {
-            location: SourceLocation {
-                file: path.to_path_buf(),
-                line_col: find_key(text, "plugins", 0).map(|p| line_col(text, p)),
-                field: Some(format!("plugins[{k}]")),
-            },
-            message: e.to_string(),
-        })?;
+    if let Ok(p) = ron::from_str::<PluginsOnly>(text) {
+        let line_col = find_key(text, "plugins", 0).map(|p| line_col(text, p));
+        found.extend(p.plugins.iter().enumerate().map(|(k, lib)| ListedLibrary {
+            path: dir.join(lib),
+            location: SourceLocation { file: path.to_path_buf(), line_col, field: Some(format!("plugins[{k}]")) },
+        }));
     }
-    Ok(Some(reg))
+    let prep = match ron::from_str::<GrainsOnly>(text).map(|g| g.grains) {
+        Ok(Some(GrainSource::Prepared(p))) => p.scenario,
+        Ok(Some(GrainSource::Tiled(t))) => t.tile,
+        _ => return,
+    };
+    let prep = dir.join(prep);
+    if seen.contains(&prep) {
+        return;
+    }
+    seen.push(prep.clone());
+    if let Ok(text) = read_text(&prep) {
+        list_libraries(&text, &prep, seen, found);
+    }
 }
 
 fn parse_ron(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
@@ -374,4 +411,49 @@ pub(super) fn line_col(text: &str, pos: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let col = before.rfind('\n').map(|k| pos - k).unwrap_or(pos + 1);
     (line, col)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LISTS_A_LIBRARY: &str = r#"(
+    name: "lists-a-library",
+    plugins: ["nowhere/libmissing.so"],
+    modules: [],
+    stages: [(name: "main", duration: 1.0)],
+)"#;
+
+    /// Parsing loads no library: a scenario that lists one that does not exist parses
+    /// (its modules name no plugin of it), and the light pass names the library with
+    /// where the scenario lists it.
+    #[test]
+    fn parsing_loads_no_library_and_the_light_pass_lists_it() {
+        let path = Path::new("scenarios/lists.ron");
+        let loaded = load_str(LISTS_A_LIBRARY, path, &Registry::new(), &[]).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(loaded.scenario.plugins, ["nowhere/libmissing.so"]);
+        let listed = listed_libraries(LISTS_A_LIBRARY, path);
+        assert_eq!(listed.len(), 1);
+        assert_eq!(listed[0].path, Path::new("scenarios/nowhere/libmissing.so"));
+        assert_eq!(listed[0].location.file, path);
+        assert_eq!(listed[0].location.line_col, Some((3, 5)));
+        assert_eq!(listed[0].location.field.as_deref(), Some("plugins[0]"));
+    }
+
+    /// The libraries of the preparations a scene starts from are listed after its own,
+    /// once each even when preparations name each other; a file that does not parse
+    /// lists nothing.
+    #[test]
+    fn the_light_pass_follows_preparations() {
+        let dir = std::env::temp_dir().join(format!("esker-listed-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let scene = |plugins: &str, grains: &str| format!("(name: \"s\", plugins: [{plugins}], grains: Some({grains}), modules: [], stages: [])");
+        std::fs::write(dir.join("tile.ron"), scene("\"libtile.so\"", "Prepared((scenario: \"main.ron\"))")).unwrap();
+        let main = scene("\"libmain.so\"", "Tiled((tile: \"tile.ron\", columns: 1, rows: 1, flank_columns: 0, flank_rows: 0))");
+        std::fs::write(dir.join("main.ron"), &main).unwrap();
+        let listed: Vec<PathBuf> = listed_libraries(&main, &dir.join("main.ron")).into_iter().map(|l| l.path).collect();
+        assert_eq!(listed, [dir.join("libmain.so"), dir.join("libtile.so")]);
+        assert!(listed_libraries("(name: ", &dir.join("main.ron")).is_empty());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -39,14 +39,17 @@
 //! - `validate.rs`: the checks before anything runs.
 //!
 //! The scenario layer sits above the plugin registry and below everything that builds or
-//! runs a scene; it may import the foundations and `crate::plugin`, nothing above.
+//! runs a scene; it may import the modules below it (the foundations, `neighbors` for the
+//! cell order, `plugin`), nothing above. It
+//! loads no shared library: [`listed_libraries`] reads which ones a scenario lists, and a
+//! front end registers them (`crate::dynamic`) before it parses the scenario.
 
 mod load;
 mod overrides;
 mod schema;
 mod validate;
 
-pub use load::{load, load_str, parse_ron_text, read_text, LoadedScenario, MAX_SCENARIO_BYTES};
+pub use load::{listed_libraries, load, load_str, parse_ron_text, read_text, ListedLibrary, LoadedScenario, MAX_SCENARIO_BYTES};
 pub(crate) use load::line_col_of;
 pub use overrides::{is_checkpoint_setting, is_stop_rule, without_checkpoint_settings};
 pub use schema::*;

@@ -27,8 +27,9 @@ pub struct Scenario {
     #[serde(default = "default_seed")]
     pub seed: u64,
     /// Plugin libraries (cdylibs built against `esker-plugin-abi`) whose plugins the
-    /// modules use, paths relative to this file. They are loaded before the modules are
-    /// parsed (see [`crate::dynamic`]).
+    /// modules use, paths relative to this file. A front end registers them before the
+    /// scenario is parsed (`crate::dynamic::register_scenario_libraries`); parsing itself
+    /// loads nothing.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plugins: Vec<String>,
     /// Where the grains come from (grain scenes only).

@@ -26,8 +26,14 @@ pub fn registry() -> esker_core::plugin::Registry {
 /// the run would refuse is refused now (a scene larger than the machine's memory, module
 /// combinations the scene builder refuses, expectations on observables the scene does
 /// not have), before any grain is placed or any preparation runs.
+///
+/// The plugin libraries the scenario (and its preparations) list are registered first,
+/// in a light pass over their library lists; parsing then sees their plugins by name.
 pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario> {
-    let loaded = scenario::load(path, &registry(), overrides).map_err(|e| anyhow!("{e}"))?;
+    let text = scenario::read_text(path).map_err(|e| anyhow!("{e}"))?;
+    let mut registry = registry();
+    esker_core::dynamic::register_scenario_libraries(&mut registry, &text, path).map_err(|e| anyhow!("{e}"))?;
+    let loaded = scenario::load_str(&text, path, &registry, overrides).map_err(|e| anyhow!("{e}"))?;
     esker_core::admission::admit(&loaded).map_err(|e| anyhow!("{e}"))?;
     esker_core::assemble::check_build(&loaded).map_err(|e| anyhow!("{e}"))?;
     Ok(loaded)

@@ -16,6 +16,8 @@
 //!   and the step's passes: the vectorised pair loop and the grain sweep.
 //! - [`dem`]: the grain scene, a [`model::Model`] with the third-order Taylor integrator.
 //! - [`model`]: the trait every model implements (DEM, continuum channel).
+//! - [`stage`]: a stage of a run (name, duration, steady test), shared by the model trait
+//!   and the scenario schema.
 //! - [`scenario`]: RON scenario schema, loading with errors at file:line:column and field
 //!   path, `--set` overrides, validation. Parsing loads no library.
 //! - [`assemble`]: scenario → model, building only what the scene declares (and running
@@ -59,6 +61,7 @@ pub mod prepare;
 pub mod rng;
 pub mod runner;
 pub mod scenario;
+pub mod stage;
 pub mod stop;
 
 pub use glam::DVec3;

@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::ModelError;
-use crate::scenario::StageSpec;
+use crate::stage::StageSpec;
 
 /// A named scalar time series a model reports (e.g. `kinetic_energy` in J).
 ///

@@ -12,7 +12,7 @@ use std::path::Path;
 /// core's top-level modules, bottom layer first.
 const LAYERS: &[&[&str]] = &[
     // Foundations: values, errors, messages and the stop flag; import nothing of the crate.
-    &["error", "finite", "fluid", "geometry", "grains", "rng", "log", "stop"],
+    &["error", "finite", "fluid", "geometry", "grains", "rng", "log", "stage", "stop"],
     // Neighbour search, grain placement, the output-folder lock.
     &["neighbors", "packing", "lock"],
     // The DEM kernel's hot state and passes.
@@ -45,7 +45,6 @@ const LAYERS: &[&[&str]] = &[
 /// Upward imports that exist today, with the change that removes each.
 const KNOWN_UPWARD: &[(&str, &str, &str)] = &[
     ("kernel", "plugin", "the batch types (GrainArrays, PairBlock, PairContext, PairInput, PairLaw, PairResult, WallContact) move into kernel; plugin re-exports them"),
-    ("model", "scenario", "StageSpec (and IntegrationParameters for dem) move to a schema module below model; scenario re-exports them"),
     ("packing", "scenario", "the generators take their own spec structs (LatticeSpec, RandomSpec) from a module below packing; GrainSource stays in scenario"),
 ];
 

@@ -12,7 +12,7 @@ use std::path::Path;
 /// core's top-level modules, bottom layer first.
 const LAYERS: &[&[&str]] = &[
     // Foundations: values, errors, messages and the stop flag; import nothing of the crate.
-    &["error", "finite", "fluid", "geometry", "grains", "rng", "log", "stop"],
+    &["error", "finite", "fluid", "geometry", "grains", "rng", "log", "stage", "stop"],
     // Neighbour search, grain placement, the output-folder lock.
     &["neighbors", "packing", "lock"],
     // The DEM kernel's hot state and passes.
@@ -21,10 +21,11 @@ const LAYERS: &[&[&str]] = &[
     &["model"],
     // Plugin traits and the registry of named factories.
     &["plugin"],
-    // Plugin libraries loaded at run time (feature `dynamic`).
-    &["dynamic"],
-    // The scenario schema, loading, `--set` overrides, validation.
+    // The scenario schema, loading, `--set` overrides, validation (no library loading).
     &["scenario"],
+    // Plugin libraries loaded at run time (feature `dynamic`), registered by the front end
+    // from a scenario's library list before the scenario is parsed.
+    &["dynamic"],
     // Grain files of other codes (LAMMPS/LIGGGHTS data files, CSV tables): read and written.
     &["interop"],
     // The events of a run.
@@ -35,14 +36,15 @@ const LAYERS: &[&[&str]] = &[
     &["runner"],
     // What a scene will need, checked against the machine.
     &["admission"],
-    // Scene assembly and the preparation cache.
-    &["build"],
+    // The preparation cache: keys, entries, shipped packings.
+    &["prepare"],
+    // Scene assembly (scenario → model), running the preparations it needs.
+    &["assemble"],
 ];
 
 /// Upward imports that exist today, with the change that removes each.
 const KNOWN_UPWARD: &[(&str, &str, &str)] = &[
     ("kernel", "plugin", "the batch types (GrainArrays, PairBlock, PairContext, PairInput, PairLaw, PairResult, WallContact) move into kernel; plugin re-exports them"),
-    ("model", "scenario", "StageSpec (and IntegrationParameters for dem) move to a schema module below model; scenario re-exports them"),
     ("packing", "scenario", "the generators take their own spec structs (LatticeSpec, RandomSpec) from a module below packing; GrainSource stays in scenario"),
 ];
 

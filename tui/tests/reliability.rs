@@ -415,7 +415,6 @@ fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
         seed
     };
     let (mut kills, mut resumes) = (0, 0);
-    let started = Instant::now();
     for _ in 0..20 {
         let resume = cut.join("restart.json").exists();
         let mut cmd = esker();
@@ -430,12 +429,19 @@ fn killed_at_twenty_random_points_and_resumed_it_ends_with_the_same_bits() {
         let target = rows() + 1 + (next() % 150) as usize;
         let mut child = cmd.arg("--out").arg(&cut).arg(&scene).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
         let mut ended = false;
-        while rows() < target {
+        // A hang guard, not a speed check: fail only after 120 s without a new row (a
+        // loaded CI machine may take long in all, but it keeps writing rows).
+        let (mut seen, mut since) = (rows(), Instant::now());
+        while seen < target {
             if child.try_wait().unwrap().is_some() {
                 ended = true;
                 break;
             }
-            assert!(started.elapsed() < Duration::from_secs(120), "no progress");
+            let now = rows();
+            if now > seen {
+                (seen, since) = (now, Instant::now());
+            }
+            assert!(since.elapsed() < Duration::from_secs(120), "no progress for 120 s (after {kills} kills)");
             std::thread::sleep(Duration::from_micros(200));
         }
         if ended {

@@ -255,52 +255,17 @@ pub fn hookean_coulomb_pair_select(
     p: &PairInput,
     history: &mut DVec3,
 ) -> PairForce {
-    let (d, ri, rj) = (p.d, p.ri, p.rj);
-    let dist2 = d.length_squared();
-    let reach = ri + rj;
-    let touching = dist2 < reach * reach;
-    let dist = dist2.sqrt();
-    let n = d * (1.0 / dist);
-    let overlap = reach - dist;
-    let v_rel = p.vi - p.vj + (p.wi * ri + p.wj * rj).cross(n);
-    let vn = v_rel.dot(n);
-    let vt = v_rel - n * vn;
-    let fn_mag = (k * overlap + gamma_n * vn).max(0.0);
-
-    // Rotate the spring onto the tangent plane, keeping its length (as the reference:
-    // a zero spring stays as it is; a spring along n is only projected).
-    let s0 = *history;
-    let len2 = s0.length_squared();
-    let projected = s0 - n * s0.dot(n);
-    let l2 = projected.length_squared();
-    let scaled = projected * (len2 / l2).sqrt();
-    let rotated = select3(l2 > 0.0, scaled, projected);
-    let s1 = select3(len2 > 0.0, rotated, s0) + vt * dt;
-    let ft_elastic = -(s1 * k) - vt * gamma_t;
-    let ft2 = ft_elastic.length_squared();
-    let cap = mu * fn_mag;
-    let sliding = ft2 > cap * cap;
-    let ft_len = ft2.sqrt();
-    let ft_capped = select3(ft_len > 0.0, ft_elastic * (cap / ft_len), ft_elastic);
-    let ft = select3(sliding, ft_capped, ft_elastic);
-    let s_coulomb = -(ft + vt * gamma_t) * (1.0 / k);
-    let s2 = select3(sliding, s_coulomb, s1);
-    *history = select3(touching, s2, DVec3::ZERO);
-    let force = -n * fn_mag + ft;
-    let torque_i = (n * ri).cross(ft);
-    let torque_j = (n * rj).cross(ft);
+    let c = rows::contact(k, gamma_n, p);
+    let s1 = rows::rotate_spring(*history, c.n, c.vt, dt);
+    let f = rows::friction(mu, gamma_t, k, c.normal_force, c.touching, c.n, c.vt, s1, p.ri, p.rj);
+    *history = f.spring;
     PairForce {
-        force: select3(touching, force, DVec3::ZERO),
-        torque_i: select3(touching, torque_i, DVec3::ZERO),
-        torque_j: select3(touching, torque_j, DVec3::ZERO),
-        normal_force: if touching { fn_mag } else { 0.0 },
-        overlap,
+        force: f.force,
+        torque_i: f.torque_i,
+        torque_j: f.torque_j,
+        normal_force: if c.touching { c.normal_force } else { 0.0 },
+        overlap: c.overlap,
     }
-}
-
-#[inline(always)]
-fn select3(c: bool, a: DVec3, b: DVec3) -> DVec3 {
-    DVec3::new(if c { a.x } else { b.x }, if c { a.y } else { b.y }, if c { a.z } else { b.z })
 }
 
 impl PairLaw for HookeanCoulomb {

@@ -17,10 +17,14 @@
 //!    Coulomb length when sliding, and the pair's force and torques.
 //!
 //! The intermediate values pass through per-chunk arrays on the stack (11 × [`CHUNK`]
-//! doubles, in L1). Every operation is the one of the per-pair law in the same order,
-//! so the bits are the same (tests compare them on every vector path).
+//! doubles, in L1). The phases are three functions ([`contact`], [`rotate_spring`],
+//! [`friction`]) that the per-pair law
+//! ([`hookean_coulomb_pair_select`](crate::hookean_coulomb_pair_select)) is made of too,
+//! so both do the same operations in the same order and give the same bits (tests
+//! compare them on every vector path).
 
 use esker_core::kernel::pairs::{overlap_fraction_bits, MinImageBox, PairRows};
+use esker_core::plugin::PairInput;
 use glam::DVec3;
 
 /// Pairs per chunk: the scratch (11 arrays) stays in L1 and each loop runs long enough
@@ -43,6 +47,100 @@ fn select3(c: bool, a: DVec3, b: DVec3) -> DVec3 {
         select(c, a.y, b.y),
         select(c, a.z, b.z),
     )
+}
+
+/// What the contact phase finds for one pair.
+#[derive(Clone, Copy)]
+pub(crate) struct Contact {
+    /// Unit normal from `i` to `j`.
+    pub n: DVec3,
+    /// Tangential relative velocity, m/s.
+    pub vt: DVec3,
+    /// Normal force magnitude (Eq 9, ≥ 0), N; meaningful when touching.
+    pub normal_force: f64,
+    /// Whether the grains touch.
+    pub touching: bool,
+    /// Overlap δ_n = r_i + r_j − |d|, m (≤ 0 when apart).
+    pub overlap: f64,
+}
+
+/// Phase 1 of one pair: normal, overlap, relative velocity and normal force (Eq 9).
+#[inline(always)]
+pub(crate) fn contact(k: f64, gamma_n: f64, p: &PairInput) -> Contact {
+    let (d, ri, rj) = (p.d, p.ri, p.rj);
+    let dist2 = d.length_squared();
+    let reach = ri + rj;
+    let touching = dist2 < reach * reach;
+    let dist = dist2.sqrt();
+    let n = d * (1.0 / dist);
+    let overlap = reach - dist;
+    let v_rel = p.vi - p.vj + (p.wi * ri + p.wj * rj).cross(n);
+    let vn = v_rel.dot(n);
+    let vt = v_rel - n * vn;
+    let normal_force = (k * overlap + gamma_n * vn).max(0.0);
+    Contact { n, vt, normal_force, touching, overlap }
+}
+
+/// Phase 2 of one pair: the spring rotated onto the tangent plane keeping its length (a
+/// zero spring stays as it is; a spring along n is only projected), then extended by
+/// v_t Δt (Eq 10).
+#[inline(always)]
+pub(crate) fn rotate_spring(s0: DVec3, n: DVec3, vt: DVec3, dt: f64) -> DVec3 {
+    let len2 = s0.length_squared();
+    let projected = s0 - n * s0.dot(n);
+    let l2 = projected.length_squared();
+    let scaled = projected * (len2 / l2).sqrt();
+    let rotated = select3(l2 > 0.0, scaled, projected);
+    select3(len2 > 0.0, rotated, s0) + vt * dt
+}
+
+/// What the friction phase gives for one pair (all zero when the grains do not touch).
+#[derive(Clone, Copy)]
+pub(crate) struct Friction {
+    /// The spring's new state, m.
+    pub spring: DVec3,
+    /// Force on `i`, N.
+    pub force: DVec3,
+    /// Torque on `i`, N m.
+    pub torque_i: DVec3,
+    /// Torque on `j`, N m.
+    pub torque_j: DVec3,
+}
+
+/// Phase 3 of one pair: the elastic tangential force capped at μ f_n, the spring reset
+/// to the Coulomb length when sliding (Luding 2008), the force and the torques.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn friction(
+    mu: f64,
+    gamma_t: f64,
+    k: f64,
+    normal_force: f64,
+    touching: bool,
+    n: DVec3,
+    vt: DVec3,
+    s1: DVec3,
+    ri: f64,
+    rj: f64,
+) -> Friction {
+    let ft_elastic = -(s1 * k) - vt * gamma_t;
+    let ft2 = ft_elastic.length_squared();
+    let cap = mu * normal_force;
+    let sliding = ft2 > cap * cap;
+    let ft_len = ft2.sqrt();
+    let ft_capped = select3(ft_len > 0.0, ft_elastic * (cap / ft_len), ft_elastic);
+    let ft = select3(sliding, ft_capped, ft_elastic);
+    let s_coulomb = -(ft + vt * gamma_t) * (1.0 / k);
+    let s2 = select3(sliding, s_coulomb, s1);
+    let force = -n * normal_force + ft;
+    let torque_i = (n * ri).cross(ft);
+    let torque_j = (n * rj).cross(ft);
+    Friction {
+        spring: select3(touching, s2, DVec3::ZERO),
+        force: select3(touching, force, DVec3::ZERO),
+        torque_i: select3(touching, torque_i, DVec3::ZERO),
+        torque_j: select3(touching, torque_j, DVec3::ZERO),
+    }
 }
 
 /// The law's constants for one block.
@@ -124,7 +222,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
         };
         // SAFETY: the caller's contract (indices below the grain count, lengths equal).
         let t = unsafe {
-            contact::<DIAG>(
+            contact_phase::<DIAG>(
                 c,
                 &min_image,
                 &i[lo..hi],
@@ -155,7 +253,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
             )
         };
         top = top.max(t);
-        rotation(
+        rotation_phase(
             dt,
             &nx[..m],
             &ny[..m],
@@ -167,7 +265,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
             &mut hy[lo..hi],
             &mut hz[lo..hi],
         );
-        friction(
+        friction_phase(
             c,
             &nx[..m],
             &ny[..m],
@@ -202,7 +300,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
 /// when `DIAG`); the indices are below the grain slices' common length.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-unsafe fn contact<const DIAG: bool>(
+unsafe fn contact_phase<const DIAG: bool>(
     c: Constants,
     bx: &MinImageBox,
     ii: &[u32],
@@ -237,44 +335,22 @@ unsafe fn contact<const DIAG: bool>(
         unsafe {
             let a = *ii.get_unchecked(q) as usize;
             let b = *jj.get_unchecked(q) as usize;
-            let d = DVec3::new(
-                bx.apply(0, *px.get_unchecked(b) - *px.get_unchecked(a)),
-                bx.apply(1, *py.get_unchecked(b) - *py.get_unchecked(a)),
-                bx.apply(2, *pz.get_unchecked(b) - *pz.get_unchecked(a)),
-            );
-            let (ri, rj) = (*r.get_unchecked(a), *r.get_unchecked(b));
-            let vi = DVec3::new(
-                *vx.get_unchecked(a),
-                *vy.get_unchecked(a),
-                *vz.get_unchecked(a),
-            );
-            let vj = DVec3::new(
-                *vx.get_unchecked(b),
-                *vy.get_unchecked(b),
-                *vz.get_unchecked(b),
-            );
-            let wi = DVec3::new(
-                *wx.get_unchecked(a),
-                *wy.get_unchecked(a),
-                *wz.get_unchecked(a),
-            );
-            let wj = DVec3::new(
-                *wx.get_unchecked(b),
-                *wy.get_unchecked(b),
-                *wz.get_unchecked(b),
-            );
-            // The per-pair law's operations, in its order.
-            let k = c.stiffness_factor * (ri + rj) + c.stiffness_constant;
-            let dist2 = d.length_squared();
-            let reach = ri + rj;
-            let touching = dist2 < reach * reach;
-            let dist = dist2.sqrt();
-            let n = d * (1.0 / dist);
-            let overlap = reach - dist;
-            let v_rel = vi - vj + (wi * ri + wj * rj).cross(n);
-            let vn = v_rel.dot(n);
-            let vt = v_rel - n * vn;
-            let fn_mag = (k * overlap + c.normal_damping * vn).max(0.0);
+            let p = PairInput {
+                d: DVec3::new(
+                    bx.apply(0, *px.get_unchecked(b) - *px.get_unchecked(a)),
+                    bx.apply(1, *py.get_unchecked(b) - *py.get_unchecked(a)),
+                    bx.apply(2, *pz.get_unchecked(b) - *pz.get_unchecked(a)),
+                ),
+                ri: *r.get_unchecked(a),
+                rj: *r.get_unchecked(b),
+                vi: DVec3::new(*vx.get_unchecked(a), *vy.get_unchecked(a), *vz.get_unchecked(a)),
+                vj: DVec3::new(*vx.get_unchecked(b), *vy.get_unchecked(b), *vz.get_unchecked(b)),
+                wi: DVec3::new(*wx.get_unchecked(a), *wy.get_unchecked(a), *wz.get_unchecked(a)),
+                wj: DVec3::new(*wx.get_unchecked(b), *wy.get_unchecked(b), *wz.get_unchecked(b)),
+            };
+            let k = c.stiffness_factor * (p.ri + p.rj) + c.stiffness_constant;
+            let Contact { n, vt, normal_force: fn_mag, touching, overlap } = contact(k, c.normal_damping, &p);
+            let (ri, rj) = (p.ri, p.rj);
             *onx.get_unchecked_mut(q) = n.x;
             *ony.get_unchecked_mut(q) = n.y;
             *onz.get_unchecked_mut(q) = n.z;
@@ -300,7 +376,7 @@ unsafe fn contact<const DIAG: bool>(
 /// as it is, a spring along n is only projected), then extended by v_t Δt.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn rotation(
+fn rotation_phase(
     dt: f64,
     nx: &[f64],
     ny: &[f64],
@@ -323,13 +399,7 @@ fn rotation(
     for q in 0..m {
         let n = DVec3::new(nx[q], ny[q], nz[q]);
         let vt = DVec3::new(vtx[q], vty[q], vtz[q]);
-        let s0 = DVec3::new(hx[q], hy[q], hz[q]);
-        let len2 = s0.length_squared();
-        let projected = s0 - n * s0.dot(n);
-        let l2 = projected.length_squared();
-        let scaled = projected * (len2 / l2).sqrt();
-        let rotated = select3(l2 > 0.0, scaled, projected);
-        let s1 = select3(len2 > 0.0, rotated, s0) + vt * dt;
+        let s1 = rotate_spring(DVec3::new(hx[q], hy[q], hz[q]), n, vt, dt);
         hx[q] = s1.x;
         hy[q] = s1.y;
         hz[q] = s1.z;
@@ -340,7 +410,7 @@ fn rotation(
 /// and the pair's force and torques (zero when they do not touch).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn friction(
+fn friction_phase(
     c: Constants,
     nx: &[f64],
     ny: &[f64],
@@ -399,19 +469,8 @@ fn friction(
         let vt = DVec3::new(vtx[q], vty[q], vtz[q]);
         let (fn_mag, k, touching, ri, rj) = (fnm[q], kk[q], tt[q] != 0.0, rri[q], rrj[q]);
         let s1 = DVec3::new(hx[q], hy[q], hz[q]);
-        let ft_elastic = -(s1 * k) - vt * gamma_t;
-        let ft2 = ft_elastic.length_squared();
-        let cap = mu * fn_mag;
-        let sliding = ft2 > cap * cap;
-        let ft_len = ft2.sqrt();
-        let ft_capped = select3(ft_len > 0.0, ft_elastic * (cap / ft_len), ft_elastic);
-        let ft = select3(sliding, ft_capped, ft_elastic);
-        let s_coulomb = -(ft + vt * gamma_t) * (1.0 / k);
-        let s2 = select3(sliding, s_coulomb, s1);
-        let h = select3(touching, s2, DVec3::ZERO);
-        let force = select3(touching, -n * fn_mag + ft, DVec3::ZERO);
-        let torque_i = select3(touching, (n * ri).cross(ft), DVec3::ZERO);
-        let torque_j = select3(touching, (n * rj).cross(ft), DVec3::ZERO);
+        let Friction { spring: h, force, torque_i, torque_j } =
+            friction(mu, gamma_t, k, fn_mag, touching, n, vt, s1, ri, rj);
         hx[q] = h.x;
         hy[q] = h.y;
         hz[q] = h.z;

@@ -86,19 +86,36 @@ fn time_scene(scene: &mut DemScene, steps: u64) -> Result<Sample> {
     Ok(Sample { rate, phases: scene.phase_times })
 }
 
-fn header(what: &str, steps: u64, repeats: usize, path: VectorPath, mode: StepMode) {
+fn header(what: &str, steps: u64, repeats: usize, path: Option<VectorPath>, mode: StepMode) {
     println!("esker bench: {what}, {steps} steps × {repeats} repeats, {mode:?} step");
     println!(
         "machine: {} ({} logical cores available); pair loop: {}",
         cpu_model(),
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        path.name()
+        path.map(|p| format!("{} (set)", p.name())).unwrap_or_else(|| "the fastest at the first step (see below)".into())
     );
+}
+
+/// One line on the pair-loop path that ran: what the calibration measured, or that the
+/// path was set.
+fn path_line() {
+    match esker_core::kernel::pairs::calibration() {
+        Some(c) if !c.forced => {
+            let t: Vec<String> = VectorPath::ALL
+                .iter()
+                .zip(c.ns_per_pair)
+                .filter_map(|(p, t)| t.map(|t| format!("{} {t:.1}", p.name())))
+                .collect();
+            println!("pair loop: {} (timed on {} pairs at the first step: {} ns/pair)", c.chosen.name(), c.pairs, t.join(", "));
+        }
+        Some(c) => println!("pair loop: {} (from ESKER_VECTOR_PATH)", c.chosen.name()),
+        None => println!("pair loop: {}", esker_core::kernel::pairs::vector_path().name()),
+    }
 }
 
 /// Times `steps` steps of a scenario's grain scene (its first stage's modules), built
 /// afresh for each repetition; returns the median particle-steps/s per thread count.
-fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &[usize], vpath: VectorPath, mode: StepMode) -> CmdResult {
+fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &[usize], vpath: Option<VectorPath>, mode: StepMode) -> CmdResult {
     let loaded = crate::headless::load(path, &[])?;
     header(&format!("scenario {} (its first stage's modules)", path.display()), steps, repeats, vpath, mode);
     let stage = loaded.scenario.stages[0].clone();
@@ -121,6 +138,7 @@ fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &
         }
         report(t, &mut samples, &mut base, &facts);
     }
+    path_line();
     Ok(0)
 }
 
@@ -198,10 +216,7 @@ pub struct BenchOptions<'a> {
 /// Runs the benchmark and prints a table.
 pub fn bench(o: BenchOptions<'_>) -> CmdResult {
     let BenchOptions { grains, steps, repeats, threads, scenario, vector_path, mode } = o;
-    let vpath = match vector_path {
-        Some(p) => set_vector_path(p),
-        None => esker_core::kernel::pairs::vector_path(),
-    };
+    let vpath = vector_path.map(set_vector_path);
     if let Some(path) = scenario {
         return bench_scenario(&path, steps, repeats, threads, vpath, mode);
     }
@@ -230,5 +245,6 @@ pub fn bench(o: BenchOptions<'_>) -> CmdResult {
         }
         report(t, &mut samples, &mut base, &facts);
     }
+    path_line();
     Ok(0)
 }

@@ -198,7 +198,7 @@ pub enum Command {
         /// (its preparation runs once and is cached).
         #[arg(long)]
         scenario: Option<PathBuf>,
-        /// Pair-loop version: scalar, avx2 or avx512 (default: the widest this CPU has).
+        /// Pair-loop version: scalar, avx2 or avx512 (default: the fastest of those this CPU has, timed at the first step).
         #[arg(long, value_parser = parse_vector_path)]
         vector_path: Option<esker_core::kernel::pairs::VectorPath>,
         /// Time the two-pass reference step (all pairs, then all grains) instead of the
@@ -209,13 +209,7 @@ pub enum Command {
 }
 
 pub fn parse_vector_path(s: &str) -> Result<esker_core::kernel::pairs::VectorPath, String> {
-    use esker_core::kernel::pairs::VectorPath;
-    match s {
-        "scalar" => Ok(VectorPath::Scalar),
-        "avx2" => Ok(VectorPath::Avx2),
-        "avx512" => Ok(VectorPath::Avx512),
-        _ => Err(format!("unknown vector path `{s}` (scalar, avx2, avx512)")),
-    }
+    esker_core::kernel::pairs::VectorPath::from_name(s).ok_or_else(|| format!("unknown vector path `{s}` (scalar, avx2, avx512)"))
 }
 
 #[derive(Subcommand, Debug)]

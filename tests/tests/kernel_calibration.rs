@@ -1,0 +1,63 @@
+//! With no path set, the pair loop times every path the CPU has on the first large
+//! block and keeps the fastest; the timing runs on copies, so the trajectory is the one
+//! of a run on a set path, bit for bit. One test in its own binary, since the choice is
+//! made once per process.
+
+use esker_boundaries::{GravityParams, LateralWallsParams};
+use esker_core::kernel::pairs::{calibration, set_vector_path, vector_path, VectorPath, CALIBRATION_PAIRS};
+use esker_core::model::Model;
+use esker_core::scenario::{GrainSource, IntegrationParameters, RandomSpec};
+use esker_hookean_coulomb::HookeanCoulombParams;
+use esker_tests::*;
+use glam::DVec3;
+
+fn run() -> Vec<u8> {
+    let spec = RandomSpec {
+        count: 2500,
+        lo: DVec3::ZERO,
+        hi: DVec3::new(0.4, 0.2, 0.5),
+        radius: (0.008, 0.012),
+        density: 2600.0,
+        allowed_overlap: 0.05,
+    };
+    let g = esker_core::packing::generate(&GrainSource::Random(spec), 9).unwrap();
+    let mut s = scene(
+        g,
+        open_box(DVec3::ZERO, DVec3::new(0.4, 0.2, 0.5)),
+        HookeanCoulombParams::default(),
+        vec![boundary(&GravityParams::default()), boundary(&LateralWallsParams::default())],
+        IntegrationParameters { safety_factor: 0.2, ..Default::default() },
+    );
+    s.advance(f64::INFINITY, 300).expect("stable");
+    s.checkpoint().unwrap()
+}
+
+#[test]
+fn the_calibrated_path_is_the_fastest_measured_and_leaves_the_bits_alone() {
+    assert!(std::env::var("ESKER_VECTOR_PATH").is_err(), "unset ESKER_VECTOR_PATH to run this test");
+    assert!(calibration().is_none(), "no block has run yet");
+    let calibrated = run();
+    let c = calibration().expect("a block of at least CALIBRATION_PAIRS pairs ran, so the paths were timed");
+    println!("{c:?}");
+    assert!(!c.forced);
+    assert!(c.pairs >= CALIBRATION_PAIRS);
+    for (p, t) in VectorPath::ALL.iter().zip(c.ns_per_pair) {
+        assert_eq!(t.is_some(), p.supported(), "{}: timed only where the CPU has it", p.name());
+        if let Some(t) = t {
+            assert!(t.is_finite() && t > 0.0, "{}: {t} ns per pair", p.name());
+        }
+    }
+    let best = VectorPath::ALL
+        .into_iter()
+        .zip(c.ns_per_pair)
+        .filter_map(|(p, t)| t.map(|t| (p, t)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap()
+        .0;
+    assert_eq!(c.chosen, best, "the chosen path is the fastest one timed");
+    assert_eq!(vector_path(), c.chosen, "the pair loop now runs on the chosen path");
+    // The same scene on the scalar path, set for the process: the same bits, so the
+    // timing runs changed neither springs nor results.
+    assert_eq!(set_vector_path(VectorPath::Scalar), VectorPath::Scalar);
+    assert!(run() == calibrated, "the run that calibrated differs from a scalar run");
+}

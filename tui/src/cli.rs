@@ -160,6 +160,10 @@ pub enum Command {
         /// Do not run anything: build the table, fit and figures from DIR/runs.
         #[arg(long)]
         merge: bool,
+        /// Continue the interrupted runs in DIR/runs from their checkpoints, keep the
+        /// completed ones and start the rest (same sweep file and options).
+        #[arg(long, conflicts_with = "merge")]
+        resume: bool,
     },
     /// Studies of the numerics: `esker study accuracy STUDY.ron` measures what accuracy
     /// costs in time (accuracy.csv, accuracy.md, error-against-wall-time PNGs).

@@ -614,3 +614,62 @@ fn sigterm_stops_a_large_scene_within_seconds_while_stepping() {
     assert!(took < Duration::from_secs(6), "the stop took {took:?}");
     println!("large scene: stopped {took:?} after SIGTERM");
 }
+
+/// A sweep killed outright in the middle of its first run: `esker sweep` without
+/// `--resume` refuses to start over the checkpoint, `--resume` continues the run and
+/// starts the next, and every run ends with the bits of an uninterrupted sweep; a second
+/// `--resume` keeps the completed runs as they are.
+#[test]
+fn a_killed_sweep_is_resumed_to_the_uninterrupted_bits() {
+    let dir = tmp("sweep-resume");
+    std::fs::create_dir_all(&dir).unwrap();
+    let pass = std::fs::read_to_string(fixtures().join("pass.ron")).unwrap();
+    let long = pass.replace("duration: 0.01", "duration: 1.0").replace("interval: 0.002", "interval: 0.001");
+    assert_ne!(long, pass, "the fixture's duration and interval were found");
+    std::fs::write(dir.join("fall.ron"), long).unwrap();
+    let sweep = dir.join("friction.sweep.ron");
+    std::fs::write(
+        &sweep,
+        r#"(name: "friction", scenario: "fall.ron", parameter: "modules.hookean-coulomb.friction",
+            values: [0.3, 0.5], label: "mu", observable: "kinetic_energy", observable_unit: "J")"#,
+    )
+    .unwrap();
+    let run_sweep = |out: &Path, extra: &[&str]| {
+        let mut c = esker();
+        c.arg("sweep").arg(&sweep).arg("--out").arg(out).args(["--jobs", "1"]).args(extra);
+        c
+    };
+    let whole = dir.join("whole");
+    let o = output_within(&mut run_sweep(&whole, &[]), Duration::from_secs(300));
+    assert!(o.status.success(), "{}", text(&o));
+    let cut = dir.join("cut");
+    let first = cut.join("runs/mu=3e-1");
+    let mut child = run_sweep(&cut, &[]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    while !first.join("restart.json").exists() {
+        assert!(child.try_wait().unwrap().is_none(), "the sweep ended without leaving a checkpoint");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let checkpoint = std::fs::read(first.join("restart.json")).unwrap();
+    let o = run_sweep(&cut, &[]).output().unwrap();
+    let all = text(&o);
+    assert!(!o.status.success() && all.contains("--resume") && all.contains("mu=3e-1"), "{all}");
+    assert_eq!(std::fs::read(first.join("restart.json")).unwrap(), checkpoint, "the refused sweep left the checkpoint alone");
+    let o = output_within(&mut run_sweep(&cut, &["--resume"]), Duration::from_secs(300));
+    let all = text(&o);
+    assert!(o.status.success() && all.contains("mu = 3e-1: resuming"), "{all}");
+    for run in ["mu=3e-1", "mu=5e-1"] {
+        for file in ["observables.csv", "restart.esk"] {
+            let a = std::fs::read(whole.join("runs").join(run).join(file)).unwrap();
+            let b = std::fs::read(cut.join("runs").join(run).join(file)).unwrap();
+            assert!(a == b, "{run}/{file} differs from the uninterrupted sweep's");
+        }
+    }
+    let before = std::fs::read(cut.join("runs/mu=5e-1/observables.csv")).unwrap();
+    let o = output_within(&mut run_sweep(&cut, &["--resume"]), Duration::from_secs(120));
+    let all = text(&o);
+    assert!(o.status.success() && all.matches("completed earlier, kept").count() == 2, "{all}");
+    assert_eq!(std::fs::read(cut.join("runs/mu=5e-1/observables.csv")).unwrap(), before);
+    let _ = std::fs::remove_dir_all(&dir);
+}

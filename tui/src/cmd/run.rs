@@ -57,6 +57,13 @@ pub fn execute(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, prog
     execute_locked(loaded, out, threads, progress, false)
 }
 
+/// Continues the interrupted run in `out` from its checkpoint (`restart.esk` +
+/// `restart.json`), holding the folder's lock, as `esker run --resume` does.
+pub fn execute_resume(loaded: &LoadedScenario, out: &Path, threads: Option<usize>, progress: bool) -> Result<RunOutcome> {
+    let _lock = lock_out(out)?;
+    execute_locked(loaded, out, threads, progress, true)
+}
+
 /// Runs into `out`, whose lock the caller holds, continuing the interrupted run there
 /// when `resume` is set. Runs save a resumable checkpoint in `out` every
 /// `output.checkpoint_interval` of wall time, `output.checkpoint_count` times over the

@@ -1,4 +1,4 @@
-//! `esker sweep SWEEP.ron [--out DIR] [--jobs J] [--shard i/n] [--merge]`: one scenario
+//! `esker sweep SWEEP.ron [--out DIR] [--jobs J] [--shard i/n] [--resume] [--merge]`: one scenario
 //! over a list of parameter values, in parallel, with a table, a linear fit and figures
 //! (the paper's N sweep, Figs 5 and 7).
 //!
@@ -6,6 +6,12 @@
 //! built from those folders (`esker_analysis::sweep`), so a sweep split over machines
 //! with `--shard i/n` is completed by copying the run folders into one `DIR` and running
 //! `esker sweep SWEEP.ron --out DIR --merge`.
+//!
+//! A sweep of hours-long runs outlives the machine it started on: each run saves
+//! checkpoints, and `--resume` continues every run folder that holds one (`restart.json`),
+//! keeps every run that completed and starts the others. Without `--resume` a sweep is
+//! refused before it starts if a run folder holds an interrupted run, so that a
+//! checkpoint is never overwritten by accident.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -22,7 +28,7 @@ use crate::figures::{chart, Series, Style};
 use crate::CmdResult;
 
 /// `esker sweep`.
-pub fn sweep(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, shard: Option<String>, merge: bool) -> CmdResult {
+pub fn sweep(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, shard: Option<String>, merge: bool, resume: bool) -> CmdResult {
     let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
     let spec = SweepSpec::parse(&text, file)?;
     if spec.values.is_empty() {
@@ -50,7 +56,19 @@ pub fn sweep(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, shard: Opti
             scenario.display(),
             shard.as_ref().map(|s| format!(", shard {s}")).unwrap_or_default()
         );
-        run_parallel(&runs, jobs)?;
+        if !resume {
+            let interrupted: Vec<String> = runs.iter().filter(|(_, d, _)| d.join("restart.json").exists()).map(|(_, d, _)| d.display().to_string()).collect();
+            if !interrupted.is_empty() {
+                bail!(
+                    "{} interrupted run(s) with a checkpoint in {}: {}; nothing was changed. `esker sweep {} --resume` continues them (and keeps the completed runs); remove a folder to start that run over",
+                    interrupted.len(),
+                    out.display(),
+                    interrupted.join(", "),
+                    file.display()
+                );
+            }
+        }
+        run_parallel_with(&runs, jobs, resume)?;
         if sn > 1 {
             eprintln!("shard {si}/{sn} done; copy every shard's {}/runs into one folder and run with --merge", out.display());
             return Ok(0);
@@ -66,6 +84,41 @@ pub fn sweep(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, shard: Opti
 /// (label for the log, output folder, scenario). Fails if a run could not start; a run
 /// that starts and fails leaves its status in its folder's summary.json.
 pub fn run_parallel(runs: &[(String, PathBuf, &LoadedScenario)], jobs: Option<usize>) -> Result<()> {
+    run_parallel_with(runs, jobs, false)
+}
+
+/// What `--resume` does with one run folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Resumption {
+    /// Nothing of this run there (or a run that stopped before its first checkpoint):
+    /// run it from the start.
+    Start,
+    /// An interrupted run with a checkpoint: continue it.
+    Continue,
+    /// The run completed: keep its results.
+    Keep,
+}
+
+/// Decides what `--resume` does with `dir`: a checkpoint (`restart.json`) is continued;
+/// a summary whose status is `completed` is kept; anything else starts over.
+pub fn resumption(dir: &Path) -> Resumption {
+    if dir.join("restart.json").exists() {
+        return Resumption::Continue;
+    }
+    let completed = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|v| v.get("status").and_then(|s| s.as_str()) == Some("completed"));
+    if completed {
+        Resumption::Keep
+    } else {
+        Resumption::Start
+    }
+}
+
+/// [`run_parallel`], continuing interrupted runs and keeping completed ones when
+/// `resume` is set ([`resumption`]).
+pub fn run_parallel_with(runs: &[(String, PathBuf, &LoadedScenario)], jobs: Option<usize>, resume: bool) -> Result<()> {
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let jobs = jobs.unwrap_or(cores).clamp(1, runs.len().max(1));
     let threads = (cores / jobs).max(1);
@@ -85,8 +138,19 @@ pub fn run_parallel(runs: &[(String, PathBuf, &LoadedScenario)], jobs: Option<us
             s.spawn(|| loop {
                 let k = next.fetch_add(1, Ordering::SeqCst);
                 let Some((label, dir, l)) = runs.get(k) else { break };
-                eprintln!("  {label}: running → {}", dir.display());
-                match super::run::execute(l, dir, Some(threads), false) {
+                let what = if resume { resumption(dir) } else { Resumption::Start };
+                if what == Resumption::Keep {
+                    eprintln!("  {label}: completed earlier, kept ({})", dir.display());
+                    continue;
+                }
+                let run = if what == Resumption::Continue {
+                    eprintln!("  {label}: resuming → {}", dir.display());
+                    super::run::execute_resume(l, dir, Some(threads), false)
+                } else {
+                    eprintln!("  {label}: running → {}", dir.display());
+                    super::run::execute(l, dir, Some(threads), false)
+                };
+                match run {
                     Ok(o) => eprintln!("  {label}: {:?} in {:.1} s", o.status, o.wall_time_s),
                     Err(e) => failures.lock().unwrap().push(format!("{label}: {e:#}")),
                 }

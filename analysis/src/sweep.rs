@@ -50,6 +50,23 @@ pub struct SweepSpec {
     /// Extra `--set` overrides applied to every run.
     #[serde(default)]
     pub overrides: Vec<String>,
+    /// A published line to draw beside the fit, e.g. the paper's Fig 7 fit.
+    #[serde(default)]
+    pub reference: Option<ReferenceLine>,
+}
+
+/// A straight line observable = a · parameter + b from elsewhere (a paper's fit), in the
+/// sweep's units (`unit` for the parameter, `observable_unit` for the result), drawn
+/// over the swept range for comparison and copied into `fit.json`.
+#[derive(Debug, Clone, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceLine {
+    /// Legend label, e.g. `Damsgaard et al. 2017, Fig 7`.
+    pub label: String,
+    /// Slope, observable unit per parameter unit (m/kPa for Fig 7).
+    pub a: f64,
+    /// Intercept, observable unit (m for Fig 7).
+    pub b: f64,
 }
 
 fn one() -> f64 {

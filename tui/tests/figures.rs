@@ -216,3 +216,39 @@ fn plot_of_one_observable_has_no_legend_strip() {
     assert_eq!((img.width(), img.height()), (900, 600));
     let _ = std::fs::remove_dir_all(&run);
 }
+
+/// Fig 7's comparison line: a sweep file's `reference` (the paper's fit) is drawn beside
+/// esker's own fit, printed, and copied into fit.json; a reference without its slope is
+/// refused naming the field.
+#[test]
+fn a_sweep_draws_and_records_its_reference_line() {
+    let dir = tmp("sweep-reference");
+    std::fs::create_dir_all(&dir).unwrap();
+    let pass = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cli/pass.ron");
+    std::fs::copy(&pass, dir.join("fall.ron")).unwrap();
+    let sweep = |reference: &str| {
+        format!(
+            r#"(name: "g", scenario: "fall.ron", parameter: "modules.hookean-coulomb.friction", values: [0.3, 0.5],
+                label: "mu", observable: "kinetic_energy", observable_unit: "J", fit: true, reference: {reference})"#
+        )
+    };
+    let file = dir.join("g.sweep.ron");
+    std::fs::write(&file, sweep(r#"Some((label: "the paper's fit", b: 0.2))"#)).unwrap();
+    let o = esker().arg("sweep").arg(&file).arg("--out").arg(dir.join("bad")).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success() && err.contains("g.sweep.ron:1:") && err.contains("missing field `a`"), "{err}");
+    std::fs::write(&file, sweep(r#"Some((label: "the paper's fit", a: -0.25, b: 0.2))"#)).unwrap();
+    let out = dir.join("out");
+    let o = esker().arg("sweep").arg(&file).arg("--out").arg(&out).args(["--jobs", "1"]).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("reference, the paper's fit: a = -2.5000e-1 J, b = 0.2000 J"), "{stdout}");
+    let fit: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(fit["reference"]["a"], -0.25);
+    assert_eq!(fit["reference"]["b"], 0.2);
+    assert_eq!(fit["reference"]["label"], "the paper's fit");
+    assert!(fit["a"].as_f64().unwrap().is_finite(), "esker's own fit is there as well: {fit}");
+    let png = image::open(out.join("kinetic_energy.png")).unwrap();
+    assert!(png.width() > 100 && png.height() > 100);
+    let _ = std::fs::remove_dir_all(&dir);
+}

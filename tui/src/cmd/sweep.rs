@@ -195,6 +195,7 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
             "points": open.len(),
             "excluded": format!("{} runs with {} <= 0 (closed)", pts.len() - open.len(), spec.observable),
             "all_runs": all.map(|f| serde_json::json!({"a": f.a, "b": f.b, "a_std": f.a_std, "b_std": f.b_std, "points": pts.len()})),
+            "reference": spec.reference,
         });
         std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&doc)?)?;
         println!(
@@ -228,6 +229,17 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
                 unit(obs_unit)
             ),
             points: vec![(lo, fit.a * lo + fit.b), (hi, fit.a * hi + fit.b)],
+            style: Style::Line,
+        });
+    }
+    if let Some(r) = &spec.reference {
+        let (lo, hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.0), h.max(p.0)));
+        let unit = |u: &str| if u.is_empty() { String::new() } else { format!(" {u}") };
+        let a_unit = if spec.unit.is_empty() { unit(obs_unit) } else { unit(&format!("{obs_unit}/{}", spec.unit)) };
+        println!("reference, {}: a = {:.4e}{a_unit}, b = {:.4}{}", r.label, r.a, r.b, unit(obs_unit));
+        figure.push(Series {
+            label: format!("{}: a = {:.3e}{a_unit}, b = {:.3}{}", r.label, r.a, r.b, unit(obs_unit)),
+            points: vec![(lo, r.a * lo + r.b), (hi, r.a * hi + r.b)],
             style: Style::Line,
         });
     }

@@ -53,3 +53,30 @@ pub fn open_box(lo: DVec3, hi: DVec3) -> Domain {
 pub fn index_of(g: &GrainSet, id: u32) -> usize {
     g.id.iter().position(|&x| x == id).expect("grain exists")
 }
+
+/// 2,500 grains placed at random (seed 9) in a 0.4 × 0.2 × 0.5 m box with walls,
+/// falling under gravity for `steps` steps (ε = 0.2); returns the checkpoint bytes, so
+/// that tests compare whole states bit for bit (the kernel's vector paths, the path
+/// calibration).
+pub fn falling_box_checkpoint(steps: u64) -> Vec<u8> {
+    use esker_boundaries::{GravityParams, LateralWallsParams};
+    use esker_core::scenario::{GrainSource, RandomSpec};
+    let spec = RandomSpec {
+        count: 2500,
+        lo: DVec3::ZERO,
+        hi: DVec3::new(0.4, 0.2, 0.5),
+        radius: (0.008, 0.012),
+        density: 2600.0,
+        allowed_overlap: 0.05,
+    };
+    let g = esker_core::packing::generate(&GrainSource::Random(spec), 9).expect("the grains fit");
+    let mut s = scene(
+        g,
+        open_box(DVec3::ZERO, DVec3::new(0.4, 0.2, 0.5)),
+        HookeanCoulombParams::default(),
+        vec![boundary(&GravityParams::default()), boundary(&LateralWallsParams::default())],
+        IntegrationParameters { safety_factor: 0.2, ..Default::default() },
+    );
+    s.advance(f64::INFINITY, steps).expect("stable");
+    s.checkpoint().expect("checkpoint")
+}

@@ -3,33 +3,11 @@
 //! of a run on a set path, bit for bit. One test in its own binary, since the choice is
 //! made once per process.
 
-use esker_boundaries::{GravityParams, LateralWallsParams};
 use esker_core::kernel::pairs::{calibration, set_vector_path, vector_path, VectorPath, CALIBRATION_PAIRS};
-use esker_core::model::Model;
-use esker_core::scenario::{GrainSource, IntegrationParameters, RandomSpec};
-use esker_hookean_coulomb::HookeanCoulombParams;
 use esker_tests::*;
-use glam::DVec3;
 
 fn run() -> Vec<u8> {
-    let spec = RandomSpec {
-        count: 2500,
-        lo: DVec3::ZERO,
-        hi: DVec3::new(0.4, 0.2, 0.5),
-        radius: (0.008, 0.012),
-        density: 2600.0,
-        allowed_overlap: 0.05,
-    };
-    let g = esker_core::packing::generate(&GrainSource::Random(spec), 9).unwrap();
-    let mut s = scene(
-        g,
-        open_box(DVec3::ZERO, DVec3::new(0.4, 0.2, 0.5)),
-        HookeanCoulombParams::default(),
-        vec![boundary(&GravityParams::default()), boundary(&LateralWallsParams::default())],
-        IntegrationParameters { safety_factor: 0.2, ..Default::default() },
-    );
-    s.advance(f64::INFINITY, 300).expect("stable");
-    s.checkpoint().unwrap()
+    falling_box_checkpoint(300)
 }
 
 #[test]

@@ -2,33 +2,11 @@
 //! uses no fused multiply-add and every lane does the scalar loop's operations. One test
 //! in its own binary, since the path is chosen for the whole process.
 
-use esker_boundaries::{GravityParams, LateralWallsParams};
 use esker_core::kernel::pairs::{set_vector_path, VectorPath};
-use esker_core::model::Model;
-use esker_core::scenario::{GrainSource, IntegrationParameters, RandomSpec};
-use esker_hookean_coulomb::HookeanCoulombParams;
 use esker_tests::*;
-use glam::DVec3;
 
 fn run() -> Vec<u8> {
-    let spec = RandomSpec {
-        count: 2500,
-        lo: DVec3::ZERO,
-        hi: DVec3::new(0.4, 0.2, 0.5),
-        radius: (0.008, 0.012),
-        density: 2600.0,
-        allowed_overlap: 0.05,
-    };
-    let g = esker_core::packing::generate(&GrainSource::Random(spec), 9).unwrap();
-    let mut s = scene(
-        g,
-        open_box(DVec3::ZERO, DVec3::new(0.4, 0.2, 0.5)),
-        HookeanCoulombParams::default(),
-        vec![boundary(&GravityParams::default()), boundary(&LateralWallsParams::default())],
-        IntegrationParameters { safety_factor: 0.2, ..Default::default() },
-    );
-    s.advance(f64::INFINITY, 500).expect("stable");
-    s.checkpoint().unwrap()
+    falling_box_checkpoint(500)
 }
 
 #[test]

@@ -236,7 +236,7 @@ fn a_sweep_draws_and_records_its_reference_line() {
     std::fs::write(&file, sweep(r#"Some((label: "the paper's fit", b: 0.2))"#)).unwrap();
     let o = esker().arg("sweep").arg(&file).arg("--out").arg(dir.join("bad")).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!o.status.success() && err.contains("g.sweep.ron:1:") && err.contains("missing field `a`"), "{err}");
+    assert!(!o.status.success() && err.contains("g.sweep.ron:2:") && err.contains("(field `reference`)") && err.contains("missing field `a`"), "{err}");
     std::fs::write(&file, sweep(r#"Some((label: "the paper's fit", a: -0.25, b: 0.2))"#)).unwrap();
     let out = dir.join("out");
     let o = esker().arg("sweep").arg(&file).arg("--out").arg(&out).args(["--jobs", "1"]).output().unwrap();

@@ -9,6 +9,7 @@ use esker_core::model::{GrainView, ProfileView};
 use esker_core::runner::{RunInfo, RunOutcome, RunStatus};
 use esker_core::scenario::LoadedScenario;
 
+use super::estimate::{self, Estimate};
 use super::worker::{SampleRec, WorkerMsg};
 
 /// Observable plotted in the first time-series panel.
@@ -31,6 +32,11 @@ pub struct ScenarioEntry {
     pub stages: Vec<String>,
     /// Why it does not load or validate, if it does not.
     pub error: Option<String>,
+    /// Its folder relative to the browsed one, `/`-separated (empty: the top level, shown
+    /// as the "experiments" group).
+    pub group: String,
+    /// Grain count and cost (the default, no grains and no cost, for one that does not load).
+    pub estimate: Estimate,
 }
 
 impl ScenarioEntry {
@@ -51,14 +57,72 @@ impl ScenarioEntry {
                 .collect(),
             stages: s.stages.iter().map(|st| format!("{} ({} s)", st.name, st.duration)).collect(),
             error: None,
+            group: String::new(),
+            estimate: estimate::estimate(l),
         }
+    }
+
+    /// The same entry in the group of `path`'s folder relative to `dir` (see [`group_of`]).
+    pub fn in_dir(mut self, dir: &Path) -> Self {
+        self.group = group_of(dir, &self.path);
+        self
     }
 
     /// The entry of a scenario that failed to load or validate.
     pub fn from_error(path: &Path, error: String) -> Self {
         let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
-        Self { path: path.to_path_buf(), name, description: String::new(), modules: Vec::new(), stages: Vec::new(), error: Some(error) }
+        Self {
+            path: path.to_path_buf(),
+            name,
+            description: String::new(),
+            modules: Vec::new(),
+            stages: Vec::new(),
+            error: Some(error),
+            group: String::new(),
+            estimate: Estimate::default(),
+        }
     }
+}
+
+/// Title of the group of files directly in the browsed folder.
+pub const TOP_GROUP: &str = "experiments";
+
+/// The group of a scenario file: its folder relative to `dir`, `/`-separated, empty for
+/// one directly in `dir` (or outside it).
+pub fn group_of(dir: &Path, path: &Path) -> String {
+    let Some(parent) = path.parent() else { return String::new() };
+    let rel = parent.strip_prefix(dir).unwrap_or(Path::new(""));
+    rel.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect::<Vec<_>>().join("/")
+}
+
+/// The title a group is shown under: [`TOP_GROUP`] for the top level, else its folder.
+pub fn group_title(group: &str) -> &str {
+    if group.is_empty() {
+        TOP_GROUP
+    } else {
+        group
+    }
+}
+
+/// A row of the browser list.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Row {
+    /// The heading of a group, by its folder (see [`group_of`]).
+    Header(String),
+    /// The entry with this index in [`App::entries`].
+    Entry(usize),
+}
+
+/// Orders entries by group, the top level first and then the folders by name, keeping
+/// the order within a group.
+fn group_sort(entries: &mut [ScenarioEntry]) {
+    entries.sort_by(|a, b| (!a.group.is_empty(), &a.group).cmp(&(!b.group.is_empty(), &b.group)));
+}
+
+/// The rate the estimates assume, in words: `3e6 particle-steps/s per core × 1 core`.
+pub fn rate_legend(cores: usize) -> String {
+    let cores = cores.max(1);
+    format!("at {:.0e} particle-steps/s per core × {cores} core{}", estimate::RATE_PER_CORE, if cores == 1 { "" } else { "s" })
 }
 
 /// What the event loop must do after a key.
@@ -338,12 +402,49 @@ pub struct App {
     pub should_quit: bool,
     /// A one-line notice (errors starting a run, hints).
     pub notice: Option<String>,
+    /// Cores the cost estimates assume (`--threads`, else all; 1 in tests).
+    pub cores: usize,
+    /// A long scenario whose start waits for a second Enter (or `y`).
+    pub confirm: Option<PathBuf>,
 }
 
 impl App {
-    /// The browser on `dir` with these entries.
-    pub fn new(dir: PathBuf, entries: Vec<ScenarioEntry>) -> Self {
-        Self { dir, entries, selected: 0, run: None, help: false, single: false, quit_when_done: false, should_quit: false, notice: None }
+    /// The browser on `dir` with these entries (ordered by group, see [`App::rows`]).
+    pub fn new(dir: PathBuf, mut entries: Vec<ScenarioEntry>) -> Self {
+        group_sort(&mut entries);
+        Self {
+            dir,
+            entries,
+            selected: 0,
+            run: None,
+            help: false,
+            single: false,
+            quit_when_done: false,
+            should_quit: false,
+            notice: None,
+            cores: 1,
+            confirm: None,
+        }
+    }
+
+    /// The rows of the browser list: each group's header, then its entries. Headers are
+    /// never selected: up and down move between entries.
+    pub fn rows(&self) -> Vec<Row> {
+        let mut rows = Vec::new();
+        let mut last: Option<&str> = None;
+        for (k, e) in self.entries.iter().enumerate() {
+            if last != Some(e.group.as_str()) {
+                rows.push(Row::Header(e.group.clone()));
+                last = Some(e.group.as_str());
+            }
+            rows.push(Row::Entry(k));
+        }
+        rows
+    }
+
+    /// The row of the selected entry in [`App::rows`].
+    pub fn selected_row(&self) -> Option<usize> {
+        self.rows().iter().position(|r| *r == Row::Entry(self.selected))
     }
 
     /// Shows the run screen for a run about to start.
@@ -355,7 +456,10 @@ impl App {
     /// Replaces the scenario list, keeping the selection where it can.
     pub fn set_entries(&mut self, entries: Vec<ScenarioEntry>) {
         let sel = self.entries.get(self.selected).map(|e| e.path.clone());
+        let mut entries = entries;
+        group_sort(&mut entries);
         self.entries = entries;
+        self.confirm = None;
         self.selected = sel.and_then(|p| self.entries.iter().position(|e| e.path == p)).unwrap_or(0);
     }
 
@@ -419,6 +523,20 @@ impl App {
     }
 
     fn browser_key(&mut self, key: KeyEvent) -> Vec<Command> {
+        if let Some(path) = self.confirm.take() {
+            match key.code {
+                KeyCode::Enter | KeyCode::Char('y') | KeyCode::Char('Y') => {
+                    self.notice = None;
+                    return vec![Command::Run(path)];
+                }
+                KeyCode::Esc | KeyCode::Char('n') | KeyCode::Char('N') => {
+                    self.notice = Some("not started".into());
+                    return Vec::new();
+                }
+                // Any other key cancels and does what it does.
+                _ => self.notice = None,
+            }
+        }
         let n = self.entries.len();
         match key.code {
             KeyCode::Char('q') | KeyCode::Esc => {
@@ -451,6 +569,16 @@ impl App {
                 }
                 Some(e) if e.error.is_some() => {
                     self.notice = Some(format!("`{}` does not validate; fix the file and press r to reload", e.name));
+                    Vec::new()
+                }
+                Some(e) if e.estimate.needs_confirmation(self.cores) => {
+                    let wall = e.estimate.wall_s(self.cores).map(estimate::fmt_wall).unwrap_or_default();
+                    self.notice = Some(format!(
+                        "`{}` is estimated at ≈ {wall} ({}); Enter or y starts it, any other key cancels",
+                        e.name,
+                        rate_legend(self.cores)
+                    ));
+                    self.confirm = Some(e.path.clone());
                     Vec::new()
                 }
                 Some(e) => vec![Command::Run(e.path.clone())],

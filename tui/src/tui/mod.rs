@@ -2,6 +2,7 @@
 //! cross-section and a status line (see `docs/tui.md`).
 //!
 //! - [`app`]: the state and key handling, independent of any terminal;
+//! - [`estimate`]: grain counts and estimated costs of the browsed scenarios;
 //! - [`ui`]: drawing it into a ratatui frame;
 //! - [`worker`]: the simulation thread and its throttled snapshot stream.
 //!
@@ -9,6 +10,7 @@
 //! and on panic), the event loop, and the headless fallback when stdout is no terminal.
 
 pub mod app;
+pub mod estimate;
 pub mod ui;
 pub mod worker;
 
@@ -62,6 +64,7 @@ pub fn run(opts: TuiOptions) -> CmdResult {
     if !io::stdout().is_terminal() {
         return fallback(&opts, &target);
     }
+    let cores = opts.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let mut app = if target.is_file() {
         let mut app = App::new(target.parent().map(Path::to_path_buf).unwrap_or_default(), Vec::new());
         app.single = true;
@@ -74,6 +77,7 @@ pub fn run(opts: TuiOptions) -> CmdResult {
             target.display()
         );
     };
+    app.cores = cores;
     // Engine messages (preparation progress, warnings) must not write over the screen:
     // keep them while the UI is open and print them when it closes.
     let held: std::sync::Arc<std::sync::Mutex<Vec<String>>> = Default::default();
@@ -155,15 +159,16 @@ fn fallback(opts: &TuiOptions, target: &Path) -> CmdResult {
 }
 
 /// Loads every scenario `*.ron` under `dir` (sorted, folders after files; sweep and study
-/// files are skipped) into browser entries.
+/// files are skipped) into browser entries, each in the group of its folder and with its
+/// estimated cost (see [`estimate`]).
 pub fn scan(dir: &Path, overrides: &[String]) -> Vec<ScenarioEntry> {
     let mut files = Vec::new();
     collect(dir, &mut files, 0);
     files
         .iter()
         .map(|p| match crate::cmd::load(p, overrides) {
-            Ok(l) => ScenarioEntry::from_loaded(p, &l),
-            Err(e) => ScenarioEntry::from_error(p, format!("{e:#}")),
+            Ok(l) => ScenarioEntry::from_loaded(p, &l).in_dir(dir),
+            Err(e) => ScenarioEntry::from_error(p, format!("{e:#}")).in_dir(dir),
         })
         .collect()
 }

@@ -12,7 +12,8 @@ use esker_core::scenario::{StageSpec, SteadySpec};
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
 
-use super::app::{App, Command, Phase, ScenarioEntry, View};
+use super::app::{App, Command, Phase, Row, ScenarioEntry, View};
+use super::estimate::{self, Estimate, GrainCount, StepSource};
 use super::ui;
 use super::worker::{self, SampleRec, Snapshot, WorkerMsg};
 
@@ -132,6 +133,8 @@ fn browser_lists_scenarios_with_inline_errors() {
             modules: vec!["hookean-coulomb".into(), "ice-wall (load)".into()],
             stages: vec!["settle (0.2 s)".into(), "load (0.3 s)".into()],
             error: None,
+            group: String::new(),
+            estimate: Estimate::default(),
         },
         ScenarioEntry::from_error(
             std::path::Path::new("scenarios/bad.ron"),
@@ -147,7 +150,7 @@ fn browser_lists_scenarios_with_inline_errors() {
     assert!(app.handle_key(code(KeyCode::Down)).is_empty());
     let s = screen(&app, 80, 24);
     assert!(s.contains("does not validate"), "{s}");
-    assert!(s.contains("must lie in (0, 1)"), "the validate error is shown inline: {s}");
+    assert!(s.contains("safety factor ε = 2 must lie in"), "the validate error is shown inline: {s}");
     // Enter on an invalid scenario explains instead of running.
     assert!(app.handle_key(code(KeyCode::Enter)).is_empty());
     assert!(app.notice.as_deref().is_some_and(|n| n.contains("does not validate")));
@@ -165,6 +168,8 @@ fn browser_screen_snapshot() {
         modules: vec!["hookean-coulomb".into(), "gravity".into(), "lateral-walls".into(), "ice-wall (load)".into()],
         stages: vec!["settle (0.2 s)".into(), "load (0.3 s)".into()],
         error: None,
+        group: String::new(),
+        estimate: lattice_estimate(1000, 0.5),
     }];
     let app = App::new(PathBuf::from("scenarios"), entries);
     insta::assert_snapshot!("browser_80x24", screen(&app, 80, 24));
@@ -366,6 +371,17 @@ fn helpers() {
     assert_eq!(ui::fmt_num(0.02269), "0.02269");
     assert_eq!(ui::fmt_num(1.5e-6), "1.50e-6");
     assert_eq!(ui::fmt_duration(3725.0), "01:02:05");
+    assert_eq!(estimate::fmt_wall(30.0), "<1 min");
+    assert_eq!(estimate::fmt_wall(125.0), "2 min");
+    assert_eq!(estimate::fmt_wall(9000.0), "2.5 h");
+    assert_eq!(estimate::fmt_wall(37.0 * 3600.0), "37 h");
+    assert_eq!(estimate::fmt_wall(4.0 * 86400.0), "4.0 d");
+    assert_eq!(estimate::fmt_count(58_000), "58,000");
+    assert_eq!(estimate::fmt_count(1_234_567), "1,234,567");
+    assert_eq!(estimate::fmt_count(999), "999");
+    for (n, t) in [(950, "950"), (1000, "1k"), (1234, "1.2k"), (9999, "10k"), (58_000, "58k"), (999_999, "1M"), (1_300_000, "1.3M"), (13_000_000, "13M")] {
+        assert_eq!(estimate::fmt_count_short(n), t);
+    }
     assert_eq!(ui::dz_bucket(0.0, 1.0), 4);
     assert_eq!(ui::dz_bucket(-1.0, 1.0), 0);
     assert_eq!(ui::dz_bucket(5.0, 1.0), 8);
@@ -479,4 +495,243 @@ fn second_panel_prefers_the_averaged_wall_stress() {
     let run = app.run.as_ref().expect("run");
     assert_eq!(run.extra_column(), run.column("wall_stress_mean"));
     assert!(run.extra_column().is_some());
+}
+
+// ---------------------------------------------------------------------------------------
+// Browser groups and cost estimates
+
+/// The Eq 13 step of the paper's grains (r = 8–12 mm, ρ = 2600, E = 7e8 Pa, ε = 0.07).
+fn paper_step() -> f64 {
+    let m = 2600.0 * 4.0 / 3.0 * std::f64::consts::PI * 0.008f64.powi(3);
+    let k = std::f64::consts::PI * 7e8 * (0.012 + 0.012) / 4.0;
+    0.07 * (m / k).sqrt()
+}
+
+/// The estimate of `n` paper grains run for `duration` s.
+fn lattice_estimate(n: u64, duration: f64) -> Estimate {
+    Estimate {
+        grains: GrainCount::Exact(n),
+        duration,
+        time_step: Some((paper_step(), StepSource::Eq13 { safety_factor: 0.07, youngs_modulus: 7e8 })),
+        preparations: Vec::new(),
+    }
+}
+
+fn entry(group: &str, name: &str, estimate: Estimate) -> ScenarioEntry {
+    let dir = if group.is_empty() { "scenarios".to_string() } else { format!("scenarios/{group}") };
+    ScenarioEntry {
+        path: format!("{dir}/{name}.ron").into(),
+        name: name.into(),
+        description: String::new(),
+        modules: vec!["hookean-coulomb".into()],
+        stages: vec![format!("main ({} s)", estimate.duration)],
+        error: None,
+        group: group.into(),
+        estimate,
+    }
+}
+
+#[test]
+fn browser_groups_entries_by_folder_and_navigation_skips_headers() {
+    assert_eq!(super::app::group_of(std::path::Path::new("scenarios"), std::path::Path::new("scenarios/a.ron")), "");
+    assert_eq!(super::app::group_of(std::path::Path::new("scenarios"), std::path::Path::new("scenarios/prep/b/c.ron")), "prep/b");
+    // Given out of order: the top level first, then the folders by name, each keeping its order.
+    let entries = vec![
+        entry("studies", "s1", lattice_estimate(100, 0.1)),
+        entry("", "quick", lattice_estimate(1000, 0.5)),
+        entry("prep", "p1", lattice_estimate(70, 1.5)),
+        entry("", "paper", lattice_estimate(58_000, 10.0)),
+        entry("studies", "s2", lattice_estimate(100, 0.1)),
+    ];
+    let mut app = App::new(PathBuf::from("scenarios"), entries);
+    let names: Vec<&str> = app.entries.iter().map(|e| e.name.as_str()).collect();
+    assert_eq!(names, ["quick", "paper", "p1", "s1", "s2"]);
+    assert_eq!(
+        app.rows(),
+        vec![
+            Row::Header(String::new()),
+            Row::Entry(0),
+            Row::Entry(1),
+            Row::Header("prep".into()),
+            Row::Entry(2),
+            Row::Header("studies".into()),
+            Row::Entry(3),
+            Row::Entry(4),
+        ]
+    );
+    assert_eq!(app.selected_row(), Some(1), "the first entry is selected, not the header above it");
+    app.handle_key(code(KeyCode::Down));
+    app.handle_key(code(KeyCode::Down));
+    assert_eq!((app.selected, app.selected_row()), (2, Some(4)), "down from the last experiment skips the prep/ header");
+    app.handle_key(code(KeyCode::Up));
+    assert_eq!(app.selected, 1);
+    app.handle_key(code(KeyCode::End));
+    assert_eq!(app.selected, 4);
+    app.handle_key(code(KeyCode::Down));
+    assert_eq!(app.selected, 4);
+    app.handle_key(code(KeyCode::Home));
+    app.handle_key(code(KeyCode::Up));
+    assert_eq!(app.selected, 0, "up from the first entry stays on it");
+    let s = screen(&app, 80, 24);
+    for h in ["experiments", "prep/", "studies/"] {
+        assert!(s.contains(h), "header {h}: {s}");
+    }
+    assert!(s.contains("time estimates at 3e6 particle-steps/s per core × 1 core; long: over 30 min"), "{s}");
+    insta::assert_snapshot!("browser_groups_80x24", s);
+    // Wider: the grain count shows in the list too.
+    let s = screen(&app, 120, 30);
+    assert!(s.contains("58k") && s.contains("37 h"), "{s}");
+}
+
+/// A temp folder with a small lattice scene, one prepared from it, one tiled from it and
+/// one prepared from itself.
+fn synthetic_dir() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("esker-tui-estimate-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("prep")).expect("temp dir");
+    let scene = |name: &str, grains: &str, extra: &str, duration: f64| {
+        format!(
+            r#"(
+    name: "{name}",
+    grains: Some({grains}),
+    domain: Some((lo: (0.0, 0.0, 0.0), hi: (0.126, 0.126, 0.2), periodic: (true, true, false))),
+    {extra}
+    modules: [
+        (plugin: "hookean-coulomb", params: (youngs_modulus: 7e7, friction: 0.5)),
+        (plugin: "gravity"),
+        (plugin: "lateral-walls", params: (faces: ["z-"])),
+    ],
+    stages: [(name: "settle", duration: {duration}), (name: "more", duration: {duration})],
+    output: (interval: 0.01, fields_interval: None),
+)"#
+        )
+    };
+    let lattice = "Lattice((lo: (0.0, 0.0, 0.0), counts: (5, 5, 4), spacing: 0.0252, radius: (0.008, 0.012), density: 2600.0))";
+    std::fs::write(dir.join("prep/bed.ron"), scene("bed", lattice, "integration: (safety_factor: 0.1),", 0.05)).unwrap();
+    std::fs::write(dir.join("fixed.ron"), scene("fixed", lattice, "integration: (time_step: Some(1e-6)),", 0.5)).unwrap();
+    std::fs::write(dir.join("on-bed.ron"), scene("on-bed", r#"Prepared((scenario: "prep/bed.ron"))"#, "", 1.0)).unwrap();
+    std::fs::write(
+        dir.join("tiled.ron"),
+        scene("tiled", r#"Tiled((tile: "prep/bed.ron", columns: 3, rows: 2, flank_columns: 1, flank_rows: 1))"#, "", 1.0),
+    )
+    .unwrap();
+    std::fs::write(dir.join("prep/self.ron"), scene("self", r#"Prepared((scenario: "self.ron"))"#, "", 1.0)).unwrap();
+    dir
+}
+
+#[test]
+fn estimate_counts_grains_and_cost_of_synthetic_scenarios() {
+    let dir = synthetic_dir();
+    let entries = super::scan(&dir, &[]);
+    let by = |n: &str| entries.iter().find(|e| e.path.file_stem().is_some_and(|s| s == n)).unwrap_or_else(|| panic!("{n} in {entries:?}"));
+    let step = |eps: f64, e: f64| {
+        let m = 2600.0 * 4.0 / 3.0 * std::f64::consts::PI * 0.008f64.powi(3);
+        eps * (m / (std::f64::consts::PI * e * 0.024 / 4.0)).sqrt()
+    };
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+
+    // A lattice of 5 × 5 × 4 with Eq 13 (ε = 0.1, E = 7e7 Pa): 100 × 0.1 s / Δt.
+    let bed = by("bed");
+    assert!(bed.error.is_none(), "{:?}", bed.error);
+    assert_eq!(bed.group, "prep");
+    assert_eq!(bed.estimate.grains, GrainCount::Exact(100));
+    assert!(close(bed.estimate.duration, 0.1));
+    let (dt, src) = bed.estimate.time_step.clone().expect("Eq 13 step");
+    assert!(close(dt, step(0.1, 7e7)), "{dt}");
+    assert_eq!(src, StepSource::Eq13 { safety_factor: 0.1, youngs_modulus: 7e7 });
+    assert!(close(bed.estimate.particle_steps().unwrap(), 100.0 * 0.1 / step(0.1, 7e7)));
+    assert!(bed.estimate.preparations.is_empty());
+    let wall = bed.estimate.wall_s(2).unwrap();
+    assert!(close(wall, 100.0 * 0.1 / step(0.1, 7e7) / (2.0 * estimate::RATE_PER_CORE)));
+
+    // A given time step is used as it is.
+    let fixed = by("fixed");
+    assert!(fixed.error.is_none(), "{:?}", fixed.error);
+    assert_eq!(fixed.group, "");
+    assert_eq!(fixed.estimate.time_step, Some((1e-6, StepSource::Given)));
+    assert!(close(fixed.estimate.particle_steps().unwrap(), 100.0 * 1.0 / 1e-6));
+
+    // Prepared: the bed's grains and radii, its own ε (default 0.07); the bed is not cached
+    // in the temp folder, so it runs first and counts.
+    let on = by("on-bed");
+    assert_eq!(on.estimate.grains, GrainCount::Exact(100));
+    assert!(close(on.estimate.time_step.as_ref().unwrap().0, step(0.07, 7e7)));
+    assert_eq!(on.estimate.preparations.len(), 1);
+    assert!(on.estimate.preparations[0].path.ends_with("prep/bed.ron"));
+    let own = 100.0 * 2.0 / step(0.07, 7e7);
+    assert!(close(on.estimate.particle_steps().unwrap(), own));
+    assert!(close(on.estimate.total_particle_steps().unwrap(), own + bed.estimate.particle_steps().unwrap()));
+
+    // Tiled 3 × 2 with the top row over one column only: 4 tiles of 100, about.
+    assert_eq!(by("tiled").estimate.grains, GrainCount::About(400));
+
+    // A preparation that names itself does not recurse for ever.
+    let selfish = by("self");
+    match (&selfish.error, &selfish.estimate.grains) {
+        (Some(_), _) | (None, GrainCount::Unknown(_)) => {}
+        other => panic!("a self-referring preparation: {other:?}"),
+    }
+
+    // Drawn: the grain count and the cost with the rate it assumes.
+    let mut app = App::new(dir.clone(), entries.clone());
+    app.selected = app.entries.iter().position(|e| e.name == "on-bed").unwrap();
+    let s = screen(&app, 100, 30);
+    assert!(s.contains("grains:  100"), "{s}");
+    assert!(s.contains("particle-steps"), "{s}");
+    assert!(s.contains("3e6 particle-steps/s per core"), "{s}");
+    assert!(s.contains("prepare:"), "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn long_runs_ask_for_confirmation_and_short_ones_start_at_once() {
+    let quick = entry("", "quick", lattice_estimate(1000, 0.5));
+    let paper = entry("", "paper", lattice_estimate(58_000, 10.0));
+    let mid = entry("", "mid", lattice_estimate(10_000, 1.0));
+    let (q, p) = (quick.path.clone(), paper.path.clone());
+    assert!(!quick.estimate.is_long(1));
+    assert!(mid.estimate.is_long(1) && !mid.estimate.needs_confirmation(1), "{:?}", mid.estimate.wall_s(1));
+    assert!(paper.estimate.needs_confirmation(1));
+    let mut app = App::new(PathBuf::from("scenarios"), vec![quick, paper, mid]);
+    assert_eq!(app.handle_key(code(KeyCode::Enter)), vec![Command::Run(q)], "short: one Enter");
+    app.handle_key(code(KeyCode::Down));
+    assert!(screen(&app, 80, 24).contains("long"), "the long tag is shown");
+    assert!(app.handle_key(code(KeyCode::Enter)).is_empty(), "long: the first Enter asks");
+    assert_eq!(app.confirm.as_ref(), Some(&p));
+    let s = screen(&app, 80, 24);
+    assert!(app.notice.as_deref().is_some_and(|n| n.contains("estimated at ≈") && n.contains(" h ")), "{:?}", app.notice);
+    assert!(s.contains("Enter or y"), "{s}");
+    assert_eq!(app.handle_key(code(KeyCode::Enter)), vec![Command::Run(p.clone())], "the second Enter starts it");
+    assert!(app.confirm.is_none());
+    // `y` confirms too; Esc cancels without quitting; another key cancels and acts.
+    app.handle_key(code(KeyCode::Enter));
+    assert_eq!(app.handle_key(key('y')), vec![Command::Run(p.clone())]);
+    app.handle_key(code(KeyCode::Enter));
+    assert!(app.handle_key(code(KeyCode::Esc)).is_empty());
+    assert!(!app.should_quit && app.confirm.is_none());
+    assert!(app.handle_key(code(KeyCode::Enter)).is_empty());
+    assert!(app.handle_key(code(KeyCode::Down)).is_empty());
+    assert!(app.confirm.is_none() && app.selected == 2, "Down cancels and moves");
+    assert_eq!(app.handle_key(code(KeyCode::Enter)), vec![Command::Run(app.entries[2].path.clone())], "long but under an hour: one Enter");
+    // More cores make it shorter: on 64 cores the paper run is under an hour.
+    app.cores = 64;
+    app.selected = 1;
+    assert_eq!(app.handle_key(code(KeyCode::Enter)), vec![Command::Run(p)]);
+}
+
+#[test]
+fn shipped_scenarios_are_grouped_and_the_paper_runs_are_long() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let app = App::new(dir.clone(), super::scan(&dir, &[]));
+    let groups: Vec<String> = app.rows().into_iter().filter_map(|r| if let Row::Header(g) = r { Some(g) } else { None }).collect();
+    assert_eq!(groups.first().map(String::as_str), Some(""), "{groups:?}");
+    assert!(groups.iter().any(|g| g == "prep") && groups.iter().any(|g| g == "studies"), "{groups:?}");
+    let get = |n: &str| app.entries.iter().find(|e| e.name == n).unwrap_or_else(|| panic!("{n}"));
+    let quick = get("settled-box-quick");
+    assert_eq!(quick.estimate.grains, GrainCount::Exact(1000));
+    assert!(!quick.estimate.is_long(1), "{:?}", quick.estimate.wall_s(1));
+    let paper = get("dry-channel-paper");
+    assert_eq!(paper.estimate.grains, GrainCount::About(58_000), "{:?}", paper.estimate);
+    assert!(paper.estimate.needs_confirmation(2), "{:?}", paper.estimate.wall_s(2));
+    assert!(get("dry-channel-quick").estimate.grains.value().is_some());
 }

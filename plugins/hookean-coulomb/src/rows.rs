@@ -16,7 +16,7 @@
 //! 3. **friction**: the elastic tangential force capped at μ f_n, the spring reset to the
 //!    Coulomb length when sliding, and the pair's force and torques.
 //!
-//! The intermediate values pass through per-chunk arrays on the stack (11 × [`CHUNK`]
+//! The intermediate values pass through per-chunk arrays on the stack (12 × [`CHUNK`]
 //! doubles, in L1). The phases are three functions ([`contact`], [`rotate_spring`],
 //! [`friction`]) that the per-pair law
 //! ([`hookean_coulomb_pair_select`](crate::hookean_coulomb_pair_select)) is made of too,
@@ -27,7 +27,7 @@ use esker_core::kernel::pairs::{overlap_fraction_bits, MinImageBox, PairRows};
 use esker_core::plugin::PairInput;
 use glam::DVec3;
 
-/// Pairs per chunk: the scratch (11 arrays) stays in L1 and each loop runs long enough
+/// Pairs per chunk: the scratch (12 arrays) stays in L1 and each loop runs long enough
 /// to amortise its set-up.
 pub const CHUNK: usize = 64;
 
@@ -64,21 +64,48 @@ pub(crate) struct Contact {
     pub overlap: f64,
 }
 
-/// Phase 1 of one pair: normal, overlap, relative velocity and normal force (Eq 9).
+/// Phase 1 of one pair: normal, overlap, relative velocity and normal force (Eq 9);
+/// [`geometry`] then [`motion`].
 #[inline(always)]
 pub(crate) fn contact(k: f64, gamma_n: f64, p: &PairInput) -> Contact {
-    let (d, ri, rj) = (p.d, p.ri, p.rj);
+    let g = geometry(p.d, p.ri, p.rj);
+    let (vt, normal_force) = motion(k, gamma_n, g.n, g.overlap, p.ri, p.rj, [p.vi, p.vj, p.wi, p.wj]);
+    Contact { n: g.n, vt, normal_force, touching: g.touching, overlap: g.overlap }
+}
+
+/// What the separation alone tells of one pair.
+#[derive(Clone, Copy)]
+pub(crate) struct Geometry {
+    /// Unit normal from `i` to `j`.
+    pub n: DVec3,
+    /// Whether the grains touch.
+    pub touching: bool,
+    /// Overlap δ_n = r_i + r_j − |d|, m (≤ 0 when apart).
+    pub overlap: f64,
+}
+
+/// The first half of phase 1: normal and overlap from the separation `d` (m) and the
+/// radii (m).
+#[inline(always)]
+pub(crate) fn geometry(d: DVec3, ri: f64, rj: f64) -> Geometry {
     let dist2 = d.length_squared();
     let reach = ri + rj;
     let touching = dist2 < reach * reach;
     let dist = dist2.sqrt();
     let n = d * (1.0 / dist);
     let overlap = reach - dist;
-    let v_rel = p.vi - p.vj + (p.wi * ri + p.wj * rj).cross(n);
+    Geometry { n, touching, overlap }
+}
+
+/// The second half of phase 1: the tangential relative velocity (m/s) and the normal
+/// force (Eq 9, ≥ 0, N) from the grains' velocities and spins `[v_i, v_j, ω_i, ω_j]`.
+#[inline(always)]
+pub(crate) fn motion(k: f64, gamma_n: f64, n: DVec3, overlap: f64, ri: f64, rj: f64, [vi, vj, wi, wj]: [DVec3; 4]) -> (DVec3, f64) {
+    let v_rel = vi - vj + (wi * ri + wj * rj).cross(n);
     let vn = v_rel.dot(n);
     let vt = v_rel - n * vn;
     let normal_force = (k * overlap + gamma_n * vn).max(0.0);
-    Contact { n, vt, normal_force, touching, overlap }
+    (vt, normal_force)
 }
 
 /// Phase 2 of one pair: the spring rotated onto the tangent plane keeping its length (a
@@ -163,6 +190,7 @@ struct Scratch {
     n: [[f64; CHUNK]; 3],
     vt: [[f64; CHUNK]; 3],
     normal_force: [f64; CHUNK],
+    overlap: [f64; CHUNK],
     stiffness: [f64; CHUNK],
     touching: [f64; CHUNK],
     ri: [f64; CHUNK],
@@ -196,6 +224,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
         n: [[0.0; CHUNK]; 3],
         vt: [[0.0; CHUNK]; 3],
         normal_force: [0.0; CHUNK],
+        overlap: [0.0; CHUNK],
         stiffness: [0.0; CHUNK],
         touching: [0.0; CHUNK],
         ri: [0.0; CHUNK],
@@ -210,6 +239,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
             n: [nx, ny, nz],
             vt: [vtx, vty, vtz],
             normal_force: fnm,
+            overlap: oo,
             stiffness: kk,
             touching: tt,
             ri,
@@ -244,6 +274,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
                 &mut vty[..m],
                 &mut vtz[..m],
                 &mut fnm[..m],
+                &mut oo[..m],
                 &mut kk[..m],
                 &mut tt[..m],
                 &mut ri[..m],
@@ -296,8 +327,10 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
     f64::from_bits(top)
 }
 
-/// Phase 1. Safety: `ii`, `jj` and every output have one length (the diagnostics too
-/// when `DIAG`); the indices are below the grain slices' common length.
+/// Phase 1, in two loops of ten gathered values each (positions and radii, then
+/// velocities and spins), so that neither keeps all twenty live at once. Safety: `ii`,
+/// `jj` and every output have one length (the diagnostics too when `DIAG`); the indices
+/// are below the grain slices' common length.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 unsafe fn contact_phase<const DIAG: bool>(
@@ -322,6 +355,7 @@ unsafe fn contact_phase<const DIAG: bool>(
     ovty: &mut [f64],
     ovtz: &mut [f64],
     ofn: &mut [f64],
+    oov: &mut [f64],
     ok: &mut [f64],
     ot: &mut [f64],
     ori: &mut [f64],
@@ -335,38 +369,49 @@ unsafe fn contact_phase<const DIAG: bool>(
         unsafe {
             let a = *ii.get_unchecked(q) as usize;
             let b = *jj.get_unchecked(q) as usize;
-            let p = PairInput {
-                d: DVec3::new(
-                    bx.apply(0, *px.get_unchecked(b) - *px.get_unchecked(a)),
-                    bx.apply(1, *py.get_unchecked(b) - *py.get_unchecked(a)),
-                    bx.apply(2, *pz.get_unchecked(b) - *pz.get_unchecked(a)),
-                ),
-                ri: *r.get_unchecked(a),
-                rj: *r.get_unchecked(b),
-                vi: DVec3::new(*vx.get_unchecked(a), *vy.get_unchecked(a), *vz.get_unchecked(a)),
-                vj: DVec3::new(*vx.get_unchecked(b), *vy.get_unchecked(b), *vz.get_unchecked(b)),
-                wi: DVec3::new(*wx.get_unchecked(a), *wy.get_unchecked(a), *wz.get_unchecked(a)),
-                wj: DVec3::new(*wx.get_unchecked(b), *wy.get_unchecked(b), *wz.get_unchecked(b)),
-            };
-            let k = c.stiffness_factor * (p.ri + p.rj) + c.stiffness_constant;
-            let Contact { n, vt, normal_force: fn_mag, touching, overlap } = contact(k, c.normal_damping, &p);
-            let (ri, rj) = (p.ri, p.rj);
+            let d = DVec3::new(
+                bx.apply(0, *px.get_unchecked(b) - *px.get_unchecked(a)),
+                bx.apply(1, *py.get_unchecked(b) - *py.get_unchecked(a)),
+                bx.apply(2, *pz.get_unchecked(b) - *pz.get_unchecked(a)),
+            );
+            let (ri, rj) = (*r.get_unchecked(a), *r.get_unchecked(b));
+            let k = c.stiffness_factor * (ri + rj) + c.stiffness_constant;
+            let Geometry { n, touching, overlap } = geometry(d, ri, rj);
             *onx.get_unchecked_mut(q) = n.x;
             *ony.get_unchecked_mut(q) = n.y;
             *onz.get_unchecked_mut(q) = n.z;
-            *ovtx.get_unchecked_mut(q) = vt.x;
-            *ovty.get_unchecked_mut(q) = vt.y;
-            *ovtz.get_unchecked_mut(q) = vt.z;
-            *ofn.get_unchecked_mut(q) = fn_mag;
+            *oov.get_unchecked_mut(q) = overlap;
             *ok.get_unchecked_mut(q) = k;
             *ot.get_unchecked_mut(q) = select(touching, 1.0, 0.0);
             *ori.get_unchecked_mut(q) = ri;
             *orj.get_unchecked_mut(q) = rj;
             if DIAG {
-                *nf.get_unchecked_mut(q) = select(touching, fn_mag, 0.0);
                 *ov.get_unchecked_mut(q) = overlap;
             }
             top = top.max(overlap_fraction_bits(overlap, ri, rj));
+        }
+    }
+    for q in 0..ii.len() {
+        // SAFETY: the function's contract; the scratch entries were written above.
+        unsafe {
+            let a = *ii.get_unchecked(q) as usize;
+            let b = *jj.get_unchecked(q) as usize;
+            let grains = [
+                DVec3::new(*vx.get_unchecked(a), *vy.get_unchecked(a), *vz.get_unchecked(a)),
+                DVec3::new(*vx.get_unchecked(b), *vy.get_unchecked(b), *vz.get_unchecked(b)),
+                DVec3::new(*wx.get_unchecked(a), *wy.get_unchecked(a), *wz.get_unchecked(a)),
+                DVec3::new(*wx.get_unchecked(b), *wy.get_unchecked(b), *wz.get_unchecked(b)),
+            ];
+            let n = DVec3::new(*onx.get_unchecked(q), *ony.get_unchecked(q), *onz.get_unchecked(q));
+            let (ri, rj) = (*ori.get_unchecked(q), *orj.get_unchecked(q));
+            let (vt, fn_mag) = motion(*ok.get_unchecked(q), c.normal_damping, n, *oov.get_unchecked(q), ri, rj, grains);
+            *ovtx.get_unchecked_mut(q) = vt.x;
+            *ovty.get_unchecked_mut(q) = vt.y;
+            *ovtz.get_unchecked_mut(q) = vt.z;
+            *ofn.get_unchecked_mut(q) = fn_mag;
+            if DIAG {
+                *nf.get_unchecked_mut(q) = select(*ot.get_unchecked(q) != 0.0, fn_mag, 0.0);
+            }
         }
     }
     top

@@ -34,6 +34,7 @@ need slurmctld "apt-get install slurm-wlm"
 need slurmd "apt-get install slurm-wlm"
 need scontrol "apt-get install slurm-wlm"
 need squeue "apt-get install slurm-wlm"
+need scancel "apt-get install slurm-wlm"
 need munged "apt-get install munge"
 [ "$(id -u)" = 0 ] || { echo "slurmd must run as root to start jobs: run this with sudo (it changes no system path)" >&2; exit 2; }
 export ESKER=${ESKER:-$repo/target/release/esker}
@@ -132,16 +133,16 @@ wait_jobs() {
     array=$(awk '/^array /{print $2}' <<<"$1")
     merge=$(awk '/^merge /{print $2}' <<<"$1")
     [ -n "$array" ] && [ -n "$merge" ] || { echo "submit-sweep.sh printed no job ids: $1" >&2; exit 1; }
-    for _ in $(seq 600); do
+    for _ in $(seq 1200); do
         [ -z "$(squeue -h -j "$array,$merge" -o %i 2>/dev/null)" ] && break
         sleep 0.5
     done
-    [ -z "$(squeue -h -j "$array,$merge" -o %i)" ] || { echo "jobs still queued after 300 s:" >&2; squeue >&2; exit 1; }
+    [ -z "$(squeue -h -j "$array,$merge" -o %i)" ] || { echo "jobs still queued after 600 s:" >&2; squeue >&2; exit 1; }
     state=$({ scontrol -o show job "$array"; scontrol -o show job "$merge"; } | sed -E 's/.*JobName=([^ ]*) .* JobState=([A-Z_]+) .* ExitCode=([0-9:]+) .*/\1 JobState=\2 ExitCode=\3/' | sort | uniq -c)
     echo "$state" | sed 's/^/  /'
     if echo "$state" | grep -v 'JobState=COMPLETED' | grep -q .; then
         echo "a job did not complete; logs:" >&2
-        tail -n 30 "$tmp/sharded/slurm/"*.out >&2
+        tail -n 30 "$tmp"/*/slurm/*.out >&2
         exit 1
     fi
     if echo "$state" | grep -v 'ExitCode=0:0' | grep -q .; then
@@ -152,7 +153,7 @@ wait_jobs() {
 
 fail=0
 compare() {
-    local a=$tmp/whole b=$tmp/sharded
+    local a=${1:-$tmp/whole} b=${2:-$tmp/sharded}
     # sweep.csv without the wall_time_s column.
     strip() { awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "wall_time_s") w = i } { s = ""; for (i = 1; i <= NF; i++) if (i != w) s = s (s == "" ? "" : ",") $i; print s }' "$1"; }
     if [ "$(strip "$a/sweep.csv")" = "$(strip "$b/sweep.csv")" ] && [ "$(wc -l <"$a/sweep.csv")" -gt 1 ]; then
@@ -200,6 +201,42 @@ else
     fail=1
 fi
 compare
+
+# A requeued task: the same sweep with a 20 times longer loading stage (about 20 s a run
+# on a free core), one run per shard. Once shard 1's run has written a checkpoint, its
+# shell gets USR1 (what --signal=B:USR1@300 sends before the time limit): it stops esker
+# and requeues the task, which resumes the run from its checkpoint. The merged outputs must
+# be those of the same sweep run unsharded and uninterrupted.
+requeue_check() {
+    local array log ckpt sub
+    echo "a requeued task (USR1, as before the time limit)"
+    sed -e "s|scenario: \"tiny-box.ron\"|scenario: \"$(dirname "$sweep")/tiny-box.ron\"|" \
+        -e 's|values: \[5e3, 10e3, 15e3\]|values: [5e3, 15e3], overrides: ["stages[1].duration=1.0"]|' "$sweep" >"$tmp/long.sweep.ron"
+    grep -q 'duration=1.0' "$tmp/long.sweep.ron" || { echo "could not make the long sweep from $sweep" >&2; exit 1; }
+    "$ESKER" sweep "$tmp/long.sweep.ron" --out "$tmp/long-whole" >"$tmp/log/long-whole.out" 2>&1 || { cat "$tmp/log/long-whole.out" >&2; echo "the unsharded long sweep failed" >&2; exit 1; }
+    sub=$(ESKER_SHARD_SBATCH=--cpus-per-task=1 "$repo/scripts/slurm/submit-sweep.sh" "$tmp/long.sweep.ron" 2 "$tmp/long")
+    echo "$sub" | sed 's/^/  /'
+    array=$(awk '/^array /{print $2}' <<<"$sub")
+    ckpt=$tmp/long/runs/N=5e3/restart.json
+    for _ in $(seq 1200); do [ -f "$ckpt" ] && break; sleep 0.25; done
+    [ -f "$ckpt" ] || { echo "shard 1 wrote no checkpoint within 300 s" >&2; exit 1; }
+    scancel --batch --signal=USR1 "${array}_0"
+    wait_jobs "$sub"
+    log=$(ls "$tmp/long/slurm/shard-${array}_0.out")
+    if grep -q "requeueing" "$log" && grep -q "N = 5e3: resuming" "$log" && grep -q "restart 1" "$log"; then
+        echo "  shard 1 was stopped, requeued (restart 1) and resumed its run from the checkpoint"
+    else
+        echo "  MISMATCH: shard 1 was not requeued and resumed:" >&2
+        cat "$log" >&2
+        fail=1
+    fi
+    compare "$tmp/long-whole" "$tmp/long"
+}
+if [ "$(basename "$sweep")" = tiny.sweep.ron ]; then
+    requeue_check
+else
+    echo "the requeue check skipped: it lengthens tiny.sweep.ron's runs, and $sweep is another sweep"
+fi
 
 took=$(($(date +%s) - start))
 if [ "$fail" = 0 ]; then

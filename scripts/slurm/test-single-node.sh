@@ -132,7 +132,7 @@ wait_jobs() {
     local array merge state
     array=$(awk '/^array /{print $2}' <<<"$1")
     merge=$(awk '/^merge /{print $2}' <<<"$1")
-    [ -n "$array" ] && [ -n "$merge" ] || { echo "submit-sweep.sh printed no job ids: $1" >&2; exit 1; }
+    if [ -z "$array" ] || [ -z "$merge" ]; then echo "submit-sweep.sh printed no job ids: $1" >&2; exit 1; fi
     for _ in $(seq 1200); do
         [ -z "$(squeue -h -j "$array,$merge" -o %i 2>/dev/null)" ] && break
         sleep 0.5

@@ -119,14 +119,18 @@ impl Vec3s {
 
     /// Writes the vectors into `out` (resized to match), in parallel.
     pub fn write_into(&self, out: &mut Vec<DVec3>) {
-        out.resize(self.len(), DVec3::ZERO);
-        out.par_chunks_mut(GRAIN_CHUNK).enumerate().for_each(|(c, o)| {
-            let base = c * GRAIN_CHUNK;
-            for (k, v) in o.iter_mut().enumerate() {
-                let i = base + k;
-                *v = DVec3::new(self.x[i], self.y[i], self.z[i]);
-            }
-        });
+        let n = self.len();
+        out.resize(n, DVec3::ZERO);
+        // Slices zipped chunk by chunk: no bounds check per entry, and the three source
+        // pointers stay in registers (indexing the vectors reloaded them every entry).
+        let (x, y, z) = (&self.x[..n], &self.y[..n], &self.z[..n]);
+        out.par_chunks_mut(GRAIN_CHUNK)
+            .zip(x.par_chunks(GRAIN_CHUNK).zip(y.par_chunks(GRAIN_CHUNK)).zip(z.par_chunks(GRAIN_CHUNK)))
+            .for_each(|(o, ((xs, ys), zs))| {
+                for (v, ((&a, &b), &c)) in o.iter_mut().zip(xs.iter().zip(ys).zip(zs)) {
+                    *v = DVec3::new(a, b, c);
+                }
+            });
     }
 
     /// Reads the vectors from `v` (resized to match).

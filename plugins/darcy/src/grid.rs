@@ -185,39 +185,45 @@ impl Grid {
     /// one); along a periodic axis the kernel wraps.
     #[inline(always)]
     pub fn stencil(&self, x: DVec3) -> Stencil {
-        let mut base = 0i64;
-        let mut up = [0i32; 3];
-        let mut w = [0.0; 3];
-        for a in 0..3 {
-            let n = self.n[a];
-            if n == 1 {
-                continue;
-            }
-            let stride = self.stride(a) as i64;
-            let s = (x[a] - self.lo[a]) / self.h[a] - 0.5;
-            let (i0, wa) = if self.periodic[a] {
-                // floor without a libm call; positions are wrapped into the box, so the
-                // cell index is off by at most one period
-                let t = s as i64;
-                let f = if (t as f64) > s { t - 1 } else { t };
-                // wrapped without an integer division (an idiv per grain and axis was
-                // a tenth of the deposit); the modulo only for a point beyond one period
-                let n = n as i64;
-                let i = if f < 0 { f + n } else if f >= n { f - n } else { f };
-                let i = if i < 0 || i >= n { (f % n + n) % n } else { i };
-                (i, s - f as f64)
-            } else {
-                // signed conversions: one instruction each (the unsigned ones take a
-                // multi-instruction sequence on x86-64); the same values
-                let s = s.clamp(0.0, (n - 1) as i64 as f64);
-                let i0 = (s as i64).min(n as i64 - 2);
-                (i0, s - i0 as f64)
-            };
-            base += i0 * stride;
-            up[a] = if i0 + 1 < n as i64 { stride as i32 } else { -((n as i64 - 1) * stride) as i32 };
-            w[a] = wa;
+        // The three axes written out (a loop over them stayed a loop, with its branches
+        // per axis and grain); the same operations per axis, so the same stencil.
+        let (b0, u0, w0) = self.stencil_axis(0, x.x);
+        let (b1, u1, w1) = self.stencil_axis(1, x.y);
+        let (b2, u2, w2) = self.stencil_axis(2, x.z);
+        Stencil { base: (b0 + b1 + b2) as u32, up: [u0, u1, u2], w: [w0, w1, w2] }
+    }
+
+    /// One axis of [`Grid::stencil`]: the lower cell's index contribution (index times
+    /// stride), the offset to the upper cell and the upper cell's weight; (0, 0, 0) along
+    /// an axis with one cell.
+    #[inline(always)]
+    fn stencil_axis(&self, a: usize, xa: f64) -> (i64, i32, f64) {
+        let n = self.n[a];
+        if n == 1 {
+            return (0, 0, 0.0);
         }
-        Stencil { base: base as u32, up, w }
+        let stride = self.stride(a) as i64;
+        let s = (xa - self.lo[a]) / self.h[a] - 0.5;
+        let (i0, wa) = if self.periodic[a] {
+            // floor without a libm call; positions are wrapped into the box, so the
+            // cell index is off by at most one period
+            let t = s as i64;
+            let f = if (t as f64) > s { t - 1 } else { t };
+            // wrapped without an integer division (an idiv per grain and axis was
+            // a tenth of the deposit); the modulo only for a point beyond one period
+            let n = n as i64;
+            let i = if f < 0 { f + n } else if f >= n { f - n } else { f };
+            let i = if i < 0 || i >= n { (f % n + n) % n } else { i };
+            (i, s - f as f64)
+        } else {
+            // signed conversions: one instruction each (the unsigned ones take a
+            // multi-instruction sequence on x86-64); the same values
+            let s = s.clamp(0.0, (n - 1) as i64 as f64);
+            let i0 = (s as i64).min(n as i64 - 2);
+            (i0, s - i0 as f64)
+        };
+        let up = if i0 + 1 < n as i64 { stride as i32 } else { -((n as i64 - 1) * stride) as i32 };
+        (i0 * stride, up, wa)
     }
 
     /// Calls `f(cell, weight)` for the eight cells of the kernel at `x`.

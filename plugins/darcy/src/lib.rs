@@ -279,17 +279,20 @@ impl Darcy {
         self.chunk_buffers.resize_with(nchunks, Vec::new);
         // One pass per fixed chunk of grains: the kernel stencil of each grain, then its
         // volume and momentum scattered into the chunk's own cell buffer.
+        let avx2 = deposit_avx2_available();
         self.chunk_buffers.par_iter_mut().zip(self.state.stencils.par_chunks_mut(DEPOSIT_CHUNK)).enumerate().for_each(|(ci, (buf, sts))| {
             buf.clear();
             buf.resize(ncell, [0.0; 4]);
             let start = ci * DEPOSIT_CHUNK;
-            for (o, st) in sts.iter_mut().enumerate() {
-                let i = start + o;
-                *st = grid.stencil(g.position[i]);
-                let r = g.radius[i];
-                let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-                let u = g.velocity[i];
-                st.scatter4(buf, v, [1.0, u.x, u.y, u.z]);
+            let (x, r, u) = (&g.position[start..], &g.radius[start..], &g.velocity[start..]);
+            if avx2 {
+                // SAFETY: the CPU has AVX2 (checked above).
+                #[cfg(target_arch = "x86_64")]
+                unsafe {
+                    deposit_chunk_avx2(grid, buf, sts, x, r, u)
+                }
+            } else {
+                deposit_chunk(grid, buf, sts, x, r, u);
             }
         });
         self.state.stencil_ids.clear();
@@ -541,6 +544,80 @@ impl Darcy {
     }
 }
 
+/// Whether [`deposit_chunk`] may run its AVX2 build on this CPU.
+fn deposit_avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// One chunk of the deposit: each grain's kernel stencil into `sts`, its volume and
+/// momentum scattered into the chunk's cell buffer (`x`, `r`, `u`: the chunk's
+/// positions, radii and velocities, at least `sts.len()` each).
+#[inline(always)]
+fn deposit_chunk(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: &[DVec3], r: &[f64], u: &[DVec3]) {
+    for (o, st) in sts.iter_mut().enumerate() {
+        *st = grid.stencil(x[o]);
+        let r = r[o];
+        let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+        let u = u[o];
+        st.scatter4(buf, v, [1.0, u.x, u.y, u.z]);
+    }
+}
+
+/// [`deposit_chunk`] built for AVX2 (a cell's four components in one register). The same
+/// operations in the same order, and no fused multiply-add, so the same bits.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx")]
+unsafe fn deposit_chunk_avx2(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: &[DVec3], r: &[f64], u: &[DVec3]) {
+    deposit_chunk(grid, buf, sts, x, r, u)
+}
+
+/// What [`fluid_force_chunk`] needs besides the grains.
+struct FluidForce<'a> {
+    grid: &'a Grid,
+    /// The pressure gradient per cell as four lanes (x, y, z, unused), Pa/m.
+    gradient: &'a [[f64; 4]],
+    /// Keep the stencils of the last deposit (the grains were not reordered since).
+    reuse: bool,
+    /// ρ_f, kg/m³.
+    density: f64,
+    /// g, m/s².
+    gravity: DVec3,
+}
+
+/// Eq 12 onto one chunk of grains: f += −V ∇p(x) − ρ_f V g, with the stencils of the
+/// last deposit or, when `c.reuse` is not set, new ones at the current positions.
+#[inline(always)]
+fn fluid_force_chunk(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: &[DVec3], r: &[f64]) {
+    for (k, (f, st)) in f.iter_mut().zip(st.iter_mut()).enumerate() {
+        if !c.reuse {
+            *st = c.grid.stencil(x[k]);
+        }
+        let r = r[k];
+        let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+        *f += -v * st.gather4(c.gradient) - c.density * v * c.gravity;
+    }
+}
+
+/// [`fluid_force_chunk`] built for AVX2: the same operations, so the same bits.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx")]
+unsafe fn fluid_force_chunk_avx2(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: &[DVec3], r: &[f64]) {
+    fluid_force_chunk(c, f, st, x, r)
+}
+
 impl FluidCoupling for Darcy {
     fn name(&self) -> &str {
         "darcy"
@@ -588,17 +665,23 @@ impl FluidCoupling for Darcy {
         let grad = &self.gradient4;
         let g = &mut world.grains;
         self.state.stencils.resize(g.len(), grid::Stencil::default());
+        let avx2 = deposit_avx2_available();
+        let chunk = esker_core::dem::GRAIN_CHUNK;
         g.force
-            .par_iter_mut()
-            .zip(self.state.stencils.par_iter_mut())
-            .zip(g.position.par_iter().zip(g.radius.par_iter()))
-            .with_min_len(esker_core::dem::GRAIN_CHUNK)
+            .par_chunks_mut(chunk)
+            .zip(self.state.stencils.par_chunks_mut(chunk))
+            .zip(g.position.par_chunks(chunk).zip(g.radius.par_chunks(chunk)))
             .for_each(|((f, st), (x, r))| {
-                if !reuse {
-                    *st = grid.stencil(*x);
+                let c = FluidForce { grid, gradient: grad, reuse, density: rho, gravity };
+                if avx2 {
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    #[cfg(target_arch = "x86_64")]
+                    unsafe {
+                        fluid_force_chunk_avx2(&c, f, st, x, r)
+                    }
+                } else {
+                    fluid_force_chunk(&c, f, st, x, r);
                 }
-                let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-                *f += -v * st.gather4(grad) - rho * v * gravity;
             });
         if !reuse {
             self.state.stencil_ids.clear();

@@ -5,6 +5,20 @@
 //! close in memory, candidate pairs `i < j` closer than `r_i + r_j + skin` are listed in
 //! a fixed order (by `i`, then `j`), and the spring of every pair that already existed
 //! is carried over by grain identity (see [`crate::neighbors`] for the cell grid).
+//!
+//! **Pairs of two fixed grains are left out.** A grain with [`GrainFlags::FIXED`] never
+//! moves or turns (the grain update zeroes its acceleration, velocity and spin), so the
+//! force between two of them acts on nothing that moves; listing it would only cost its
+//! memory and its law call every step. A free grain's sums gather its own pairs in pair
+//! order, and leaving other pairs out keeps that order, so every free grain gets the same
+//! bits as with the pairs listed. What does change is what the per-grain outputs of the
+//! fixed grains hold: their sampled force, torque and normal-force sum (and the contact
+//! pressure made from it) count their contacts with free grains and walls only, and the
+//! pair observables (`contacts`, `max_overlap`) no longer see contacts between two fixed
+//! grains. A grain's pairs follow its flag at each build: when a stage start changes
+//! which grains are fixed, [`super::HotGrains::load`] drops the reference positions, so
+//! the scene builds the list again before the next step (a grain set free gets its pairs
+//! with fixed grains back, with a zero spring: a pair of two fixed grains keeps none).
 
 use std::collections::HashMap;
 
@@ -13,10 +27,12 @@ use rayon::prelude::*;
 
 use super::{HotGrains, HotPairs, Vec3s};
 use crate::geometry::Domain;
+use crate::grains::GrainFlags;
 use crate::neighbors::{CellGrid, CellOrder};
 
-/// Rebuilds `pairs` for `grains`; when `reorder` is set, first sorts the grains into
-/// cell order (`order`). Returns the permutation applied (new index `k` holds old grain `perm[k]`)
+/// Rebuilds `pairs` for `grains`, leaving out the pairs whose two grains are both
+/// [`GrainFlags::FIXED`] (see the module docs); when `reorder` is set, first sorts the
+/// grains into cell order (`order`). Returns the permutation applied (new index `k` holds old grain `perm[k]`)
 /// when the grains were reordered.
 pub fn rebuild(
     grains: &mut HotGrains,
@@ -78,6 +94,7 @@ pub fn rebuild(
 
     let pos = &grains.position;
     let rad = &grains.radius;
+    let fixed = |k: usize| grains.flags[k] & GrainFlags::FIXED != 0;
     let per_grain: Vec<Vec<u32>> = (0..n)
         .into_par_iter()
         .with_min_len(256)
@@ -85,10 +102,11 @@ pub fn rebuild(
             let xi = pos.get(i);
             let c = grid.coord(xi);
             grid.stencil(c, stencil);
+            let fixed_i = fixed(i);
             let mut js = Vec::new();
             for &cell in stencil.iter() {
                 for &j in &members[start[cell] as usize..start[cell + 1] as usize] {
-                    if (j as usize) <= i {
+                    if (j as usize) <= i || (fixed_i && fixed(j as usize)) {
                         continue;
                     }
                     let d = domain.min_image(pos.get(j as usize) - xi);

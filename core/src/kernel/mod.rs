@@ -9,7 +9,8 @@
 //! - [`HotGrains`]: position, velocity, angular velocity, the previous step's linear and
 //!   angular accelerations (the Taylor jerk), the stage displacement, the position at
 //!   the last neighbour build, radius, 1/m, 1/I and the constraint flags;
-//! - [`HotPairs`]: the half pair list `(i, j)` in cell order, each pair's tangential
+//! - [`HotPairs`]: the half pair list `(i, j)` in cell order (without the pairs of two
+//!   fixed grains, which act on nothing that moves: [`build`]), each pair's tangential
 //!   spring, the row starts of each grain's pairs as `i` and the list of its pairs as
 //!   `j`, and per grain the sums (force, torque, normal-force sum: one 64-byte line) that
 //!   the fused step adds the pair results onto; the normal force and overlap per pair
@@ -193,10 +194,18 @@ impl HotGrains {
         self.radius.is_empty()
     }
 
-    /// Loads the state of `g` (the reference positions are kept when the count matches,
-    /// reset otherwise).
+    /// Loads the state of `g` (the reference positions are kept when the count matches
+    /// and the same grains are fixed, reset otherwise).
+    ///
+    /// The pair list leaves out the pairs of two fixed grains ([`build`]), so a change
+    /// of which grains are [`crate::grains::GrainFlags::FIXED`] (a module's stage start
+    /// may set or clear the flag) drops the reference positions: the scene then builds
+    /// the list again before the next step ([`crate::dem`]'s stage start and its skin
+    /// test both do on a reference of the wrong length), and a grain set free gets back
+    /// its pairs with the fixed grains.
     pub fn load(&mut self, g: &GrainSet) {
         let n = g.len();
+        let fixed_changed = self.fixed_changed(g);
         self.id.clone_from(&g.id);
         self.position.read_from(&g.position);
         self.velocity.read_from(&g.velocity);
@@ -210,9 +219,27 @@ impl HotGrains {
         self.inertia.clone_from(&g.inertia);
         self.inv_inertia = g.inertia.iter().map(|i| 1.0 / i).collect();
         self.flags = g.flags.iter().map(|f| f.0).collect();
-        if self.reference.len() != n {
+        if self.reference.len() != n || fixed_changed {
             self.reference = Vec3s::default();
         }
+    }
+
+    /// Whether `g` fixes other grains than these arrays do (compared grain by grain when
+    /// both hold the grains in the same order, by identity otherwise).
+    fn fixed_changed(&self, g: &GrainSet) -> bool {
+        use crate::grains::GrainFlags;
+        let fixed = |f: u8| f & GrainFlags::FIXED != 0;
+        if self.flags.len() != g.len() {
+            return false;
+        }
+        if self.id == g.id {
+            return self.flags.iter().zip(&g.flags).any(|(&a, b)| fixed(a) != fixed(b.0));
+        }
+        let mut before: Vec<u32> = self.id.iter().zip(&self.flags).filter(|(_, &f)| fixed(f)).map(|(&i, _)| i).collect();
+        let mut after: Vec<u32> = g.id.iter().zip(&g.flags).filter(|(_, f)| fixed(f.0)).map(|(&i, _)| i).collect();
+        before.sort_unstable();
+        after.sort_unstable();
+        before != after
     }
 
     /// The arrays a contact law reads.

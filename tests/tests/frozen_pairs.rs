@@ -160,9 +160,10 @@ fn the_list_leaves_out_pairs_of_two_fixed_grains_and_keeps_every_other() {
 
 /// A copy of the scene's step for a scene without walls and modules (gravity on the
 /// world), driving the kernel directly: the build, the skin test on the last step's
-/// drift and the fused step, as [`DemScene`] does. With `keep_fixed_pairs` it puts the
-/// pairs of two fixed grains back into the list after each build (springs carried by
-/// identity), which is the list the kernel built before it left them out.
+/// drift and the fused step, as [`DemScene`] does. With `keep_fixed_pairs` it replaces
+/// the list after each build by every pair in reach, found by brute force (springs
+/// carried by identity): the list the kernel built before it left out the pairs of two
+/// fixed grains.
 struct Kernel {
     grains: HotGrains,
     pairs: HotPairs,
@@ -199,29 +200,26 @@ impl Kernel {
     }
 
     fn rebuild(&mut self) {
-        // The springs of the pairs of two fixed grains, by identity (lower id first).
+        // The springs of the listed pairs, by identity (lower id first).
         let mut springs: HashMap<(u32, u32), DVec3> = HashMap::new();
         for k in 0..self.pairs.len() {
             let (i, j) = (self.pairs.i[k] as usize, self.pairs.j[k] as usize);
-            if self.is_fixed(i) && self.is_fixed(j) {
-                let (a, b, h) = (self.grains.id[i], self.grains.id[j], self.pairs.history.get(k));
-                springs.insert(if a < b { (a, b) } else { (b, a) }, if a < b { h } else { -h });
-            }
+            let (a, b, h) = (self.grains.id[i], self.grains.id[j], self.pairs.history.get(k));
+            springs.insert(if a < b { (a, b) } else { (b, a) }, if a < b { h } else { -h });
         }
+        // The build (its cell order, its reference positions and its count).
         build::rebuild(&mut self.grains, &mut self.pairs, &self.domain, self.params.reorder, self.params.cell_order);
         if !self.keep_fixed_pairs {
             return;
         }
+        // The list as it was built before: every pair `i < j` closer than
+        // r_i + r_j + skin (the build's test, operation for operation), found by brute
+        // force so that it does not depend on the build's list, in `(i, j)` order.
         let n = self.grains.len();
-        let mut all: Vec<(u32, u32, DVec3)> =
-            (0..self.pairs.len()).map(|k| (self.pairs.i[k], self.pairs.j[k], self.pairs.history.get(k))).collect();
         let (pos, rad) = (&self.grains.position, &self.grains.radius);
+        let mut all: Vec<(u32, u32, DVec3)> = Vec::new();
         for i in 0..n {
             for j in i + 1..n {
-                if !(self.is_fixed(i) && self.is_fixed(j)) {
-                    continue;
-                }
-                // The build's test, operation for operation.
                 let d = self.domain.min_image(pos.get(j) - pos.get(i));
                 let reach = rad[i] + rad[j] + self.pairs.skin;
                 if d.length_squared() < reach * reach {
@@ -235,7 +233,14 @@ impl Kernel {
                 }
             }
         }
-        all.sort_by_key(|&(i, j, _)| (i, j));
+        // It holds the build's list and the pairs of two fixed grains besides.
+        let built: Vec<(u32, u32)> = self.pairs.i.iter().copied().zip(self.pairs.j.iter().copied()).collect();
+        let others: Vec<(u32, u32)> = all
+            .iter()
+            .filter(|p| !(self.is_fixed(p.0 as usize) && self.is_fixed(p.1 as usize)))
+            .map(|p| (p.0, p.1))
+            .collect();
+        assert_eq!(built, others, "the build lists every pair in reach but those of two fixed grains");
         self.pairs.i = all.iter().map(|p| p.0).collect();
         self.pairs.j = all.iter().map(|p| p.1).collect();
         let mut history = Vec3s::zeros(all.len());
@@ -295,8 +300,8 @@ fn scene_free_state(s: &DemScene) -> BTreeMap<u32, [u64; 9]> {
 }
 
 /// (2) The free grains move with the same bits as with the pairs of two fixed grains
-/// listed. The reference is the kernel driven step by step with those pairs put back
-/// into the list after every build (the list as built before they were left out): a
+/// listed. The reference is the kernel driven step by step with the list replaced after
+/// every build by every pair in reach (the list as built before they were left out): a
 /// free grain's sums gather only its own pairs, in pair order, which leaving other pairs
 /// out does not change, and the builds come at the same steps in the same grain order
 /// (the fixed grains do not drift). The scene itself ([`DemScene`], which leaves them
@@ -320,6 +325,15 @@ fn free_grains_move_with_the_same_bits_as_with_the_fixed_pairs_listed() {
     // The comparison means something: the lists differ by the block's pairs, the run
     // crosses builds (and reorders), and the free grains moved and hit the bed.
     let n_fixed = NX * NX * LAYERS;
+    let n = g.len() as f64;
+    eprintln!(
+        "{} grains ({n_fixed} fixed): {} pairs ({:.2}/grain) with the fixed pairs, {} ({:.2}/grain) without",
+        g.len(),
+        with.pairs.len(),
+        with.pairs.len() as f64 / n,
+        without.pairs.len(),
+        without.pairs.len() as f64 / n
+    );
     assert!(
         with.pairs.len() >= without.pairs.len() + 2 * n_fixed,
         "pairs with the fixed ones {}, without {}",

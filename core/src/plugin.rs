@@ -242,6 +242,10 @@ pub struct PairInput {
     pub wi: DVec3,
     /// Angular velocity of grain j, rad/s.
     pub wj: DVec3,
+    /// Mass of grain i, kg (for mass-scaled damping).
+    pub mi: f64,
+    /// Mass of grain j, kg.
+    pub mj: f64,
 }
 
 /// Result of one pair: forces and torques (N, N m) and diagnostics.

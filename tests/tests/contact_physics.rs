@@ -100,6 +100,95 @@ fn damped_collision_restitution_matches_exp_minus_beta_pi_over_omega() {
     }
 }
 
+/// `restitution: Some(e)` gives a head-on collision of two unequal grains (m_eff from
+/// both masses) the requested coefficient of restitution within 2 %, from e = 0.3 to
+/// 0.95, and `wall_restitution: Some(e_w)` a grain striking a wall its own e_w: the
+/// mass-scaled dashpot with the damping ratio of the repulsive-only contact.
+#[test]
+fn restitution_gives_the_requested_bounce_for_pairs_and_walls() {
+    use esker_boundaries::LateralWallsParams;
+    let v0 = 0.1;
+    for (e, e_wall) in [(0.3, 0.8), (0.5, 0.5), (0.7, 0.95), (0.9, 0.3), (0.95, 0.6)] {
+        let law = HookeanCoulombParams { restitution: Some(e), wall_restitution: Some(e_wall), ..Default::default() };
+        // Two grains of radii R and R/2 (masses 8:1) head-on, no gravity, no walls.
+        let mut g = GrainSet::new();
+        g.push(DVec3::new(0.1, 0.1, 0.1), R, RHO);
+        g.push(DVec3::new(0.1 + 1.5 * R + 1e-4, 0.1, 0.1), 0.5 * R, RHO);
+        g.velocity[0] = DVec3::new(v0, 0.0, 0.0);
+        g.velocity[1] = DVec3::new(-v0, 0.0, 0.0);
+        let params = IntegrationParameters { safety_factor: 0.002, ..Default::default() };
+        let mut s = scene(g, open_box(DVec3::ZERO, DVec3::splat(0.3)), law.clone(), vec![], params.clone());
+        let mut touched = false;
+        for _ in 0..400_000 {
+            s.step().expect("stable");
+            let g = &s.world.grains;
+            let (a, b) = (index_of(g, 0), index_of(g, 1));
+            let gap = (g.position[b] - g.position[a]).length() - 1.5 * R;
+            if gap < 0.0 {
+                touched = true;
+            } else if touched && gap > 1e-5 {
+                break;
+            }
+        }
+        assert!(touched, "e = {e}: the grains never met");
+        let g = &s.world.grains;
+        let (a, b) = (index_of(g, 0), index_of(g, 1));
+        let e_measured = (g.velocity[b].x - g.velocity[a].x) / (2.0 * v0);
+        let rel = (e_measured - e).abs() / e;
+        eprintln!("grain pair: e = {e}, measured {e_measured:.4}");
+        assert!(rel < 0.02, "grain pair, e = {e}: measured {e_measured:.4} ({:.2} %)", 100.0 * rel);
+
+        // One grain flying at the x- wall.
+        let mut g = GrainSet::new();
+        g.push(DVec3::new(R + 1e-4, 0.1, 0.1), R, RHO);
+        g.velocity[0] = DVec3::new(-v0, 0.0, 0.0);
+        let walls = vec![boundary(&LateralWallsParams { faces: vec!["x-".into()] })];
+        let mut s = scene(g, open_box(DVec3::ZERO, DVec3::splat(0.3)), law, walls, params);
+        let mut touched = false;
+        for _ in 0..400_000 {
+            s.step().expect("stable");
+            let x = s.world.grains.position[0].x;
+            if x < R {
+                touched = true;
+            } else if touched && x > R + 1e-5 {
+                break;
+            }
+        }
+        assert!(touched, "e_w = {e_wall}: the grain never reached the wall");
+        let e_measured = s.world.grains.velocity[0].x / v0;
+        let rel = (e_measured - e_wall).abs() / e_wall;
+        eprintln!("grain-wall: e_w = {e_wall}, measured {e_measured:.4}");
+        assert!(rel < 0.02, "grain-wall, e_w = {e_wall}: measured {e_measured:.4} ({:.2} %)", 100.0 * rel);
+    }
+}
+
+/// The damping ratio for a coefficient of restitution inverts e(ζ) of the
+/// repulsive-only linear contact, and refuses what no under-damped contact gives.
+#[test]
+fn damping_ratio_inverts_the_restitution_of_the_repulsive_only_contact() {
+    use esker_core::plugin::PluginConfig;
+    use esker_hookean_coulomb::{damping_ratio_for_restitution, restitution_for_damping_ratio};
+    for e in [0.14, 0.2, 0.5, 0.9, 0.999] {
+        let z = damping_ratio_for_restitution(e);
+        assert!(z > 0.0 && z < 1.0, "e = {e}: ζ = {z}");
+        assert!((restitution_for_damping_ratio(z) - e).abs() < 1e-12, "e = {e}: e(ζ(e)) = {}", restitution_for_damping_ratio(z));
+    }
+    assert_eq!(damping_ratio_for_restitution(1.0), 0.0);
+    // Small ζ: the textbook limit e ≈ exp(−πζ).
+    assert!((restitution_for_damping_ratio(1e-4) - (-std::f64::consts::PI * 1e-4f64).exp()).abs() < 1e-7);
+    for (bad, field) in [(0.1, "restitution"), (1.2, "restitution"), (f64::NAN, "wall_restitution")] {
+        let params = if field == "restitution" {
+            HookeanCoulombParams { restitution: Some(bad), ..Default::default() }
+        } else {
+            HookeanCoulombParams { wall_restitution: Some(bad), ..Default::default() }
+        };
+        let errs = params.validate();
+        assert!(errs.iter().any(|x| x.field == field && x.message.contains("[0.14, 1]")), "{bad}: {errs:?}");
+    }
+    let both = HookeanCoulombParams { restitution: Some(0.5), normal_damping: 1.0, ..Default::default() }.validate();
+    assert!(both.iter().any(|x| x.field == "normal_damping" && x.message.contains("give one")), "{both:?}");
+}
+
 /// Presses grain `id 1` onto fixed grain `id 0` with a normal force and pushes it sideways.
 struct Press {
     normal: f64,

@@ -298,8 +298,8 @@ fn explicit_grains_take_angular_velocity_density_type_and_fixed() {
 }
 
 /// The default stiffness is exactly π E (r_i + r_j)/4 (wall π E r/2), `HalfSum` twice
-/// that, a constant `normal_stiffness` the same for every pair and wall; k_t ≠ k_n is
-/// refused with the reason.
+/// that, a constant `normal_stiffness` the same for every pair and wall, a constant
+/// `tangential_stiffness` beside either (k_t = k_n bit for bit without it).
 #[test]
 fn stiffness_options_give_the_stiffness_they_name() {
     let e = 7e8;
@@ -315,11 +315,73 @@ fn stiffness_options_give_the_stiffness_they_name() {
     let constant = HookeanCoulomb::new(HookeanCoulombParams { normal_stiffness: Some(k), ..Default::default() });
     assert_eq!(constant.pair_stiffness(0.004, 0.012), k);
     assert_eq!(constant.wall_stiffness(0.02), k);
-    let bad = HookeanCoulombParams { normal_stiffness: Some(k), tangential_stiffness: Some(2.0 / 7.0 * k), ..Default::default() };
-    let errs = bad.validate();
-    assert!(errs.iter().any(|e| e.field == "tangential_stiffness" && e.message.contains("one stiffness for both springs")), "{errs:?}");
-    assert!(HookeanCoulombParams { normal_stiffness: Some(k), tangential_stiffness: Some(k), ..Default::default() }.validate().is_empty());
+    // LAMMPS's `kt NULL` (2/7 k_n) and a constant k_t beside an E-derived k_n.
+    let kt = 2.0 / 7.0 * k;
+    let lammps = HookeanCoulombParams { normal_stiffness: Some(k), tangential_stiffness: Some(kt), ..Default::default() };
+    assert!(lammps.validate().is_empty(), "{:?}", lammps.validate());
+    let law = HookeanCoulomb::new(lammps);
+    assert_eq!((law.pair_stiffness(0.004, 0.012), law.pair_tangential_stiffness(0.004, 0.012)), (k, kt));
+    let derived = HookeanCoulomb::new(HookeanCoulombParams { tangential_stiffness: Some(kt), ..Default::default() });
+    assert_eq!(derived.pair_tangential_stiffness(0.01, 0.01), kt);
+    assert_eq!(derived.pair_stiffness(0.01, 0.01), std::f64::consts::PI * 7e8 / 4.0 * 0.02);
+    // Without it, k_t is k_n pair by pair.
+    assert_eq!(constant.pair_tangential_stiffness(0.004, 0.012), k);
+    let e_law = HookeanCoulomb::new(HookeanCoulombParams::default());
+    assert_eq!(e_law.pair_tangential_stiffness(0.008, 0.011).to_bits(), e_law.pair_stiffness(0.008, 0.011).to_bits());
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let errs = HookeanCoulombParams { tangential_stiffness: Some(bad), ..Default::default() }.validate();
+        assert!(errs.iter().any(|e| e.field == "tangential_stiffness" && e.message.contains("must be positive")), "{bad}: {errs:?}");
+    }
     assert!(!HookeanCoulombParams { normal_stiffness: Some(-1.0), ..Default::default() }.validate().is_empty());
+}
+
+/// The tangential spring takes k_t: two grains at a fixed overlap δ sheared at v_t for
+/// N steps carry f_t = −k_t N v_t Δt while it stays below μ f_n, and once sliding the
+/// force is μ f_n with the spring reset to μ f_n / k_t; the normal force stays k_n δ.
+#[test]
+fn the_tangential_spring_takes_k_t() {
+    use esker_core::plugin::{PairInput, PairLaw};
+    let (kn, r, overlap, vt, dt) = (1.1e6, 0.01, 1e-5, 1e-3, 1e-6);
+    for kt in [2.0 / 7.0 * kn, kn, 3.0 * kn] {
+        // μ large enough that 200 steps stay elastic, then small enough to slide.
+        for (mu, steps) in [(10.0, 200), (0.05, 200)] {
+            let law = HookeanCoulomb::new(HookeanCoulombParams {
+                normal_stiffness: Some(kn),
+                tangential_stiffness: Some(kt),
+                friction: mu,
+                ..Default::default()
+            });
+            let input = PairInput {
+                d: DVec3::new(2.0 * r - overlap, 0.0, 0.0),
+                ri: r,
+                rj: r,
+                vi: DVec3::new(0.0, vt, 0.0),
+                vj: DVec3::ZERO,
+                wi: DVec3::ZERO,
+                wj: DVec3::ZERO,
+                mi: 1e-2,
+                mj: 1e-2,
+            };
+            let mut spring = DVec3::ZERO;
+            let mut f = law.pair(dt, &input, &mut spring);
+            for _ in 1..steps {
+                f = law.pair(dt, &input, &mut spring);
+            }
+            let fn_expected = kn * overlap;
+            assert!((f.normal_force - fn_expected).abs() < 1e-9 * fn_expected, "k_t {kt}: f_n {}", f.normal_force);
+            let elastic = kt * steps as f64 * vt * dt;
+            let cap = mu * fn_expected;
+            let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
+            if elastic < cap {
+                assert!(rel(-f.force.y, elastic) < 1e-9, "k_t {kt}, μ {mu}: f_t {} against k_t N v Δt = {elastic}", -f.force.y);
+                assert!(rel(spring.y, steps as f64 * vt * dt) < 1e-9, "spring {}", spring.y);
+            } else {
+                assert!(rel(-f.force.y, cap) < 1e-9, "k_t {kt}, μ {mu}: sliding f_t {} against μ f_n = {cap}", -f.force.y);
+                assert!(rel(spring.y, cap / kt) < 1e-9, "k_t {kt}: sliding spring {} against μ f_n / k_t = {}", spring.y, cap / kt);
+            }
+            assert!(f.force.z.abs() < 1e-15 && (f.force.x + fn_expected).abs() < 1e-9 * fn_expected, "{:?}", f.force);
+        }
+    }
 }
 
 /// A head-on collision under a constant k_n lasts π √(m_eff / k_n), the analytic

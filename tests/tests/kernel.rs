@@ -29,7 +29,7 @@ fn branch_free_pair_law_gives_the_reference_bits() {
         let dir = DVec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)).normalize_or(DVec3::X);
         let d = dir * (ri + rj) * rng.range(0.9, 1.05);
         let v = |rng: &mut Rng, s: f64| DVec3::new(rng.range(-s, s), rng.range(-s, s), rng.range(-s, s));
-        let input = PairInput { d, ri, rj, vi: v(&mut rng, 0.5), vj: v(&mut rng, 0.5), wi: v(&mut rng, 20.0), wj: v(&mut rng, 20.0) };
+        let input = PairInput { d, ri, rj, vi: v(&mut rng, 0.5), vj: v(&mut rng, 0.5), wi: v(&mut rng, 20.0), wj: v(&mut rng, 20.0), mi: 1e-2, mj: 2e-2 };
         // Springs: none, along the normal (projects to zero), small, and far beyond the cap.
         let history = match case % 4 {
             0 => DVec3::ZERO,
@@ -42,10 +42,12 @@ fn branch_free_pair_law_gives_the_reference_bits() {
             1 => (5.5e5, 0.0, 1.0, 0.5),
             _ => (2.0e6, 0.8, 0.0, 2.0),
         };
+        // k_t = k_n, LAMMPS's kt NULL (2/7 k_n), or a stiffer tangential spring.
+        let kt = [k, 2.0 / 7.0 * k, 1.5 * k][case % 5 % 3];
         let dt = 1.4e-6;
         let (mut h_ref, mut h_sel) = (history, history);
-        let a = hookean_coulomb_pair(k, mu, gn, gt, dt, d, ri, rj, input.vi, input.vj, input.wi, input.wj, &mut h_ref);
-        let b = hookean_coulomb_pair_select(k, mu, gn, gt, dt, &input, &mut h_sel);
+        let a = hookean_coulomb_pair(k, kt, mu, gn, gt, dt, d, ri, rj, input.vi, input.vj, input.wi, input.wj, &mut h_ref);
+        let b = hookean_coulomb_pair_select(k, kt, mu, gn, gt, dt, &input, &mut h_sel);
         assert_eq!(bits(a.force), bits(b.force), "case {case}: force");
         assert_eq!(bits(a.torque_i), bits(b.torque_i), "case {case}: torque on i");
         assert_eq!(bits(a.torque_j), bits(b.torque_j), "case {case}: torque on j");

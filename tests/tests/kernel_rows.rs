@@ -119,6 +119,8 @@ fn outputs(c: &Case, law: &HookeanCoulomb, path: Option<VectorPath>, diag: bool)
                     vj: at(&c.velocity, b),
                     wi: at(&c.angular_velocity, a),
                     wj: at(&c.angular_velocity, b),
+                    mi: c.mass[a],
+                    mj: c.mass[b],
                 };
                 let mut h = at(&history, k);
                 let out = law.pair(dt, &input, &mut h);
@@ -149,6 +151,12 @@ fn hookean_coulomb_block_loop_gives_the_per_pair_bits_on_every_path() {
         HookeanCoulombParams::default(),
         HookeanCoulombParams { normal_damping: 1.0, tangential_damping: 0.5, friction: 0.3, ..Default::default() },
         HookeanCoulombParams { normal_stiffness: Some(2.0e6), friction: 0.8, tangential_damping: 2.0, ..Default::default() },
+        // k_t ≠ k_n: LAMMPS's kt NULL (2/7 k_n) with a constant k_n, and a constant k_t
+        // beside the E-derived k_n.
+        HookeanCoulombParams { normal_stiffness: Some(2.0e6), tangential_stiffness: Some(2.0 / 7.0 * 2.0e6), ..Default::default() },
+        HookeanCoulombParams { tangential_stiffness: Some(3.0e6), normal_damping: 0.5, ..Default::default() },
+        // Mass-scaled damping (the grains' masses differ with their radii).
+        HookeanCoulombParams { restitution: Some(0.5), friction: 0.4, ..Default::default() },
     ];
     let mut compared = 0;
     for (l, params) in laws.into_iter().enumerate() {

@@ -222,6 +222,7 @@ pub fn run_block_on<L: PairLaw>(path: VectorPath, law: &L, ctx: &PairContext<'_>
     for s in g.position.iter().chain(&g.velocity).chain(&g.angular_velocity) {
         assert!(s.len() == ng, "grain arrays of different lengths");
     }
+    assert!(g.mass.len() == ng, "grain masses of another length");
     if n == 0 {
         return 0.0;
     }
@@ -292,6 +293,7 @@ unsafe fn block_body<L: PairLaw, const DIAG: bool>(law: &L, ctx: &PairContext<'_
         velocity: g.velocity,
         angular_velocity: g.angular_velocity,
         radius: g.radius,
+        mass: g.mass,
         history: [shx, shy, shz],
         force: [fx, fy, fz],
         torque_i: [tix, tiy, tiz],
@@ -351,6 +353,8 @@ pub struct PairRows<'a> {
     pub angular_velocity: [&'a [f64]; 3],
     /// Grain radii, m.
     pub radius: &'a [f64],
+    /// Grain masses, kg.
+    pub mass: &'a [f64],
     /// Tangential springs as seen from `i`, m; updated in place.
     pub history: [&'a mut [f64]; 3],
     /// Output: force on `i`, N.
@@ -393,6 +397,7 @@ pub unsafe fn pair_rows_each<L: PairLaw, const DIAG: bool>(law: &L, rows: PairRo
         velocity,
         angular_velocity,
         radius,
+        mass,
         history: [shx, shy, shz],
         force: [fx, fy, fz],
         torque_i: [tix, tiy, tiz],
@@ -413,6 +418,7 @@ pub unsafe fn pair_rows_each<L: PairLaw, const DIAG: bool>(law: &L, rows: PairRo
             velocity,
             angular_velocity,
             radius,
+            mass,
             shx,
             shy,
             shz,
@@ -443,6 +449,7 @@ unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
     [vx, vy, vz]: [&[f64]; 3],
     [wx, wy, wz]: [&[f64]; 3],
     r: &[f64],
+    m: &[f64],
     shx: &mut [f64],
     shy: &mut [f64],
     shz: &mut [f64],
@@ -475,6 +482,8 @@ unsafe fn pair_loop<L: PairLaw, const DIAG: bool>(
                 d,
                 ri,
                 rj,
+                mi: *m.get_unchecked(a),
+                mj: *m.get_unchecked(c),
                 vi: DVec3::new(*vx.get_unchecked(a), *vy.get_unchecked(a), *vz.get_unchecked(a)),
                 vj: DVec3::new(*vx.get_unchecked(c), *vy.get_unchecked(c), *vz.get_unchecked(c)),
                 wi: DVec3::new(*wx.get_unchecked(a), *wy.get_unchecked(a), *wz.get_unchecked(a)),

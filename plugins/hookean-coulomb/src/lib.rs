@@ -6,9 +6,9 @@
 //! v_t Δt; f_t = −k_t δ_t − γ_t v_t, capped at μ|f_n|; when capped, the spring is reset
 //! to the Coulomb length μ|f_n|/k_t (Luding 2008).
 //!
-//! Stiffness k_n = k_t, by default π E (r_i + r_j) / 4 as in the authors' code (DESIGN §3:
+//! Stiffness k_n, by default π E (r_i + r_j) / 4 as in the authors' code (DESIGN §3:
 //! this reproduces the paper's Δt = 1.44e-6 s with Table 1; the printed Eq 11 is off by a
-//! factor 2). Grain-wall contacts are frictionless with the stiffness of a pair of two
+//! factor 2), and k_t = k_n unless `tangential_stiffness` is given. Grain-wall contacts are frictionless with the stiffness of a pair of two
 //! equal grains, π E r_i / 2.
 //!
 //! Other codes' stiffness settings ([`HookeanCoulombParams`]):
@@ -20,8 +20,24 @@
 //!   which the same E gives twice the stiffness of the authors' (default `QuarterSum`,
 //!   also accepted as `Authors`).
 //!
-//! A tangential stiffness different from the normal one (LAMMPS `kt`, often 2/7 k_n) is
-//! not available: the pair law takes one stiffness for both springs.
+//! - `tangential_stiffness: Some(k_t)`: one constant k_t in N/m for the tangential spring
+//!   of every pair (LAMMPS `kt`; its `kt NULL` is 2/7 k_n), with either form of k_n.
+//!   Without it k_t = k_n pair by pair, bit for bit as before.
+//!
+//! Damping, either absolute or mass-scaled:
+//!
+//! - `normal_damping: γ_n`: one dashpot in N s/m for every pair and wall contact (0 in
+//!   the paper's runs);
+//! - `restitution: Some(e)` (grain pairs) and `wall_restitution: Some(e_w)` (grain-wall
+//!   contacts; `restitution` when not given): the dashpot of each contact is
+//!   γ_n = 2 ζ √(k_n m_eff), m_eff = m_i m_j / (m_i + m_j) (a wall: m_eff = m_i), with
+//!   the damping ratio ζ that gives a head-on collision the coefficient of restitution e
+//!   *for this repulsive-only force* (f_n = max(0, k_n δ_n + γ_n v_n) ends the contact
+//!   before δ_n returns to 0). Schwager & Pöschel (2007, Phys. Rev. E 75, 051304) give
+//!   e(ζ) = exp(−ζ/√(1−ζ²) · atan2(2ζ√(1−ζ²), 2ζ² − 1)) for ζ < 1, from 1 down to
+//!   e⁻² ≈ 0.135 ([`damping_ratio_for_restitution`] inverts it). The textbook
+//!   ζ = −ln e / √(π² + ln² e) assumes an attractive dashpot at the end of the contact
+//!   and gives 10 % too much bounce at e = 0.5 here. A fixed grain counts with its mass.
 //!
 //! The law implements [`PairLaw`]: one branch-free function per pair
 //! ([`HookeanCoulomb::pair`]), which gives the same bits as the branching reference
@@ -69,13 +85,22 @@ pub struct HookeanCoulombParams {
     /// (LAMMPS `gran/hooke/history` `kn` in `units si`, LIGGGHTS `hooke/stiffness`),
     /// instead of the one derived from `youngs_modulus`. None: derived.
     pub normal_stiffness: Option<f64>,
-    /// The tangential stiffness k_t, N/m. The law has one stiffness for both springs, so
-    /// only k_t = k_n is accepted (None: k_t = k_n); a different value is refused.
+    /// A constant tangential stiffness k_t, N/m, for the spring of every grain pair (LAMMPS
+    /// `gran/hooke/history` `kt`; `kt NULL` there means 2/7 k_n). None: k_t = k_n of
+    /// each pair. (Grain-wall contacts are frictionless and have no tangential spring.)
     pub tangential_stiffness: Option<f64>,
     /// Coulomb friction coefficient μ (Table 1: 0.5).
     pub friction: f64,
-    /// Normal viscous damping γ_n, N s/m (0 in the paper).
+    /// Normal viscous damping γ_n, N s/m (0 in the paper), for every contact kind that
+    /// has no coefficient of restitution.
     pub normal_damping: f64,
+    /// Coefficient of restitution e of grain pairs, in [0.14, 1]: mass-scaled normal
+    /// damping γ_n = 2 ζ(e) √(k_n m_eff) instead of `normal_damping` (module docs).
+    /// None: `normal_damping`.
+    pub restitution: Option<f64>,
+    /// Coefficient of restitution of grain-wall contacts (m_eff = the grain's mass).
+    /// None: `restitution` if given, else `normal_damping`.
+    pub wall_restitution: Option<f64>,
     /// Tangential viscous damping γ_t, N s/m (0 in the paper).
     pub tangential_damping: f64,
 }
@@ -89,6 +114,8 @@ impl Default for HookeanCoulombParams {
             tangential_stiffness: None,
             friction: 0.5,
             normal_damping: 0.0,
+            restitution: None,
+            wall_restitution: None,
             tangential_damping: 0.0,
         }
     }
@@ -106,18 +133,8 @@ impl PluginConfig for HookeanCoulombParams {
             }
         }
         if let Some(kt) = self.tangential_stiffness {
-            match self.normal_stiffness {
-                None => e.push(ParamError::new(
-                    "tangential_stiffness",
-                    format!("tangential stiffness {kt} N/m needs a constant `normal_stiffness`; with `youngs_modulus` k_t = k_n already"),
-                )),
-                Some(kn) if kt != kn => e.push(ParamError::new(
-                    "tangential_stiffness",
-                    format!(
-                        "tangential stiffness {kt} N/m differs from normal_stiffness {kn} N/m: this law has one stiffness for both springs (k_t = k_n); leave tangential_stiffness out or give it equal to normal_stiffness"
-                    ),
-                )),
-                Some(_) => {}
+            if !(kt > 0.0 && kt.is_finite()) {
+                e.push(ParamError::new("tangential_stiffness", format!("tangential stiffness {kt} N/m must be positive")));
             }
         }
         if !(self.friction >= 0.0 && self.friction.is_finite()) {
@@ -125,6 +142,28 @@ impl PluginConfig for HookeanCoulombParams {
         }
         if !(self.normal_damping >= 0.0) {
             e.push(ParamError::new("normal_damping", format!("damping {} N s/m must be ≥ 0", self.normal_damping)));
+        }
+        for (field, e_value) in [("restitution", self.restitution), ("wall_restitution", self.wall_restitution)] {
+            if let Some(e_value) = e_value {
+                if !(MIN_RESTITUTION..=1.0).contains(&e_value) {
+                    e.push(ParamError::new(
+                        field,
+                        format!(
+                            "coefficient of restitution {e_value} must lie in [{MIN_RESTITUTION}, 1]: a repulsive-only linear contact bounces back with at least e^-2 ≈ 0.135 while it is under-damped"
+                        ),
+                    ));
+                }
+            }
+        }
+        if self.restitution.is_some() && self.normal_damping != 0.0 {
+            e.push(ParamError::new(
+                "normal_damping",
+                format!(
+                    "normal_damping {} N s/m and restitution {} both set the grain pairs' normal dashpot: give one of them",
+                    self.normal_damping,
+                    self.restitution.unwrap_or_default()
+                ),
+            ));
         }
         if !(self.tangential_damping >= 0.0) {
             e.push(ParamError::new("tangential_damping", format!("damping {} N s/m must be ≥ 0", self.tangential_damping)));
@@ -145,6 +184,49 @@ pub struct HookeanCoulomb {
     stiffness_factor: f64,
     /// Constant part of the stiffness, N/m (0 when derived from E).
     stiffness_constant: f64,
+    /// The same two for the tangential stiffness k_t (those of k_n unless
+    /// `tangential_stiffness` is given).
+    tangential_factor: f64,
+    tangential_constant: f64,
+    /// 2 ζ of grain pairs' mass-scaled damping (0: `normal_damping`).
+    pair_damping_factor: f64,
+    /// 2 ζ of grain-wall contacts' mass-scaled damping (0: `normal_damping`).
+    wall_damping_factor: f64,
+}
+
+/// The smallest coefficient of restitution accepted: e(ζ) falls to e⁻² ≈ 0.1353 as the
+/// damping ratio ζ → 1 (module docs).
+pub const MIN_RESTITUTION: f64 = 0.14;
+
+/// The coefficient of restitution of a head-on collision under
+/// f_n = max(0, k δ_n + 2 ζ √(k m_eff) v_n) with damping ratio `zeta` in [0, 1)
+/// (Schwager & Pöschel 2007): exp(−ζ/√(1−ζ²) · atan2(2ζ√(1−ζ²), 2ζ² − 1)).
+pub fn restitution_for_damping_ratio(zeta: f64) -> f64 {
+    let s = (1.0 - zeta * zeta).sqrt();
+    (-zeta / s * (2.0 * zeta * s).atan2(2.0 * zeta * zeta - 1.0)).exp()
+}
+
+/// The damping ratio ζ that gives coefficient of restitution `e` (in
+/// [[`MIN_RESTITUTION`], 1]) under the repulsive-only linear contact: the inverse of
+/// [`restitution_for_damping_ratio`], by bisection (e falls monotonically with ζ), to
+/// the last bit.
+pub fn damping_ratio_for_restitution(e: f64) -> f64 {
+    if e >= 1.0 {
+        return 0.0;
+    }
+    let (mut lo, mut hi) = (0.0f64, 1.0f64 - 1e-12);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if restitution_for_damping_ratio(mid) > e {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 impl HookeanCoulomb {
@@ -157,15 +239,60 @@ impl HookeanCoulomb {
                 ModulusConvention::HalfSum => (std::f64::consts::PI * params.youngs_modulus / 2.0, 0.0),
             },
         };
-        Self { params, stiffness_factor, stiffness_constant }
+        let (tangential_factor, tangential_constant) = match params.tangential_stiffness {
+            Some(kt) => (0.0, kt),
+            None => (stiffness_factor, stiffness_constant),
+        };
+        let factor = |e: Option<f64>| e.map_or(0.0, |e| 2.0 * damping_ratio_for_restitution(e));
+        let pair_damping_factor = factor(params.restitution);
+        let wall_damping_factor = factor(params.wall_restitution.or(params.restitution));
+        Self {
+            params,
+            stiffness_factor,
+            stiffness_constant,
+            tangential_factor,
+            tangential_constant,
+            pair_damping_factor,
+            wall_damping_factor,
+        }
     }
 
-    /// Pair stiffness k_n = k_t, N/m: π E (r_i + r_j)/4 by default, π E (r_i + r_j)/2
+    /// The normal dashpot γ_n of a pair of stiffness `k` (N/m) and masses `mi`, `mj`
+    /// (kg), N s/m: 2 ζ √(k m_eff) under `restitution`, else `normal_damping`.
+    #[inline(always)]
+    pub fn pair_normal_damping(&self, k: f64, mi: f64, mj: f64) -> f64 {
+        if self.pair_damping_factor > 0.0 {
+            rows::mass_scaled_damping(self.pair_damping_factor, k, mi, mj)
+        } else {
+            self.params.normal_damping
+        }
+    }
+
+    /// The normal dashpot of a grain-wall contact of stiffness `k` (N/m) and grain mass
+    /// `m` (kg), N s/m: 2 ζ √(k m) under `wall_restitution` (or `restitution`), else
+    /// `normal_damping`.
+    #[inline]
+    pub fn wall_normal_damping(&self, k: f64, m: f64) -> f64 {
+        if self.wall_damping_factor > 0.0 {
+            self.wall_damping_factor * (k * m).sqrt()
+        } else {
+            self.params.normal_damping
+        }
+    }
+
+    /// Pair normal stiffness k_n, N/m: π E (r_i + r_j)/4 by default, π E (r_i + r_j)/2
     /// with `HalfSum`, or the constant `normal_stiffness`. (Adding the zero constant
     /// leaves the derived value's bits as they are: x + 0 = x.)
     #[inline]
     pub fn pair_stiffness(&self, ri: f64, rj: f64) -> f64 {
         self.stiffness_factor * (ri + rj) + self.stiffness_constant
+    }
+
+    /// Pair tangential stiffness k_t, N/m: the constant `tangential_stiffness`, or
+    /// [`HookeanCoulomb::pair_stiffness`] (the same expression, so the same bits).
+    #[inline]
+    pub fn pair_tangential_stiffness(&self, ri: f64, rj: f64) -> f64 {
+        self.tangential_factor * (ri + rj) + self.tangential_constant
     }
 
     /// Grain-wall stiffness, N/m: that of a pair of two grains of radius r (π E r / 2 by
@@ -183,6 +310,7 @@ impl HookeanCoulomb {
 #[allow(clippy::too_many_arguments)]
 pub fn hookean_coulomb_pair(
     k: f64,
+    kt: f64,
     mu: f64,
     gamma_n: f64,
     gamma_t: f64,
@@ -221,7 +349,7 @@ pub fn hookean_coulomb_pair(
         }
     }
     s += vt * dt;
-    let mut ft = -(s * k) - vt * gamma_t;
+    let mut ft = -(s * kt) - vt * gamma_t;
     let ft2 = ft.length_squared();
     let cap = mu * fn_mag;
     // Compared squared: the square root is only taken for sliding contacts.
@@ -231,7 +359,7 @@ pub fn hookean_coulomb_pair(
             ft *= cap / ft_len;
         }
         // Spring consistent with the Coulomb condition (Luding 2008).
-        s = -(ft + vt * gamma_t) * (1.0 / k);
+        s = -(ft + vt * gamma_t) * (1.0 / kt);
     }
     *history = s;
     let force = -n * fn_mag + ft;
@@ -248,6 +376,7 @@ pub fn hookean_coulomb_pair(
 #[allow(clippy::too_many_arguments)]
 pub fn hookean_coulomb_pair_select(
     k: f64,
+    kt: f64,
     mu: f64,
     gamma_n: f64,
     gamma_t: f64,
@@ -257,7 +386,7 @@ pub fn hookean_coulomb_pair_select(
 ) -> PairForce {
     let c = rows::contact(k, gamma_n, p);
     let s1 = rows::rotate_spring(*history, c.n, c.vt, dt);
-    let f = rows::friction(mu, gamma_t, k, c.normal_force, c.touching, c.n, c.vt, s1, p.ri, p.rj);
+    let f = rows::friction(mu, gamma_t, kt, c.normal_force, c.touching, c.n, c.vt, s1, p.ri, p.rj);
     *history = f.spring;
     PairForce {
         force: f.force,
@@ -275,17 +404,20 @@ impl PairLaw for HookeanCoulomb {
 
     fn max_stiffness(&self, grains: &GrainSet) -> f64 {
         let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
-        // Largest pair (two largest grains) and largest wall contact coincide: π E r_max / 2.
-        self.pair_stiffness(r_max, r_max).max(self.wall_stiffness(r_max))
+        // Largest pair (two largest grains) and largest wall contact coincide: π E r_max / 2;
+        // a stiffer tangential spring bounds Δt too.
+        self.pair_stiffness(r_max, r_max).max(self.wall_stiffness(r_max)).max(self.pair_tangential_stiffness(r_max, r_max))
     }
 
     #[inline(always)]
     fn pair(&self, dt: f64, input: &PairInput, history: &mut DVec3) -> PairForce {
         let p = &self.params;
+        let k = self.pair_stiffness(input.ri, input.rj);
         hookean_coulomb_pair_select(
-            self.pair_stiffness(input.ri, input.rj),
+            k,
+            self.pair_tangential_stiffness(input.ri, input.rj),
             p.friction,
-            p.normal_damping,
+            self.pair_normal_damping(k, input.mi, input.mj),
             p.tangential_damping,
             dt,
             input,
@@ -301,19 +433,29 @@ impl PairLaw for HookeanCoulomb {
         let c = rows::Constants {
             stiffness_factor: self.stiffness_factor,
             stiffness_constant: self.stiffness_constant,
+            tangential_factor: self.tangential_factor,
+            tangential_constant: self.tangential_constant,
             friction: p.friction,
             normal_damping: p.normal_damping,
+            damping_factor: self.pair_damping_factor,
             tangential_damping: p.tangential_damping,
         };
         // SAFETY: the caller's contract.
-        unsafe { rows::pair_rows::<DIAG>(c, rows) }
+        unsafe {
+            if c.damping_factor > 0.0 {
+                rows::pair_rows::<DIAG, true>(c, rows)
+            } else {
+                rows::pair_rows::<DIAG, false>(c, rows)
+            }
+        }
     }
 
     fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]) {
-        let r = ctx.grains.radius;
+        let (r, m) = (ctx.grains.radius, ctx.grains.mass);
         for c in contacts.iter_mut() {
-            let r = r[c.grain as usize];
-            c.force = (self.wall_stiffness(r) * c.overlap + self.params.normal_damping * c.approach_speed).max(0.0);
+            let g = c.grain as usize;
+            let k = self.wall_stiffness(r[g]);
+            c.force = (k * c.overlap + self.wall_normal_damping(k, m[g]) * c.approach_speed).max(0.0);
         }
     }
 }
@@ -330,9 +472,11 @@ impl Plugin for HookeanCoulombPlugin {
             "youngs_modulus: Pa, E in k = πE(ri+rj)/4 (Table 1: 7e8)\n\
              modulus_convention: QuarterSum (= Authors, k = πE(ri+rj)/4, wall πEr/2) or HalfSum (k = πE(ri+rj)/2, wall πEr)\n\
              normal_stiffness: N/m, constant k_n for pairs and walls instead of E, as LAMMPS gran/hooke kn (None)\n\
-             tangential_stiffness: N/m, k_t; only k_t = k_n is supported (None: = k_n)\n\
+             tangential_stiffness: N/m, constant k_t of the pairs' tangential springs, as LAMMPS kt (None: = k_n)\n\
              friction: 1, Coulomb coefficient μ (Table 1: 0.5)\n\
              normal_damping: N s/m, dashpot γ_n (0: the paper's runs)\n\
+             restitution: 1, coefficient of restitution of grain pairs in [0.14, 1]: mass-scaled γ_n = 2ζ√(k m_eff) (None: normal_damping)\n\
+             wall_restitution: 1, the same for grain-wall contacts (None: restitution, else normal_damping)\n\
              tangential_damping: N s/m, dashpot γ_t (0)",
         ))
     }

@@ -16,7 +16,7 @@
 //! 3. **friction**: the elastic tangential force capped at μ f_n, the spring reset to the
 //!    Coulomb length when sliding, and the pair's force and torques.
 //!
-//! The intermediate values pass through per-chunk arrays on the stack (12 × [`CHUNK`]
+//! The intermediate values pass through per-chunk arrays on the stack (14 × [`CHUNK`]
 //! doubles, in L1). The phases are three functions ([`contact`], [`rotate_spring`],
 //! [`friction`]) that the per-pair law
 //! ([`hookean_coulomb_pair_select`](crate::hookean_coulomb_pair_select)) is made of too,
@@ -27,7 +27,7 @@ use esker_core::kernel::pairs::{overlap_fraction_bits, MinImageBox, PairRows};
 use esker_core::plugin::PairInput;
 use glam::DVec3;
 
-/// Pairs per chunk: the scratch (12 arrays) stays in L1 and each loop runs long enough
+/// Pairs per chunk: the scratch (14 arrays) stays in L1 and each loop runs long enough
 /// to amortise its set-up.
 pub const CHUNK: usize = 64;
 
@@ -141,7 +141,7 @@ pub(crate) struct Friction {
 pub(crate) fn friction(
     mu: f64,
     gamma_t: f64,
-    k: f64,
+    kt: f64,
     normal_force: f64,
     touching: bool,
     n: DVec3,
@@ -150,14 +150,14 @@ pub(crate) fn friction(
     ri: f64,
     rj: f64,
 ) -> Friction {
-    let ft_elastic = -(s1 * k) - vt * gamma_t;
+    let ft_elastic = -(s1 * kt) - vt * gamma_t;
     let ft2 = ft_elastic.length_squared();
     let cap = mu * normal_force;
     let sliding = ft2 > cap * cap;
     let ft_len = ft2.sqrt();
     let ft_capped = select3(ft_len > 0.0, ft_elastic * (cap / ft_len), ft_elastic);
     let ft = select3(sliding, ft_capped, ft_elastic);
-    let s_coulomb = -(ft + vt * gamma_t) * (1.0 / k);
+    let s_coulomb = -(ft + vt * gamma_t) * (1.0 / kt);
     let s2 = select3(sliding, s_coulomb, s1);
     let force = -n * normal_force + ft;
     let torque_i = (n * ri).cross(ft);
@@ -177,12 +177,24 @@ pub(crate) struct Constants {
     pub stiffness_factor: f64,
     /// Constant part of the stiffness, N/m.
     pub stiffness_constant: f64,
+    /// The same two for the tangential stiffness k_t.
+    pub tangential_factor: f64,
+    pub tangential_constant: f64,
     /// μ.
     pub friction: f64,
     /// γ_n, N s/m.
     pub normal_damping: f64,
+    /// 2 ζ of mass-scaled damping (used when the loop's `SCALED`).
+    pub damping_factor: f64,
     /// γ_t, N s/m.
     pub tangential_damping: f64,
+}
+
+/// Mass-scaled normal dashpot 2 ζ √(k m_eff), m_eff = m_i m_j / (m_i + m_j), N s/m;
+/// `factor` is 2 ζ.
+#[inline(always)]
+pub(crate) fn mass_scaled_damping(factor: f64, k: f64, mi: f64, mj: f64) -> f64 {
+    factor * (k * (mi * mj / (mi + mj))).sqrt()
 }
 
 /// Per-chunk intermediate values of the contact phase.
@@ -192,6 +204,8 @@ struct Scratch {
     normal_force: [f64; CHUNK],
     overlap: [f64; CHUNK],
     stiffness: [f64; CHUNK],
+    tangential: [f64; CHUNK],
+    damping: [f64; CHUNK],
     touching: [f64; CHUNK],
     ri: [f64; CHUNK],
     rj: [f64; CHUNK],
@@ -202,7 +216,7 @@ struct Scratch {
 /// # Safety
 /// The [`PairRows`] contract.
 #[inline(always)]
-pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_>) -> f64 {
+pub(crate) unsafe fn pair_rows<const DIAG: bool, const SCALED: bool>(c: Constants, rows: PairRows<'_>) -> f64 {
     let PairRows {
         dt,
         min_image,
@@ -212,6 +226,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
         velocity,
         angular_velocity,
         radius,
+        mass,
         history: [hx, hy, hz],
         force: [fx, fy, fz],
         torque_i: [tix, tiy, tiz],
@@ -226,6 +241,8 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
         normal_force: [0.0; CHUNK],
         overlap: [0.0; CHUNK],
         stiffness: [0.0; CHUNK],
+        tangential: [0.0; CHUNK],
+        damping: [0.0; CHUNK],
         touching: [0.0; CHUNK],
         ri: [0.0; CHUNK],
         rj: [0.0; CHUNK],
@@ -241,6 +258,8 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
             normal_force: fnm,
             overlap: oo,
             stiffness: kk,
+            tangential: kkt,
+            damping: gg,
             touching: tt,
             ri,
             rj,
@@ -252,7 +271,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
         };
         // SAFETY: the caller's contract (indices below the grain count, lengths equal).
         let t = unsafe {
-            contact_phase::<DIAG>(
+            contact_phase::<DIAG, SCALED>(
                 c,
                 &min_image,
                 &i[lo..hi],
@@ -267,6 +286,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
                 angular_velocity[1],
                 angular_velocity[2],
                 radius,
+                mass,
                 &mut nx[..m],
                 &mut ny[..m],
                 &mut nz[..m],
@@ -276,6 +296,8 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
                 &mut fnm[..m],
                 &mut oo[..m],
                 &mut kk[..m],
+                &mut kkt[..m],
+                &mut gg[..m],
                 &mut tt[..m],
                 &mut ri[..m],
                 &mut rj[..m],
@@ -305,7 +327,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
             &vty[..m],
             &vtz[..m],
             &fnm[..m],
-            &kk[..m],
+            &kkt[..m],
             &tt[..m],
             &ri[..m],
             &rj[..m],
@@ -333,7 +355,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool>(c: Constants, rows: PairRows<'_
 /// are below the grain slices' common length.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-unsafe fn contact_phase<const DIAG: bool>(
+unsafe fn contact_phase<const DIAG: bool, const SCALED: bool>(
     c: Constants,
     bx: &MinImageBox,
     ii: &[u32],
@@ -348,6 +370,7 @@ unsafe fn contact_phase<const DIAG: bool>(
     wy: &[f64],
     wz: &[f64],
     r: &[f64],
+    mass: &[f64],
     onx: &mut [f64],
     ony: &mut [f64],
     onz: &mut [f64],
@@ -357,6 +380,8 @@ unsafe fn contact_phase<const DIAG: bool>(
     ofn: &mut [f64],
     oov: &mut [f64],
     ok: &mut [f64],
+    okt: &mut [f64],
+    og: &mut [f64],
     ot: &mut [f64],
     ori: &mut [f64],
     orj: &mut [f64],
@@ -382,6 +407,11 @@ unsafe fn contact_phase<const DIAG: bool>(
             *onz.get_unchecked_mut(q) = n.z;
             *oov.get_unchecked_mut(q) = overlap;
             *ok.get_unchecked_mut(q) = k;
+            *okt.get_unchecked_mut(q) = c.tangential_factor * (ri + rj) + c.tangential_constant;
+            if SCALED {
+                let (mi, mj) = (*mass.get_unchecked(a), *mass.get_unchecked(b));
+                *og.get_unchecked_mut(q) = mass_scaled_damping(c.damping_factor, k, mi, mj);
+            }
             *ot.get_unchecked_mut(q) = select(touching, 1.0, 0.0);
             *ori.get_unchecked_mut(q) = ri;
             *orj.get_unchecked_mut(q) = rj;
@@ -404,7 +434,8 @@ unsafe fn contact_phase<const DIAG: bool>(
             ];
             let n = DVec3::new(*onx.get_unchecked(q), *ony.get_unchecked(q), *onz.get_unchecked(q));
             let (ri, rj) = (*ori.get_unchecked(q), *orj.get_unchecked(q));
-            let (vt, fn_mag) = motion(*ok.get_unchecked(q), c.normal_damping, n, *oov.get_unchecked(q), ri, rj, grains);
+            let gamma_n = if SCALED { *og.get_unchecked(q) } else { c.normal_damping };
+            let (vt, fn_mag) = motion(*ok.get_unchecked(q), gamma_n, n, *oov.get_unchecked(q), ri, rj, grains);
             *ovtx.get_unchecked_mut(q) = vt.x;
             *ovty.get_unchecked_mut(q) = vt.y;
             *ovtz.get_unchecked_mut(q) = vt.z;
@@ -464,7 +495,7 @@ fn friction_phase(
     vty: &[f64],
     vtz: &[f64],
     fnm: &[f64],
-    kk: &[f64],
+    kt: &[f64],
     tt: &[f64],
     rri: &[f64],
     rrj: &[f64],
@@ -490,7 +521,7 @@ fn friction_phase(
         .min(vtz.len());
     let m = m
         .min(fnm.len())
-        .min(kk.len())
+        .min(kt.len())
         .min(tt.len())
         .min(rri.len())
         .min(rrj.len());
@@ -512,10 +543,10 @@ fn friction_phase(
     for q in 0..m {
         let n = DVec3::new(nx[q], ny[q], nz[q]);
         let vt = DVec3::new(vtx[q], vty[q], vtz[q]);
-        let (fn_mag, k, touching, ri, rj) = (fnm[q], kk[q], tt[q] != 0.0, rri[q], rrj[q]);
+        let (fn_mag, k_t, touching, ri, rj) = (fnm[q], kt[q], tt[q] != 0.0, rri[q], rrj[q]);
         let s1 = DVec3::new(hx[q], hy[q], hz[q]);
         let Friction { spring: h, force, torque_i, torque_j } =
-            friction(mu, gamma_t, k, fn_mag, touching, n, vt, s1, ri, rj);
+            friction(mu, gamma_t, k_t, fn_mag, touching, n, vt, s1, ri, rj);
         hx[q] = h.x;
         hy[q] = h.y;
         hz[q] = h.z;

@@ -17,7 +17,7 @@ pub struct Law(HookeanCoulomb);
 impl ContactLaw for Law {
     fn max_stiffness(&self, grains: &Grains<'_>) -> f64 {
         let r_max = grains.radius.iter().cloned().fold(0.0, f64::max);
-        self.0.pair_stiffness(r_max, r_max).max(self.0.wall_stiffness(r_max))
+        self.0.pair_stiffness(r_max, r_max).max(self.0.wall_stiffness(r_max)).max(self.0.pair_tangential_stiffness(r_max, r_max))
     }
 
     fn pair_forces(&self, ctx: &Context<'_>, pairs: &[PairC], history: &mut [DVec3], out: &mut [PairForceC]) {
@@ -29,6 +29,7 @@ impl ContactLaw for Law {
             let d = domain.min_image(g.position[j] - g.position[i]);
             let f = hookean_coulomb_pair(
                 self.0.pair_stiffness(g.radius[i], g.radius[j]),
+                self.0.pair_tangential_stiffness(g.radius[i], g.radius[j]),
                 p.friction,
                 p.normal_damping,
                 p.tangential_damping,

@@ -24,6 +24,10 @@
 //!    and drift;
 //! 6. the fluid advances over the step.
 //!
+//! The scene's parts: the step and the view's upkeep (`step`), the grain-wall contact
+//! candidates (`walls`), and the restart file with the checkpoint container
+//! ([`encode_checkpoint`], [`decode_checkpoint`]; `checkpoint`).
+//!
 //! Δt follows Eq 13, Δt = ε / sqrt(max k / min m). The run is stopped with a message that
 //! names the cause and the fix when overlaps grow beyond `max_overlap` of a radius, a
 //! grain moves more than half its radius in one step, a value becomes non-finite or a
@@ -31,24 +35,28 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use glam::DVec3;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::error::ModelError;
-use crate::geometry::{Domain, WallMotion};
-use crate::grains::GrainFlags;
-use crate::kernel::sweep::{ForceStart, Sampled, SweepParams};
+use crate::geometry::Domain;
 use crate::kernel::{HotGrains, HotPairs, Vec3s};
 use crate::model::{AdvanceReport, GrainView, Model, ObservableInfo};
 use crate::neighbors::NeighborList;
 use crate::kernel::step::StepMode;
-use crate::plugin::{BoundaryCondition, ContactLaw, FluidCoupling, WallContact, WallContext, World};
+use crate::plugin::{BoundaryCondition, ContactLaw, FluidCoupling, WallContact, World};
 use crate::scenario::{IntegrationParameters, StageSpec};
 
 pub use crate::kernel::{GRAIN_CHUNK, PAIR_CHUNK};
+
+mod checkpoint;
+mod step;
+mod walls;
+
+use checkpoint::Checkpoint;
+pub use checkpoint::{decode_checkpoint, encode_checkpoint, fnv1a, world_from_checkpoint};
+use walls::WallCandidates;
 
 /// A module with the stages it is active in.
 pub struct Scheduled<T: ?Sized> {
@@ -136,112 +144,6 @@ pub struct DemScene {
     view_motion_at: Option<u64>,
 }
 
-/// The grains that may touch a wall before the next neighbour build, in index order, so
-/// that the grain-wall contact search each step visits them instead of every grain
-/// (it took 6.5 % of the paper-scale step). A grain is a candidate when its position at
-/// the last neighbour build lies within r + skin of some wall. Until the next build a
-/// grain moves at most half the skin from that position, and the list is made again when
-/// a wall has moved a quarter of the skin, so every grain left out stays a quarter skin
-/// clear of every wall. The contacts found, and their order, are those of the search
-/// over all grains: the bits do not change.
-#[derive(Default)]
-struct WallCandidates {
-    /// Candidate grain indices, ascending.
-    grains: Vec<u32>,
-    /// Neighbour build the list belongs to (None: not made yet).
-    build: Option<u64>,
-    /// Grain count when made.
-    count: usize,
-    /// Each wall's normal and offset when made.
-    walls: Vec<(DVec3, f64)>,
-}
-
-impl WallCandidates {
-    fn refresh(&mut self, walls: &[crate::geometry::Wall], g: &HotGrains, builds: u64, skin: f64, domain: &Domain) {
-        let n = g.len();
-        let fresh = self.build == Some(builds)
-            && self.count == n
-            && self.walls.len() == walls.len()
-            && walls.iter().zip(&self.walls).all(|(w, (nrm, off))| w.normal == *nrm && (w.offset - off).abs() <= 0.25 * skin);
-        if fresh {
-            return;
-        }
-        self.build = Some(builds);
-        self.count = n;
-        self.walls = walls.iter().map(|w| (w.normal, w.offset)).collect();
-        // A wall across a periodic axis, or no usable reference positions: every grain.
-        let crosses_periodic = walls.iter().any(|w| (0..3).any(|a| domain.periodic[a] && w.normal[a] != 0.0));
-        if crosses_periodic || g.reference.len() != n || !(skin >= 0.0 && skin.is_finite()) {
-            self.grains = (0..n as u32).collect();
-            return;
-        }
-        let reference = &g.reference;
-        self.grains = (0..n)
-            .into_par_iter()
-            .with_min_len(GRAIN_CHUNK)
-            .filter(|&i| {
-                let reach = g.radius[i] + skin;
-                let x0 = reference.get(i);
-                walls.iter().any(|w| w.distance(x0) < reach)
-            })
-            .map(|i| i as u32)
-            .collect();
-    }
-}
-
-#[derive(Serialize, Deserialize)]
-struct Checkpoint {
-    world: World,
-    neighbors: NeighborList,
-    has_prev_acceleration: bool,
-    stage_index: usize,
-    boundary_states: Vec<Vec<u8>>,
-    fluid_states: Vec<Vec<u8>>,
-}
-
-/// Magic number and format version of checkpoints. postcard is not self-describing:
-/// bump the digit whenever a checkpointed struct (World, GrainSet, NeighborList, ...)
-/// changes, so old files are refused with a clear message instead of misread.
-const CHECKPOINT_MAGIC: &[u8; 8] = b"ESKERCK3";
-
-/// FNV-1a 64-bit hash (checkpoint integrity): the ABI crate's, the one copy esker has.
-pub use esker_plugin_abi::fnv1a;
-
-/// Wraps a payload as `magic | kind-len | kind | hash | payload`.
-pub fn encode_checkpoint(kind: &str, payload: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(payload.len() + 32);
-    out.extend_from_slice(CHECKPOINT_MAGIC);
-    out.extend_from_slice(&(kind.len() as u32).to_le_bytes());
-    out.extend_from_slice(kind.as_bytes());
-    out.extend_from_slice(&fnv1a(payload).to_le_bytes());
-    out.extend_from_slice(payload);
-    out
-}
-
-/// Checks and strips the wrapper of [`encode_checkpoint`].
-pub fn decode_checkpoint<'a>(kind: &str, bytes: &'a [u8]) -> Result<&'a [u8], ModelError> {
-    let bad = |m: &str| ModelError::Checkpoint(m.to_string());
-    if bytes.len() >= 8 && &bytes[..7] == b"ESKERCK" && &bytes[..8] != CHECKPOINT_MAGIC {
-        return Err(bad("written by another version of esker (checkpoint format differs); rerun the scene that wrote it"));
-    }
-    if bytes.len() < 20 || &bytes[..8] != CHECKPOINT_MAGIC {
-        return Err(bad("not an esker checkpoint (bad magic number)"));
-    }
-    let klen = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
-    if bytes.len() < 12 + klen + 8 {
-        return Err(bad("truncated header"));
-    }
-    let k = std::str::from_utf8(&bytes[12..12 + klen]).map_err(|_| bad("bad model kind"))?;
-    if k != kind {
-        return Err(ModelError::Checkpoint(format!("checkpoint is of a `{k}` model, this scene is `{kind}`")));
-    }
-    let hash = u64::from_le_bytes(bytes[12 + klen..20 + klen].try_into().expect("8 bytes"));
-    let payload = &bytes[20 + klen..];
-    if fnv1a(payload) != hash {
-        return Err(bad("checksum mismatch: the file is truncated or corrupt"));
-    }
-    Ok(payload)
-}
 
 impl DemScene {
     /// Assembles a scene; call [`Model::begin_stage`] before advancing.
@@ -354,328 +256,6 @@ impl DemScene {
         Ok(dt)
     }
 
-    /// Stops the run when the contact law reported a failure (e.g. a dynamic plugin
-    /// that panicked).
-    fn contact_failure(&self) -> Result<(), ModelError> {
-        match self.contact.failure() {
-            Some(message) => Err(ModelError::Module { module: self.contact.name().to_string(), message }),
-            None => Ok(()),
-        }
-    }
-
-    fn unstable(&self, cause: String, hint: &str) -> ModelError {
-        ModelError::Unstable { time: self.world.time, step: self.world.step, cause, hint: hint.to_string() }
-    }
-
-    fn check_state(&self) -> Result<(), ModelError> {
-        let w = &self.world;
-        let g = &self.grains;
-        let margin = 2.0 * g.radius.iter().cloned().fold(0.0, f64::max);
-        let bad = (0..g.len()).into_par_iter().with_min_len(GRAIN_CHUNK).position_first(|k| {
-            let (x, v) = (g.position.get(k), g.velocity.get(k));
-            !x.is_finite() || !v.is_finite() || !w.domain.contains(x, margin)
-        });
-        if let Some(k) = bad {
-            let x = g.position.get(k);
-            let cause = if !x.is_finite() || !g.velocity.get(k).is_finite() {
-                format!("grain {} has a non-finite position or velocity", g.id[k])
-            } else {
-                format!("grain {} left the domain at ({:.4}, {:.4}, {:.4}) m", g.id[k], x.x, x.y, x.z)
-            };
-            return Err(self.unstable(
-                cause,
-                "The integration is unstable or a boundary is missing: lower integration.safety_factor (ε), soften youngs_modulus, or close the box with walls.",
-            ));
-        }
-        Ok(())
-    }
-
-    /// Rebuilds the neighbour list in the kernel.
-    fn rebuild(&mut self) {
-        let perm = crate::kernel::build::rebuild(
-            &mut self.grains,
-            &mut self.pairs,
-            &self.world.domain,
-            self.params.reorder,
-            self.params.cell_order,
-        );
-        if let Some(perm) = perm {
-            self.view_order_stale = true;
-            self.view_motion_at = None;
-            // The last sampled step's per-grain results follow their grains.
-            for v in [&mut self.sampled_force, &mut self.sampled_torque] {
-                if v.len() == perm.len() {
-                    let old = std::mem::take(v);
-                    *v = perm.iter().map(|&p| old[p as usize]).collect();
-                }
-            }
-            if self.sampled_normal_force_sum.len() == perm.len() {
-                let old = std::mem::take(&mut self.sampled_normal_force_sum);
-                self.sampled_normal_force_sum = perm.iter().map(|&p| old[p as usize]).collect();
-            }
-        }
-    }
-
-    /// Loads `world.grains` into the kernel (after modules changed it at a stage start,
-    /// or after a restore).
-    fn load_view(&mut self) {
-        let n_before = self.grains.len();
-        self.grains.load(&self.world.grains);
-        let g = &self.world.grains;
-        self.sampled_force.clone_from(&g.force);
-        self.sampled_torque.clone_from(&g.torque);
-        self.sampled_normal_force_sum.clone_from(&g.normal_force_sum);
-        if g.len() != n_before {
-            self.drift = None;
-        }
-        self.view_order_stale = false;
-        self.view_motion_at = Some(self.world.step);
-    }
-
-    /// Brings the whole of `world.grains` up to date with the kernel.
-    fn sync_view(&mut self) {
-        let h = &self.grains;
-        let g = &mut self.world.grains;
-        let n = h.len();
-        if self.view_order_stale || g.len() != n {
-            g.id.clone_from(&h.id);
-            g.radius.clone_from(&h.radius);
-            g.mass.clone_from(&h.mass);
-            g.inertia.clone_from(&h.inertia);
-            g.flags = h.flags.iter().map(|&f| GrainFlags(f)).collect();
-        }
-        h.position.write_into(&mut g.position);
-        h.velocity.write_into(&mut g.velocity);
-        h.angular_velocity.write_into(&mut g.angular_velocity);
-        h.acceleration.write_into(&mut g.acceleration);
-        h.angular_acceleration.write_into(&mut g.angular_acceleration);
-        h.displacement.write_into(&mut g.displacement);
-        let fill = |dst: &mut Vec<DVec3>, src: &[DVec3]| {
-            if src.len() == n {
-                dst.clear();
-                dst.extend_from_slice(src);
-            } else {
-                dst.clear();
-                dst.resize(n, DVec3::ZERO);
-            }
-        };
-        fill(&mut g.force, &self.sampled_force);
-        fill(&mut g.torque, &self.sampled_torque);
-        if self.sampled_normal_force_sum.len() == n {
-            g.normal_force_sum.clone_from(&self.sampled_normal_force_sum);
-        } else {
-            g.normal_force_sum.clear();
-            g.normal_force_sum.resize(n, 0.0);
-        }
-        self.view_order_stale = false;
-        self.view_motion_at = Some(self.world.step);
-    }
-
-    /// Brings the view's positions, velocities and angular velocities up to date (the
-    /// whole view when the grain order changed), for modules that read them each step.
-    fn sync_view_motion(&mut self) {
-        if self.view_motion_at == Some(self.world.step) && !self.view_order_stale {
-            return;
-        }
-        if self.view_order_stale || self.world.grains.len() != self.grains.len() {
-            self.sync_view();
-            return;
-        }
-        let h = &self.grains;
-        let g = &mut self.world.grains;
-        h.position.write_into(&mut g.position);
-        h.velocity.write_into(&mut g.velocity);
-        h.angular_velocity.write_into(&mut g.angular_velocity);
-        self.view_motion_at = Some(self.world.step);
-    }
-
-    #[inline]
-    fn clock(&self) -> Option<Instant> {
-        self.time_phases.then(Instant::now)
-    }
-
-    /// One time step; `world.grains` is up to date afterwards (tests and tools that
-    /// step by hand read it). [`Model::advance`] steps without that copy.
-    pub fn step(&mut self) -> Result<(), ModelError> {
-        let r = self.step_inner(true);
-        self.sync_view();
-        r
-    }
-
-    /// One time step; `sampled`: write the per-pair and per-grain diagnostics (normal
-    /// forces, overlaps, force and torque sums) that observers and frames read.
-    fn step_inner(&mut self, sampled: bool) -> Result<(), ModelError> {
-        let dt = self.world.dt;
-        let t0 = self.clock();
-        // 1. The drift since the last build comes from the previous step's sweep (a
-        //    pass of its own only after a stage change, a restore or a forced rebuild).
-        let drift_sq = match self.drift {
-            Some((builds, d)) if builds == self.pairs.builds => d,
-            _ => self.grains.max_drift_sq(&self.world.domain),
-        };
-        let half_skin = 0.5 * self.pairs.skin;
-        if !(drift_sq <= half_skin * half_skin) {
-            self.check_state()?;
-            self.rebuild();
-        }
-        let t1 = self.clock();
-
-        // 3. The law sees this step's grains; then the grain-wall contacts and the
-        //    modules' hooks (ice-wall load, Eq 12, ...).
-        self.contact.begin_step(&self.grains.arrays());
-        let mut wall_overlap = 0.0f64;
-        if self.world.walls.walls.is_empty() {
-            self.wall_contacts.clear();
-        } else {
-            let walls = &self.world.walls.walls;
-            self.wall_candidates.refresh(walls, &self.grains, self.pairs.builds, self.pairs.skin, &self.world.domain);
-            crate::kernel::sweep::wall_contacts(&self.grains, walls, &self.wall_candidates.grains, &mut self.wall_contacts);
-            let ctx = WallContext { grains: self.grains.arrays(), domain: &self.world.domain, dt };
-            self.contact.wall_forces(&ctx, &mut self.wall_contacts);
-            self.contact_failure()?;
-            for wall in self.world.walls.walls.iter_mut() {
-                wall.grain_force = 0.0;
-            }
-            for c in &self.wall_contacts {
-                let wall = &mut self.world.walls.walls[c.wall as usize];
-                wall.grain_force += c.force;
-                wall_overlap = wall_overlap.max(c.overlap / self.grains.radius[c.grain as usize]);
-            }
-        }
-        let touching = self.boundaries.iter().any(|b| b.active && b.module.touches_grains_each_step())
-            || self.fluids.iter().any(|f| f.active);
-        if touching {
-            // The accumulators start with the wall contacts, as the sweep would.
-            self.sync_view_motion();
-            let g = &mut self.world.grains;
-            g.force.clear();
-            g.force.resize(g.len(), DVec3::ZERO);
-            g.torque.clear();
-            g.torque.resize(g.len(), DVec3::ZERO);
-            for c in &self.wall_contacts {
-                g.force[c.grain as usize] += self.world.walls.walls[c.wall as usize].normal * c.force;
-            }
-        }
-        for b in self.boundaries.iter_mut().filter(|b| b.active) {
-            b.module.apply_forces(&mut self.world);
-        }
-        for f in self.fluids.iter_mut().filter(|f| f.active) {
-            f.module.apply_forces(&mut self.world);
-        }
-        if touching && (self.world.grains.force.len() != self.grains.len() || self.world.grains.torque.len() != self.grains.len())
-        {
-            return Err(ModelError::Setup("a module changed the number of grains during a step".into()));
-        }
-
-        // 4. Dynamic walls: accelerations from the external load and the grains' push.
-        let first = !self.has_prev_acceleration;
-        for wall in self.world.walls.walls.iter_mut() {
-            if let WallMotion::Dynamic { mass } = wall.motion {
-                wall.acceleration = (wall.external_force - wall.grain_force) / mass;
-                if first {
-                    wall.prev_acceleration = wall.acceleration;
-                }
-            }
-        }
-        let t3 = self.clock();
-
-        // 2 and 5. The pair rows and the grain pass (fused by default).
-        let (pair_overlap, maxima, pair_secs) = {
-            let sp = SweepParams {
-                dt,
-                gravity: self.world.gravity,
-                rotation: self.params.rotation,
-                first,
-                domain: &self.world.domain,
-                walls: &self.world.walls.walls,
-                wall_contacts: &self.wall_contacts,
-            };
-            let start = if touching {
-                ForceStart::Accumulators(&self.world.grains.force, &self.world.grains.torque)
-            } else {
-                ForceStart::Walls
-            };
-            let out = sampled.then_some(Sampled {
-                force: &mut self.sampled_force,
-                torque: &mut self.sampled_torque,
-                normal_force_sum: &mut self.sampled_normal_force_sum,
-            });
-            crate::kernel::step::run(
-                self.step_mode,
-                &*self.contact,
-                &self.world.domain,
-                &mut self.grains,
-                &mut self.pairs,
-                &sp,
-                start,
-                out,
-            )
-        };
-        self.contact_failure()?;
-        self.view_motion_at = None;
-        self.drift = Some((self.pairs.builds, maxima.drift_sq));
-        for wall in self.world.walls.walls.iter_mut() {
-            if let WallMotion::Dynamic { .. } = wall.motion {
-                let jerk = (wall.acceleration - wall.prev_acceleration) / dt;
-                let ds = wall.velocity * dt + wall.acceleration * dt * dt / 2.0 + jerk * dt * dt * dt / 6.0;
-                wall.velocity += wall.acceleration * dt + jerk * dt * dt / 2.0;
-                wall.offset += ds;
-                wall.prev_acceleration = wall.acceleration;
-            }
-        }
-        self.has_prev_acceleration = true;
-        self.last_max_overlap = pair_overlap.max(wall_overlap);
-        let max_move = maxima.move_sq.sqrt();
-        self.last_max_step_move = max_move;
-        let t4 = self.clock();
-        if self.last_max_overlap > self.params.max_overlap {
-            return Err(self.unstable(
-                format!(
-                    "an overlap reached {:.1} % of a grain radius (limit {:.0} %)",
-                    100.0 * self.last_max_overlap,
-                    100.0 * self.params.max_overlap
-                ),
-                "The contacts are too soft for the load or the step too long: lower integration.safety_factor (ε), raise youngs_modulus, or start from a packing with smaller overlaps.",
-            ));
-        }
-        if max_move > 0.5 {
-            return Err(self.unstable(
-                format!("a grain moved {:.2} radii in one step", max_move),
-                "The time step is too long for the forces: lower integration.safety_factor (ε) or soften youngs_modulus.",
-            ));
-        }
-
-        // 6. Fluid.
-        if self.fluids.iter().any(|f| f.active) {
-            self.sync_view_motion();
-        }
-        let t5 = self.clock();
-        for f in self.fluids.iter_mut().filter(|f| f.active) {
-            f.module.step(&self.world)?;
-        }
-        self.world.time += dt;
-        self.world.step += 1;
-        if self.view_motion_at.is_some() {
-            self.view_motion_at = Some(self.world.step);
-        }
-        if let (Some(t0), Some(t1), Some(t3), Some(t4), Some(t5)) = (t0, t1, t3, t4, t5) {
-            let p = &mut self.phase_times;
-            p.rebuild += (t1 - t0).as_secs_f64();
-            p.walls_and_modules += (t3 - t1).as_secs_f64();
-            let passes = (t4 - t3).as_secs_f64();
-            match pair_secs {
-                Some(ps) => {
-                    p.pairs += ps;
-                    p.gather_update += passes - ps;
-                }
-                None => p.fused += passes,
-            }
-            p.sync += (t5 - t4).as_secs_f64();
-            p.fluid += t5.elapsed().as_secs_f64();
-            p.steps += 1;
-        }
-        Ok(())
-    }
 
     /// Heap bytes held by the kernel's grain and pair arrays, the view and the per-step
     /// buffers.
@@ -984,80 +564,3 @@ fn esker_grain_bytes() -> usize {
     crate::grains::GrainSet::bytes_per_grain()
 }
 
-/// The world stored in a DEM checkpoint payload.
-pub fn world_from_checkpoint(payload: &[u8]) -> Result<World, ModelError> {
-    let ck: Checkpoint = postcard::from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
-    Ok(ck.world)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::geometry::Wall;
-    use crate::grains::GrainSet;
-
-    fn hot(g: &GrainSet, reference: &[DVec3]) -> HotGrains {
-        let mut h = HotGrains::default();
-        h.load(g);
-        h.reference = Vec3s::from_dvec3(reference);
-        h
-    }
-
-    /// Every grain that touches a wall is a candidate, for grains that moved up to half
-    /// the skin since the neighbour build and walls that moved up to a quarter skin since
-    /// the list was made (the worst cases the step allows); and the list shrinks the
-    /// search (most grains of a packing touch no wall).
-    #[test]
-    fn wall_candidates_hold_every_grain_that_can_touch_a_wall() {
-        let mut rng = crate::rng::Rng::new(7);
-        let mut g = GrainSet::new();
-        for _ in 0..4000 {
-            let x = DVec3::new(rng.uniform(), rng.uniform() * 0.2, rng.uniform() * 0.5);
-            g.push(x, 0.008 + 0.004 * rng.uniform(), 2600.0);
-        }
-        let domain = Domain { lo: DVec3::ZERO, hi: DVec3::new(1.0, 0.2, 0.5), periodic: [false, true, false] };
-        let skin = 0.004;
-        let reference = g.position.clone();
-        let h = hot(&g, &reference);
-        let mut walls = vec![
-            Wall::fixed("x-", DVec3::X, DVec3::ZERO, 0.1),
-            Wall::fixed("x+", -DVec3::X, DVec3::new(1.0, 0.0, 0.0), 0.1),
-            Wall::fixed("ice", -DVec3::Z, DVec3::new(0.0, 0.0, 0.45), 0.2),
-        ];
-        let mut c = WallCandidates::default();
-        c.refresh(&walls, &h, 3, skin, &domain);
-        assert!(c.grains.len() < g.len() / 4, "{} of {} grains are candidates", c.grains.len(), g.len());
-        assert!(c.grains.windows(2).all(|w| w[0] < w[1]), "candidates are in index order");
-        for trial in 0..20 {
-            // Move the walls towards the grains by up to a quarter skin, the grains by up
-            // to half a skin in any direction.
-            let mut w2 = walls.clone();
-            for w in w2.iter_mut() {
-                w.offset += 0.25 * skin * rng.uniform();
-            }
-            let mut moved = g.clone();
-            for x in moved.position.iter_mut() {
-                let d = DVec3::new(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5);
-                *x += d.normalize_or_zero() * 0.5 * skin * rng.uniform();
-            }
-            c.refresh(&w2, &hot(&moved, &reference), 3, skin, &domain);
-            let touching: Vec<u32> = (0..moved.len())
-                .filter(|&i| w2.iter().any(|w| moved.radius[i] - w.distance(moved.position[i]) > 0.0))
-                .map(|i| i as u32)
-                .collect();
-            assert!(!touching.is_empty());
-            for i in &touching {
-                assert!(c.grains.binary_search(i).is_ok(), "trial {trial}: grain {i} touches a wall but is no candidate");
-            }
-        }
-        // A wall moved by more than a quarter skin makes the list again.
-        let before = c.grains.len();
-        walls[2].offset += 0.02;
-        c.refresh(&walls, &h, 3, skin, &domain);
-        assert_ne!(c.grains.len(), before, "the list was not made again after the ice wall moved 2 cm");
-        // A wall across a periodic axis cannot use the list.
-        let across = vec![Wall::fixed("y-", DVec3::Y, DVec3::ZERO, 0.1)];
-        c.refresh(&across, &h, 3, skin, &domain);
-        assert_eq!(c.grains.len(), g.len());
-    }
-}

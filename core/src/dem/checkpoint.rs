@@ -1,0 +1,77 @@
+//! The grain scene's checkpoint: what a restart file holds ([`Checkpoint`]) and the
+//! container every esker checkpoint shares, `magic | kind-len | kind | hash | payload`
+//! ([`encode_checkpoint`], [`decode_checkpoint`]), whose FNV-1a hash finds truncated and
+//! corrupt files before postcard reads them.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ModelError;
+use crate::neighbors::NeighborList;
+use crate::plugin::World;
+
+/// What a DEM restart file holds (postcard-encoded inside the container).
+#[derive(Serialize, Deserialize)]
+pub(super) struct Checkpoint {
+    /// The view: grains, walls, time, step.
+    pub(super) world: World,
+    /// The pair list with its springs and reference positions.
+    pub(super) neighbors: NeighborList,
+    /// Whether the grains have accelerations of a previous step (the jerk).
+    pub(super) has_prev_acceleration: bool,
+    /// The stage the run is in.
+    pub(super) stage_index: usize,
+    /// Each boundary module's saved state, in schedule order.
+    pub(super) boundary_states: Vec<Vec<u8>>,
+    /// Each fluid module's saved state.
+    pub(super) fluid_states: Vec<Vec<u8>>,
+}
+
+/// Magic number and format version of checkpoints. postcard is not self-describing:
+/// bump the digit whenever a checkpointed struct (World, GrainSet, NeighborList, ...)
+/// changes, so old files are refused with a clear message instead of misread.
+const CHECKPOINT_MAGIC: &[u8; 8] = b"ESKERCK3";
+
+/// FNV-1a 64-bit hash (checkpoint integrity): the ABI crate's, the one copy esker has.
+pub use esker_plugin_abi::fnv1a;
+
+/// Wraps a payload as `magic | kind-len | kind | hash | payload`.
+pub fn encode_checkpoint(kind: &str, payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(payload.len() + 32);
+    out.extend_from_slice(CHECKPOINT_MAGIC);
+    out.extend_from_slice(&(kind.len() as u32).to_le_bytes());
+    out.extend_from_slice(kind.as_bytes());
+    out.extend_from_slice(&fnv1a(payload).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
+}
+
+/// Checks and strips the wrapper of [`encode_checkpoint`].
+pub fn decode_checkpoint<'a>(kind: &str, bytes: &'a [u8]) -> Result<&'a [u8], ModelError> {
+    let bad = |m: &str| ModelError::Checkpoint(m.to_string());
+    if bytes.len() >= 8 && &bytes[..7] == b"ESKERCK" && &bytes[..8] != CHECKPOINT_MAGIC {
+        return Err(bad("written by another version of esker (checkpoint format differs); rerun the scene that wrote it"));
+    }
+    if bytes.len() < 20 || &bytes[..8] != CHECKPOINT_MAGIC {
+        return Err(bad("not an esker checkpoint (bad magic number)"));
+    }
+    let klen = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
+    if bytes.len() < 12 + klen + 8 {
+        return Err(bad("truncated header"));
+    }
+    let k = std::str::from_utf8(&bytes[12..12 + klen]).map_err(|_| bad("bad model kind"))?;
+    if k != kind {
+        return Err(ModelError::Checkpoint(format!("checkpoint is of a `{k}` model, this scene is `{kind}`")));
+    }
+    let hash = u64::from_le_bytes(bytes[12 + klen..20 + klen].try_into().expect("8 bytes"));
+    let payload = &bytes[20 + klen..];
+    if fnv1a(payload) != hash {
+        return Err(bad("checksum mismatch: the file is truncated or corrupt"));
+    }
+    Ok(payload)
+}
+
+/// The world stored in a DEM checkpoint payload.
+pub fn world_from_checkpoint(payload: &[u8]) -> Result<World, ModelError> {
+    let ck: Checkpoint = postcard::from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+    Ok(ck.world)
+}

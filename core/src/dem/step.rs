@@ -1,0 +1,376 @@
+//! The grain scene's time step ([`DemScene::step`]) and what it needs around the
+//! kernel: the neighbour rebuild, the view (`world.grains`) kept in line with the
+//! kernel's hot state, and the checks that stop an unstable run with its cause and fix.
+//! The order of one step is in the parent module's overview.
+
+use std::time::Instant;
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::DemScene;
+use crate::error::ModelError;
+use crate::geometry::WallMotion;
+use crate::grains::GrainFlags;
+use crate::kernel::sweep::{ForceStart, Sampled, SweepParams};
+use crate::kernel::GRAIN_CHUNK;
+use crate::plugin::WallContext;
+
+impl DemScene {
+    /// Stops the run when the contact law reported a failure (e.g. a dynamic plugin
+    /// that panicked).
+    pub(super) fn contact_failure(&self) -> Result<(), ModelError> {
+        match self.contact.failure() {
+            Some(message) => Err(ModelError::Module { module: self.contact.name().to_string(), message }),
+            None => Ok(()),
+        }
+    }
+
+    pub(super) fn unstable(&self, cause: String, hint: &str) -> ModelError {
+        ModelError::Unstable { time: self.world.time, step: self.world.step, cause, hint: hint.to_string() }
+    }
+
+    pub(super) fn check_state(&self) -> Result<(), ModelError> {
+        let w = &self.world;
+        let g = &self.grains;
+        let margin = 2.0 * g.radius.iter().cloned().fold(0.0, f64::max);
+        let bad = (0..g.len()).into_par_iter().with_min_len(GRAIN_CHUNK).position_first(|k| {
+            let (x, v) = (g.position.get(k), g.velocity.get(k));
+            !x.is_finite() || !v.is_finite() || !w.domain.contains(x, margin)
+        });
+        if let Some(k) = bad {
+            let x = g.position.get(k);
+            let cause = if !x.is_finite() || !g.velocity.get(k).is_finite() {
+                format!("grain {} has a non-finite position or velocity", g.id[k])
+            } else {
+                format!("grain {} left the domain at ({:.4}, {:.4}, {:.4}) m", g.id[k], x.x, x.y, x.z)
+            };
+            return Err(self.unstable(
+                cause,
+                "The integration is unstable or a boundary is missing: lower integration.safety_factor (ε), soften youngs_modulus, or close the box with walls.",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Rebuilds the neighbour list in the kernel.
+    pub(super) fn rebuild(&mut self) {
+        let perm = crate::kernel::build::rebuild(
+            &mut self.grains,
+            &mut self.pairs,
+            &self.world.domain,
+            self.params.reorder,
+            self.params.cell_order,
+        );
+        if let Some(perm) = perm {
+            self.view_order_stale = true;
+            self.view_motion_at = None;
+            // The last sampled step's per-grain results follow their grains.
+            for v in [&mut self.sampled_force, &mut self.sampled_torque] {
+                if v.len() == perm.len() {
+                    let old = std::mem::take(v);
+                    *v = perm.iter().map(|&p| old[p as usize]).collect();
+                }
+            }
+            if self.sampled_normal_force_sum.len() == perm.len() {
+                let old = std::mem::take(&mut self.sampled_normal_force_sum);
+                self.sampled_normal_force_sum = perm.iter().map(|&p| old[p as usize]).collect();
+            }
+        }
+    }
+
+    /// Loads `world.grains` into the kernel (after modules changed it at a stage start,
+    /// or after a restore).
+    pub(super) fn load_view(&mut self) {
+        let n_before = self.grains.len();
+        self.grains.load(&self.world.grains);
+        let g = &self.world.grains;
+        self.sampled_force.clone_from(&g.force);
+        self.sampled_torque.clone_from(&g.torque);
+        self.sampled_normal_force_sum.clone_from(&g.normal_force_sum);
+        if g.len() != n_before {
+            self.drift = None;
+        }
+        self.view_order_stale = false;
+        self.view_motion_at = Some(self.world.step);
+    }
+
+    /// Brings the whole of `world.grains` up to date with the kernel.
+    pub(super) fn sync_view(&mut self) {
+        let h = &self.grains;
+        let g = &mut self.world.grains;
+        let n = h.len();
+        if self.view_order_stale || g.len() != n {
+            g.id.clone_from(&h.id);
+            g.radius.clone_from(&h.radius);
+            g.mass.clone_from(&h.mass);
+            g.inertia.clone_from(&h.inertia);
+            g.flags = h.flags.iter().map(|&f| GrainFlags(f)).collect();
+        }
+        h.position.write_into(&mut g.position);
+        h.velocity.write_into(&mut g.velocity);
+        h.angular_velocity.write_into(&mut g.angular_velocity);
+        h.acceleration.write_into(&mut g.acceleration);
+        h.angular_acceleration.write_into(&mut g.angular_acceleration);
+        h.displacement.write_into(&mut g.displacement);
+        let fill = |dst: &mut Vec<DVec3>, src: &[DVec3]| {
+            if src.len() == n {
+                dst.clear();
+                dst.extend_from_slice(src);
+            } else {
+                dst.clear();
+                dst.resize(n, DVec3::ZERO);
+            }
+        };
+        fill(&mut g.force, &self.sampled_force);
+        fill(&mut g.torque, &self.sampled_torque);
+        if self.sampled_normal_force_sum.len() == n {
+            g.normal_force_sum.clone_from(&self.sampled_normal_force_sum);
+        } else {
+            g.normal_force_sum.clear();
+            g.normal_force_sum.resize(n, 0.0);
+        }
+        self.view_order_stale = false;
+        self.view_motion_at = Some(self.world.step);
+    }
+
+    /// Brings the view's positions, velocities and angular velocities up to date (the
+    /// whole view when the grain order changed), for modules that read them each step.
+    pub(super) fn sync_view_motion(&mut self) {
+        if self.view_motion_at == Some(self.world.step) && !self.view_order_stale {
+            return;
+        }
+        if self.view_order_stale || self.world.grains.len() != self.grains.len() {
+            self.sync_view();
+            return;
+        }
+        let h = &self.grains;
+        let g = &mut self.world.grains;
+        h.position.write_into(&mut g.position);
+        h.velocity.write_into(&mut g.velocity);
+        h.angular_velocity.write_into(&mut g.angular_velocity);
+        self.view_motion_at = Some(self.world.step);
+    }
+
+    #[inline]
+    pub(super) fn clock(&self) -> Option<Instant> {
+        self.time_phases.then(Instant::now)
+    }
+
+    /// One time step; `world.grains` is up to date afterwards (tests and tools that
+    /// step by hand read it). [`Model::advance`] steps without that copy.
+    pub fn step(&mut self) -> Result<(), ModelError> {
+        let r = self.step_inner(true);
+        self.sync_view();
+        r
+    }
+
+    /// One time step; `sampled`: write the per-pair and per-grain diagnostics (normal
+    /// forces, overlaps, force and torque sums) that observers and frames read.
+    pub(super) fn step_inner(&mut self, sampled: bool) -> Result<(), ModelError> {
+        let dt = self.world.dt;
+        let t0 = self.clock();
+        self.rebuild_if_drifted()?;
+        let t1 = self.clock();
+        let (wall_overlap, touching) = self.walls_and_modules(dt)?;
+        let first = self.dynamic_wall_accelerations();
+        let t3 = self.clock();
+        let (pair_overlap, max_move, pair_secs) = self.passes(dt, first, touching, sampled)?;
+        self.move_dynamic_walls(dt);
+        self.has_prev_acceleration = true;
+        self.last_max_overlap = pair_overlap.max(wall_overlap);
+        self.last_max_step_move = max_move;
+        let t4 = self.clock();
+        self.check_step(max_move)?;
+
+        // 6. Fluid.
+        if self.fluids.iter().any(|f| f.active) {
+            self.sync_view_motion();
+        }
+        let t5 = self.clock();
+        for f in self.fluids.iter_mut().filter(|f| f.active) {
+            f.module.step(&self.world)?;
+        }
+        self.world.time += dt;
+        self.world.step += 1;
+        if self.view_motion_at.is_some() {
+            self.view_motion_at = Some(self.world.step);
+        }
+        if let (Some(t0), Some(t1), Some(t3), Some(t4), Some(t5)) = (t0, t1, t3, t4, t5) {
+            let p = &mut self.phase_times;
+            p.rebuild += (t1 - t0).as_secs_f64();
+            p.walls_and_modules += (t3 - t1).as_secs_f64();
+            let passes = (t4 - t3).as_secs_f64();
+            match pair_secs {
+                Some(ps) => {
+                    p.pairs += ps;
+                    p.gather_update += passes - ps;
+                }
+                None => p.fused += passes,
+            }
+            p.sync += (t5 - t4).as_secs_f64();
+            p.fluid += t5.elapsed().as_secs_f64();
+            p.steps += 1;
+        }
+        Ok(())
+    }
+
+    /// Step part 1: rebuilds the neighbour list when some grain moved half the skin since
+    /// the last build. The drift comes from the previous step's sweep (a pass of its own
+    /// only after a stage change, a restore or a forced rebuild).
+    fn rebuild_if_drifted(&mut self) -> Result<(), ModelError> {
+        let drift_sq = match self.drift {
+            Some((builds, d)) if builds == self.pairs.builds => d,
+            _ => self.grains.max_drift_sq(&self.world.domain),
+        };
+        let half_skin = 0.5 * self.pairs.skin;
+        if !(drift_sq <= half_skin * half_skin) {
+            self.check_state()?;
+            self.rebuild();
+        }
+        Ok(())
+    }
+
+    /// Step part 3: the law sees this step's grains; then the grain-wall contacts (their
+    /// reactions summed on the walls in grain order) and the modules' hooks (ice-wall
+    /// load, Eq 12, ...). Returns the largest wall overlap as a fraction of a radius, and
+    /// whether some module adds grain forces this step (they then start from
+    /// accumulators in the view).
+    fn walls_and_modules(&mut self, dt: f64) -> Result<(f64, bool), ModelError> {
+        self.contact.begin_step(&self.grains.arrays());
+        let mut wall_overlap = 0.0f64;
+        if self.world.walls.walls.is_empty() {
+            self.wall_contacts.clear();
+        } else {
+            let walls = &self.world.walls.walls;
+            self.wall_candidates.refresh(walls, &self.grains, self.pairs.builds, self.pairs.skin, &self.world.domain);
+            crate::kernel::sweep::wall_contacts(&self.grains, walls, &self.wall_candidates.grains, &mut self.wall_contacts);
+            let ctx = WallContext { grains: self.grains.arrays(), domain: &self.world.domain, dt };
+            self.contact.wall_forces(&ctx, &mut self.wall_contacts);
+            self.contact_failure()?;
+            for wall in self.world.walls.walls.iter_mut() {
+                wall.grain_force = 0.0;
+            }
+            for c in &self.wall_contacts {
+                let wall = &mut self.world.walls.walls[c.wall as usize];
+                wall.grain_force += c.force;
+                wall_overlap = wall_overlap.max(c.overlap / self.grains.radius[c.grain as usize]);
+            }
+        }
+        let touching = self.boundaries.iter().any(|b| b.active && b.module.touches_grains_each_step())
+            || self.fluids.iter().any(|f| f.active);
+        if touching {
+            // The accumulators start with the wall contacts, as the sweep would.
+            self.sync_view_motion();
+            let g = &mut self.world.grains;
+            g.force.clear();
+            g.force.resize(g.len(), DVec3::ZERO);
+            g.torque.clear();
+            g.torque.resize(g.len(), DVec3::ZERO);
+            for c in &self.wall_contacts {
+                g.force[c.grain as usize] += self.world.walls.walls[c.wall as usize].normal * c.force;
+            }
+        }
+        for b in self.boundaries.iter_mut().filter(|b| b.active) {
+            b.module.apply_forces(&mut self.world);
+        }
+        for f in self.fluids.iter_mut().filter(|f| f.active) {
+            f.module.apply_forces(&mut self.world);
+        }
+        if touching && (self.world.grains.force.len() != self.grains.len() || self.world.grains.torque.len() != self.grains.len())
+        {
+            return Err(ModelError::Setup("a module changed the number of grains during a step".into()));
+        }
+        Ok((wall_overlap, touching))
+    }
+
+    /// Step part 4: dynamic walls' accelerations from the external load and the grains'
+    /// push. Returns whether this is the first step (no previous accelerations).
+    fn dynamic_wall_accelerations(&mut self) -> bool {
+        let first = !self.has_prev_acceleration;
+        for wall in self.world.walls.walls.iter_mut() {
+            if let WallMotion::Dynamic { mass } = wall.motion {
+                wall.acceleration = (wall.external_force - wall.grain_force) / mass;
+                if first {
+                    wall.prev_acceleration = wall.acceleration;
+                }
+            }
+        }
+        first
+    }
+
+    /// Step parts 2 and 5: the pair rows and the grain pass (fused by default) in the
+    /// kernel. Returns the largest pair overlap (fraction of the smaller radius), the
+    /// largest move of a grain in radii, and the pair pass's seconds when it ran apart.
+    fn passes(&mut self, dt: f64, first: bool, touching: bool, sampled: bool) -> Result<(f64, f64, Option<f64>), ModelError> {
+        let sp = SweepParams {
+            dt,
+            gravity: self.world.gravity,
+            rotation: self.params.rotation,
+            first,
+            domain: &self.world.domain,
+            walls: &self.world.walls.walls,
+            wall_contacts: &self.wall_contacts,
+        };
+        let start = if touching {
+            ForceStart::Accumulators(&self.world.grains.force, &self.world.grains.torque)
+        } else {
+            ForceStart::Walls
+        };
+        let out = sampled.then_some(Sampled {
+            force: &mut self.sampled_force,
+            torque: &mut self.sampled_torque,
+            normal_force_sum: &mut self.sampled_normal_force_sum,
+        });
+        let (pair_overlap, maxima, pair_secs) = crate::kernel::step::run(
+            self.step_mode,
+            &*self.contact,
+            &self.world.domain,
+            &mut self.grains,
+            &mut self.pairs,
+            &sp,
+            start,
+            out,
+        );
+        self.contact_failure()?;
+        self.view_motion_at = None;
+        self.drift = Some((self.pairs.builds, maxima.drift_sq));
+        Ok((pair_overlap, maxima.move_sq.sqrt(), pair_secs))
+    }
+
+    /// Moves the dynamic walls over the step (the same third-order Taylor update as the
+    /// grains').
+    fn move_dynamic_walls(&mut self, dt: f64) {
+        for wall in self.world.walls.walls.iter_mut() {
+            if let WallMotion::Dynamic { .. } = wall.motion {
+                let jerk = (wall.acceleration - wall.prev_acceleration) / dt;
+                let ds = wall.velocity * dt + wall.acceleration * dt * dt / 2.0 + jerk * dt * dt * dt / 6.0;
+                wall.velocity += wall.acceleration * dt + jerk * dt * dt / 2.0;
+                wall.offset += ds;
+                wall.prev_acceleration = wall.acceleration;
+            }
+        }
+    }
+
+    /// Stops the run when an overlap passed `max_overlap` or a grain moved more than half
+    /// its radius (`max_move`, radii) in the step.
+    fn check_step(&self, max_move: f64) -> Result<(), ModelError> {
+        if self.last_max_overlap > self.params.max_overlap {
+            return Err(self.unstable(
+                format!(
+                    "an overlap reached {:.1} % of a grain radius (limit {:.0} %)",
+                    100.0 * self.last_max_overlap,
+                    100.0 * self.params.max_overlap
+                ),
+                "The contacts are too soft for the load or the step too long: lower integration.safety_factor (ε), raise youngs_modulus, or start from a packing with smaller overlaps.",
+            ));
+        }
+        if max_move > 0.5 {
+            return Err(self.unstable(
+                format!("a grain moved {:.2} radii in one step", max_move),
+                "The time step is too long for the forces: lower integration.safety_factor (ε) or soften youngs_modulus.",
+            ));
+        }
+        Ok(())
+    }
+}

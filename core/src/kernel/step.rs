@@ -249,135 +249,172 @@ pub fn run(
         sampled: sampled.is_some(),
     };
     let grains = GrainPass::new(g, p, s, start, sampled);
-    let max2 = |a: (f64, f64), b: (f64, f64)| (a.0.max(b.0), a.1.max(b.1));
-
     match mode {
         StepMode::TwoPass => {
-            let t0 = std::time::Instant::now();
-            let top = (0..npairs.div_ceil(PAIR_CHUNK))
-                .into_par_iter()
-                .map(|b| {
-                    let lo = b * PAIR_CHUNK;
-                    // SAFETY: disjoint pair blocks; no grain is written in this pass.
-                    unsafe { pairs.rows(law, lo, (lo + PAIR_CHUNK).min(npairs)) }
-                })
-                .reduce(|| 0.0, f64::max);
-            let pair_secs = t0.elapsed().as_secs_f64();
-            let m: SweepMaxima = (0..n.div_ceil(GRAIN_CHUNK))
-                .into_par_iter()
-                .map(|b| {
-                    let lo = b * GRAIN_CHUNK;
-                    // SAFETY: disjoint grain blocks; every row is complete.
-                    unsafe { grains.range(lo, (lo + GRAIN_CHUNK).min(n)) }
-                })
-                .reduce(|| (0.0, 0.0), max2)
-                .into();
+            let (top, m, pair_secs) = two_pass(law, &pairs, &grains, n, npairs);
             p.sums = sums;
             (top, m, Some(pair_secs))
         }
         StepMode::Fused => {
-            // One range per thread, balanced by pair count (the rows are most of the work).
-            let ranges = rayon::current_num_threads().clamp(1, n.div_ceil(GRAIN_CHUNK).max(1));
-            let bounds: Vec<usize> = (0..=ranges)
-                .map(|t| {
-                    if t == ranges {
-                        n
-                    } else {
-                        let target = (npairs * t / ranges) as u32;
-                        row.partition_point(|&r| r < target).min(n)
-                    }
-                })
-                .collect();
-            // The first grains of each range that earlier ranges' rows read wait.
-            let waits: Vec<usize> = (0..ranges).map(|t| (reach[bounds[t]] as usize).clamp(bounds[t], bounds[t + 1])).collect();
-            sums.resize(n, GrainSum::default());
-            let mut grains = grains;
-            // SAFETY: `sums` has an entry per grain and outlives the pass.
-            unsafe { grains.use_sums(&mut sums) };
-            let sums_ptr = SharedMut(sums.as_mut_ptr());
-            let nf_all = {
-                // SAFETY: the rows have written these before the scatter reads them
-                // (sampled steps only; empty otherwise).
-                let p = &pairs;
-                move |lo: usize, hi: usize| unsafe { if p.sampled { &*p.normal_force.slice(lo, hi) } else { &[][..] } }
-            };
-            let per_range: Vec<(f64, (f64, f64), Vec<Deferred>)> = (0..ranges)
-                .into_par_iter()
-                .map(|t| {
-                    let (lo, hi, wait) = (bounds[t], bounds[t + 1], waits[t]);
-                    let mut top = 0.0f64;
-                    let mut m = (0.0, 0.0);
-                    let mut deferred = Vec::new();
-                    let mut scratch = Scratch::new();
-                    let mut ready = lo;
-                    let mut b = lo;
-                    while b < hi {
-                        let e = (b + FUSED_BLOCK).min(hi);
-                        // SAFETY: the ranges are disjoint and each task initialises and
-                        // adds onto the sums of its own grains (`wait..hi` directly, the
-                        // rest deferred); a block's rows are computed before its grains,
-                        // which their rows and the earlier blocks' rows complete; grains
-                        // below `wait` are left to the second pass.
-                        grains.prefetch(b.max(wait), e);
-                        unsafe {
-                            let need = (reach[e] as usize).clamp(e, hi);
-                            grains.init_sums(ready, need);
-                            ready = ready.max(need);
-                            let (mut plo, phi) = (row[b] as usize, row[e] as usize);
-                            while plo < phi {
-                                let pe = phi.min(plo + SCRATCH_PAIRS);
-                                top = top.max(pairs.rows_into(law, plo, pe, Some(&mut scratch)));
-                                let (ii, jj) = (&pairs.i[plo..pe], &pairs.j[plo..pe]);
-                                let nf = nf_all(plo, pe);
-                                if pairs.sampled {
-                                    scatter::<true>(sums_ptr, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
-                                } else {
-                                    scatter::<false>(sums_ptr, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
-                                }
-                                plo = pe;
-                            }
-                            let done = if pairs.sampled {
-                                grains.range(b.max(wait), e)
-                            } else {
-                                grains.update_block(b.max(wait), e)
-                            };
-                            m = max2(m, done);
-                        }
-                        b = e;
-                    }
-                    (top, m, deferred)
-                })
-                .collect();
-            let top = per_range.iter().fold(0.0f64, |a, r| a.max(r.0));
-            let m1 = per_range.iter().fold((0.0, 0.0), |a, r| max2(a, r.1));
-            let m2 = (0..ranges)
-                .into_par_iter()
-                .map(|t| {
-                    let (lo, wait) = (bounds[t], waits[t]);
-                    if lo >= wait {
-                        return (0.0, 0.0);
-                    }
-                    // The waiting grains' deferred results: the earlier ranges' first
-                    // (their pairs come first in pair order), then this range's own.
-                    for r in per_range.iter().take(t + 1) {
-                        for d in r.2.iter().filter(|d| (lo..wait).contains(&(d.grain as usize))) {
-                            // SAFETY: the waiting grains of each range are disjoint.
-                            let s = unsafe { &mut *sums_ptr.ptr().add(d.grain as usize) };
-                            for k in 0..3 {
-                                s.f[k] += d.f[k];
-                                s.t[k] += d.t[k];
-                            }
-                            s.nsum += d.nf;
-                        }
-                    }
-                    // SAFETY: all rows are complete; the waiting grains of each range are
-                    // disjoint.
-                    unsafe { grains.range(lo, wait) }
-                })
-                .reduce(|| (0.0, 0.0), max2);
-            drop(grains);
+            let (top, m) = fused(law, &pairs, grains, &mut sums, &row, &reach, n, npairs);
             p.sums = sums;
-            (top, max2(m1, m2).into(), None)
+            (top, m, None)
         }
     }
+}
+
+/// The larger of two (move², drift²) maxima, component by component.
+fn max2(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0.max(b.0), a.1.max(b.1))
+}
+
+/// [`StepMode::TwoPass`]: all pair blocks, then all grain blocks. Returns the largest
+/// relative overlap, the maxima and the pair pass's seconds.
+fn two_pass(law: &dyn ContactLaw, pairs: &PairPass<'_>, grains: &GrainPass<'_>, n: usize, npairs: usize) -> (f64, SweepMaxima, f64) {
+    let t0 = std::time::Instant::now();
+    let top = (0..npairs.div_ceil(PAIR_CHUNK))
+        .into_par_iter()
+        .map(|b| {
+            let lo = b * PAIR_CHUNK;
+            // SAFETY: disjoint pair blocks; no grain is written in this pass.
+            unsafe { pairs.rows(law, lo, (lo + PAIR_CHUNK).min(npairs)) }
+        })
+        .reduce(|| 0.0, f64::max);
+    let pair_secs = t0.elapsed().as_secs_f64();
+    let m: SweepMaxima = (0..n.div_ceil(GRAIN_CHUNK))
+        .into_par_iter()
+        .map(|b| {
+            let lo = b * GRAIN_CHUNK;
+            // SAFETY: disjoint grain blocks; every row is complete.
+            unsafe { grains.range(lo, (lo + GRAIN_CHUNK).min(n)) }
+        })
+        .reduce(|| (0.0, 0.0), max2)
+        .into();
+    (top, m, pair_secs)
+}
+
+/// [`StepMode::Fused`]: one range of grains per thread, balanced by pair count (the rows
+/// are most of the work), each range block by block (a block's rows, then its grains);
+/// the first grains of each range, which earlier ranges' rows also read, wait for a
+/// second pass. Returns the largest relative overlap and the maxima.
+#[allow(clippy::too_many_arguments)]
+fn fused(
+    law: &dyn ContactLaw,
+    pairs: &PairPass<'_>,
+    mut grains: GrainPass<'_>,
+    sums: &mut Vec<GrainSum>,
+    row: &[u32],
+    reach: &[u32],
+    n: usize,
+    npairs: usize,
+) -> (f64, SweepMaxima) {
+    let ranges = rayon::current_num_threads().clamp(1, n.div_ceil(GRAIN_CHUNK).max(1));
+    let bounds: Vec<usize> = (0..=ranges)
+        .map(|t| {
+            if t == ranges {
+                n
+            } else {
+                let target = (npairs * t / ranges) as u32;
+                row.partition_point(|&r| r < target).min(n)
+            }
+        })
+        .collect();
+    // The first grains of each range that earlier ranges' rows read wait.
+    let waits: Vec<usize> = (0..ranges).map(|t| (reach[bounds[t]] as usize).clamp(bounds[t], bounds[t + 1])).collect();
+    sums.resize(n, GrainSum::default());
+    // SAFETY: `sums` has an entry per grain and outlives the pass.
+    unsafe { grains.use_sums(sums) };
+    let sums_ptr = SharedMut(sums.as_mut_ptr());
+    let grains = &grains;
+    let per_range: Vec<(f64, (f64, f64), Vec<Deferred>)> = (0..ranges)
+        .into_par_iter()
+        // SAFETY: the ranges are disjoint (see `fused_range`).
+        .map(|t| unsafe { fused_range(law, pairs, grains, sums_ptr, row, reach, bounds[t], bounds[t + 1], waits[t]) })
+        .collect();
+    let top = per_range.iter().fold(0.0f64, |a, r| a.max(r.0));
+    let m1 = per_range.iter().fold((0.0, 0.0), |a, r| max2(a, r.1));
+    let m2 = (0..ranges)
+        .into_par_iter()
+        .map(|t| {
+            let (lo, wait) = (bounds[t], waits[t]);
+            if lo >= wait {
+                return (0.0, 0.0);
+            }
+            // The waiting grains' deferred results: the earlier ranges' first
+            // (their pairs come first in pair order), then this range's own.
+            for r in per_range.iter().take(t + 1) {
+                for d in r.2.iter().filter(|d| (lo..wait).contains(&(d.grain as usize))) {
+                    // SAFETY: the waiting grains of each range are disjoint.
+                    let s = unsafe { &mut *sums_ptr.ptr().add(d.grain as usize) };
+                    for k in 0..3 {
+                        s.f[k] += d.f[k];
+                        s.t[k] += d.t[k];
+                    }
+                    s.nsum += d.nf;
+                }
+            }
+            // SAFETY: all rows are complete; the waiting grains of each range are
+            // disjoint.
+            unsafe { grains.range(lo, wait) }
+        })
+        .reduce(|| (0.0, 0.0), max2);
+    (top, max2(m1, m2).into())
+}
+
+/// One thread's range `lo..hi` of the fused pass, block by block; grains below `wait`
+/// are left to the second pass and the results for them deferred. Returns the largest
+/// relative overlap, the maxima and the deferred results.
+///
+/// # Safety
+/// The ranges of concurrent calls are disjoint; each initialises and adds onto the sums
+/// of its own grains (`wait..hi` directly, the rest deferred); a block's rows are
+/// computed before its grains, which their rows and the earlier blocks' rows complete.
+#[allow(clippy::too_many_arguments)]
+unsafe fn fused_range(
+    law: &dyn ContactLaw,
+    pairs: &PairPass<'_>,
+    grains: &GrainPass<'_>,
+    sums_ptr: SharedMut<GrainSum>,
+    row: &[u32],
+    reach: &[u32],
+    lo: usize,
+    hi: usize,
+    wait: usize,
+) -> (f64, (f64, f64), Vec<Deferred>) {
+    // SAFETY: the rows have written these before the scatter reads them (sampled steps
+    // only; empty otherwise).
+    let nf_all = |lo: usize, hi: usize| unsafe { if pairs.sampled { &*pairs.normal_force.slice(lo, hi) } else { &[][..] } };
+    let mut top = 0.0f64;
+    let mut m = (0.0, 0.0);
+    let mut deferred = Vec::new();
+    let mut scratch = Scratch::new();
+    let mut ready = lo;
+    let mut b = lo;
+    while b < hi {
+        let e = (b + FUSED_BLOCK).min(hi);
+        grains.prefetch(b.max(wait), e);
+        // SAFETY: the function's contract.
+        unsafe {
+            let need = (reach[e] as usize).clamp(e, hi);
+            grains.init_sums(ready, need);
+            ready = ready.max(need);
+            let (mut plo, phi) = (row[b] as usize, row[e] as usize);
+            while plo < phi {
+                let pe = phi.min(plo + SCRATCH_PAIRS);
+                top = top.max(pairs.rows_into(law, plo, pe, Some(&mut scratch)));
+                let (ii, jj) = (&pairs.i[plo..pe], &pairs.j[plo..pe]);
+                let nf = nf_all(plo, pe);
+                if pairs.sampled {
+                    scatter::<true>(sums_ptr, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
+                } else {
+                    scatter::<false>(sums_ptr, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
+                }
+                plo = pe;
+            }
+            let done = if pairs.sampled { grains.range(b.max(wait), e) } else { grains.update_block(b.max(wait), e) };
+            m = max2(m, done);
+        }
+        b = e;
+    }
+    (top, m, deferred)
 }

@@ -315,6 +315,33 @@ impl<'a> GrainPass<'a> {
         super::update::update(super::pairs::vector_path(), &p, a)
     }
 
+    /// Grain `i`'s force, torque and normal-force sum from its pairs' results, in pair
+    /// order (the pairs it is `j` of, then its own row), starting from its wall contacts
+    /// (`wc`: the cursor into the step's wall contacts, advanced past grain `i`).
+    #[inline(always)]
+    fn gather(&self, i: usize, wc: &mut usize) -> (DVec3, DVec3, f64) {
+        let (row, ajs, aj) = (self.row, self.as_j_start, self.as_j);
+        let res = self.result;
+        let (nf, diag) = (self.normal_force, self.diag);
+        let (mut f, mut t, mut nsum) = self.start_of(i, wc);
+        for &e in &aj[ajs[i] as usize..ajs[i + 1] as usize] {
+            let e = e as usize;
+            f -= DVec3::new(res[0][e], res[1][e], res[2][e]);
+            t += DVec3::new(res[6][e], res[7][e], res[8][e]);
+            if diag {
+                nsum += nf[e];
+            }
+        }
+        for e in row[i] as usize..row[i + 1] as usize {
+            f += DVec3::new(res[0][e], res[1][e], res[2][e]);
+            t += DVec3::new(res[3][e], res[4][e], res[5][e]);
+            if diag {
+                nsum += nf[e];
+            }
+        }
+        (f, t, nsum)
+    }
+
     /// Integrates grains `lo..hi`; returns the largest move (squared, in radii) and
     /// drift (squared, m²).
     ///
@@ -345,9 +372,6 @@ impl<'a> GrainPass<'a> {
         let (dt2, dt3) = (dt * dt / 2.0, dt * dt * dt / 6.0);
         let (gravity, domain, first, rotation) = (s.gravity, s.domain, s.first, s.rotation);
         let contacts = s.wall_contacts;
-        let (row, ajs, aj) = (self.row, self.as_j_start, self.as_j);
-        let res = self.result;
-        let (nf, diag) = (self.normal_force, self.diag);
         let mut wc = if self.sums.is_some() { 0 } else { contacts.partition_point(|c| (c.grain as usize) < lo) };
         let (mut max_mv, mut max_dr) = (0.0f64, 0.0f64);
         for k in 0..hi - lo {
@@ -359,24 +383,7 @@ impl<'a> GrainPass<'a> {
                 let (f, t, nsum) = (DVec3::from_array(q.f), DVec3::from_array(q.t), q.nsum);
                 (f, t, nsum)
             } else {
-                let (mut f, mut t, mut nsum) = self.start_of(i, &mut wc);
-                // The pairs the grain is `j` of, then its row: the pair order.
-                for &e in &aj[ajs[i] as usize..ajs[i + 1] as usize] {
-                    let e = e as usize;
-                    f -= DVec3::new(res[0][e], res[1][e], res[2][e]);
-                    t += DVec3::new(res[6][e], res[7][e], res[8][e]);
-                    if diag {
-                        nsum += nf[e];
-                    }
-                }
-                for e in row[i] as usize..row[i + 1] as usize {
-                    f += DVec3::new(res[0][e], res[1][e], res[2][e]);
-                    t += DVec3::new(res[3][e], res[4][e], res[5][e]);
-                    if diag {
-                        nsum += nf[e];
-                    }
-                }
-                (f, t, nsum)
+                self.gather(i, &mut wc)
             };
             let inv_r = 1.0 / r;
             f += gravity * self.mass[i];
@@ -387,21 +394,7 @@ impl<'a> GrainPass<'a> {
             }
 
             let fl = GrainFlags(self.flags[i]);
-            let mut acc = f * self.inv_m[i];
-            let mut ang = if rotation { t * self.inv_i[i] } else { DVec3::ZERO };
-            if fl.has(GrainFlags::FIXED) {
-                acc = DVec3::ZERO;
-                ang = DVec3::ZERO;
-            } else {
-                if fl.has(GrainFlags::VERTICAL_ONLY) {
-                    acc.x = 0.0;
-                    acc.y = 0.0;
-                    ang = DVec3::ZERO;
-                }
-                if fl.has(GrainFlags::NO_ROTATION) {
-                    ang = DVec3::ZERO;
-                }
-            }
+            let (acc, ang) = constrained(fl, f * self.inv_m[i], if rotation { t * self.inv_i[i] } else { DVec3::ZERO });
             let prev = if first { acc } else { DVec3::new(ax[k], ay[k], az[k]) };
             let jerk = (acc - prev) * inv_dt;
             let v = DVec3::new(vx[k], vy[k], vz[k]);
@@ -459,6 +452,27 @@ impl<'a> GrainPass<'a> {
         }
         (max_mv, max_dr)
     }
+}
+
+/// A grain's linear and angular acceleration (m/s², rad/s²) under its constraints: none
+/// for a fixed grain, vertical only and no spin for a `VERTICAL_ONLY` one, no spin for
+/// a `NO_ROTATION` one.
+#[inline(always)]
+fn constrained(fl: GrainFlags, mut acc: DVec3, mut ang: DVec3) -> (DVec3, DVec3) {
+    if fl.has(GrainFlags::FIXED) {
+        acc = DVec3::ZERO;
+        ang = DVec3::ZERO;
+    } else {
+        if fl.has(GrainFlags::VERTICAL_ONLY) {
+            acc.x = 0.0;
+            acc.y = 0.0;
+            ang = DVec3::ZERO;
+        }
+        if fl.has(GrainFlags::NO_ROTATION) {
+            ang = DVec3::ZERO;
+        }
+    }
+    (acc, ang)
 }
 
 impl From<(f64, f64)> for SweepMaxima {

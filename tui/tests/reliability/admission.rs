@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
 
-use super::{esker, fixtures, output_within, pass_with, random_scene, repo, text, tmp};
+use super::{esker, fixtures, output_within, pass_with, prepared_scene, random_scene, repo, text, tmp};
 
 /// Issue 18, defect 1: `count: 8000000000` in a small region used to pass `validate` and
 /// make the run try 200 × count placements (hours). Both refuse it at once (within 10 s,
@@ -92,16 +92,7 @@ fn an_unwritable_output_folder_is_refused_before_any_preparation() {
     std::fs::create_dir_all(&dir).unwrap();
     let prep = std::fs::read_to_string(fixtures().join("pass.ron")).unwrap().replace("duration: 0.01", "duration: 1000.0").replace("\"cli-pass\"", "\"long-prep\"");
     std::fs::write(dir.join("long-prep.ron"), prep).unwrap();
-    std::fs::write(
-        dir.join("uses-prep.ron"),
-        r#"(
-    name: "uses-prep",
-    grains: Some(Prepared((scenario: "long-prep.ron"))),
-    modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
-    stages: [(name: "fall", duration: 0.01)],
-)"#,
-    )
-    .unwrap();
+    prepared_scene(&dir, "uses-prep", "long-prep.ron");
     std::fs::write(dir.join("a-file"), "not a folder").unwrap();
     let o = output_within(
         esker().args(["run", "--quiet", "--out"]).arg(dir.join("a-file/out")).arg(dir.join("uses-prep.ron")).env("ESKER_CACHE_DIR", dir.join("cache")),

@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use super::{esker, fixtures, output_within, text, tmp, wait_for_rows};
+use super::{esker, fixtures, output_within, prepared_scene, text, tmp, wait_for_rows};
 
 /// Issue 18, defect 3: two runs into one `--out` at once both reported success and left a
 /// mixed folder (a malformed CSV row, the second run's summary). The second is refused at
@@ -106,16 +106,7 @@ fn two_runs_sharing_a_preparation_prepare_it_once() {
         .replace("duration: 0.01", "duration: 3.0")
         .replace("\"cli-pass\"", "\"shared-prep\"");
     std::fs::write(dir.join("shared-prep.ron"), prep).unwrap();
-    std::fs::write(
-        dir.join("user.ron"),
-        r#"(
-    name: "user",
-    grains: Some(Prepared((scenario: "shared-prep.ron"))),
-    modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
-    stages: [(name: "fall", duration: 0.01)],
-)"#,
-    )
-    .unwrap();
+    prepared_scene(&dir, "user", "shared-prep.ron");
     let spawn = |k: usize| {
         esker()
             .args(["run", "--quiet", "--threads", "1", "--out"])

@@ -108,6 +108,23 @@ fn pass_with(dir: &Path, name: &str, from: &str, to: &str) -> PathBuf {
     p
 }
 
+/// A scene `dir/name.ron` of one short stage on the grains of the scenario `prep` (a file
+/// in `dir`, prepared first).
+fn prepared_scene(dir: &Path, name: &str, prep: &str) {
+    std::fs::write(
+        dir.join(format!("{name}.ron")),
+        format!(
+            r#"(
+    name: "{name}",
+    grains: Some(Prepared((scenario: "{prep}"))),
+    modules: [(plugin: "hookean-coulomb"), (plugin: "gravity"), (plugin: "lateral-walls")],
+    stages: [(name: "fall", duration: 0.01)],
+)"#
+        ),
+    )
+    .unwrap();
+}
+
 /// Waits (at most 60 s) until a run has written `rows` lines of its CSV.
 fn wait_for_rows(csv: &Path, rows: usize) {
     let started = Instant::now();

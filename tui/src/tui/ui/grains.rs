@@ -91,41 +91,7 @@ pub(super) fn draw_grains(f: &mut Frame, area: Rect, gv: Option<&GrainView>) {
     let clamp = |p: (f64, f64)| (p.0.clamp(0.0, (w - 1) as f64), p.1.clamp(0.0, (h - 1) as f64));
     let m = gv.vertical_displacement.iter().filter(|v| v.is_finite()).fold(0.0_f64, |a, v| a.max(v.abs()));
     // Raster the grains as discs into the dot grid (last grain wins, like a projection).
-    let mut grid = vec![u8::MAX; w * h];
-    for ((p, r), d) in gv.xz.iter().zip(&gv.radius).zip(&gv.vertical_displacement) {
-        let (cx, cz) = to_dot(p[0], p[1]);
-        let rr = r * scale;
-        let b = dz_bucket(*d, m) as u8;
-        if !(cx.is_finite() && cz.is_finite()) {
-            continue;
-        }
-        if rr < 0.75 {
-            let (i, j) = (cx.floor(), cz.floor());
-            if i >= 0.0 && j >= 0.0 && (i as usize) < w && (j as usize) < h {
-                grid[j as usize * w + i as usize] = b;
-            }
-            continue;
-        }
-        let (ilo, ihi) = ((cx - rr).floor().max(0.0) as usize, ((cx + rr).ceil().max(0.0) as usize).min(w));
-        let (jlo, jhi) = ((cz - rr).floor().max(0.0) as usize, ((cz + rr).ceil().max(0.0) as usize).min(h));
-        for j in jlo..jhi {
-            for i in ilo..ihi {
-                let (ex, ez) = (i as f64 + 0.5 - cx, j as f64 + 0.5 - cz);
-                if ex * ex + ez * ez <= rr * rr {
-                    grid[j * w + i] = b;
-                }
-            }
-        }
-    }
-    let mut buckets: Vec<Vec<(f64, f64)>> = vec![Vec::new(); DZ_PALETTE.len()];
-    for j in 0..h {
-        for i in 0..w {
-            let b = grid[j * w + i];
-            if (b as usize) < buckets.len() {
-                buckets[b as usize].push((i as f64, j as f64));
-            }
-        }
-    }
+    let buckets = raster_grains(gv, w, h, to_dot, scale, m);
     let outline: Vec<(f64, f64)> = surface_outline(gv).into_iter().map(|(x, z)| clamp(to_dot(x, z))).collect();
     let wall = gv.wall_height.map(|hz| clamp(to_dot(x0, hz)).1);
     let (bx0, bz0) = clamp(to_dot(x0, z0));
@@ -164,4 +130,46 @@ pub(super) fn draw_grains(f: &mut Frame, area: Rect, gv: Option<&GrainView>) {
     }
     spans.push(Span::styled("─ bed", Style::new().fg(Color::Yellow)));
     f.render_widget(Paragraph::new(Line::from(spans)), legend);
+}
+
+/// Rasters the grains as discs into a `w`×`h` dot grid (last grain wins, like a
+/// projection), `to_dot` placing a point and `scale` dots a metre; returns the dots of
+/// each bucket of the displacement scale `m` (see [`dz_bucket`]).
+fn raster_grains(gv: &GrainView, w: usize, h: usize, to_dot: impl Fn(f64, f64) -> (f64, f64), scale: f64, m: f64) -> Vec<Vec<(f64, f64)>> {
+    let mut grid = vec![u8::MAX; w * h];
+    for ((p, r), d) in gv.xz.iter().zip(&gv.radius).zip(&gv.vertical_displacement) {
+        let (cx, cz) = to_dot(p[0], p[1]);
+        let rr = r * scale;
+        let b = dz_bucket(*d, m) as u8;
+        if !(cx.is_finite() && cz.is_finite()) {
+            continue;
+        }
+        if rr < 0.75 {
+            let (i, j) = (cx.floor(), cz.floor());
+            if i >= 0.0 && j >= 0.0 && (i as usize) < w && (j as usize) < h {
+                grid[j as usize * w + i as usize] = b;
+            }
+            continue;
+        }
+        let (ilo, ihi) = ((cx - rr).floor().max(0.0) as usize, ((cx + rr).ceil().max(0.0) as usize).min(w));
+        let (jlo, jhi) = ((cz - rr).floor().max(0.0) as usize, ((cz + rr).ceil().max(0.0) as usize).min(h));
+        for j in jlo..jhi {
+            for i in ilo..ihi {
+                let (ex, ez) = (i as f64 + 0.5 - cx, j as f64 + 0.5 - cz);
+                if ex * ex + ez * ez <= rr * rr {
+                    grid[j * w + i] = b;
+                }
+            }
+        }
+    }
+    let mut buckets: Vec<Vec<(f64, f64)>> = vec![Vec::new(); DZ_PALETTE.len()];
+    for j in 0..h {
+        for i in 0..w {
+            let b = grid[j * w + i];
+            if (b as usize) < buckets.len() {
+                buckets[b as usize].push((i as f64, j as f64));
+            }
+        }
+    }
+    buckets
 }

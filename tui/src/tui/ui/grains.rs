@@ -3,12 +3,12 @@
 //! down a cell, about square), at one scale on both axes so that the box keeps its
 //! shape.
 //!
-//! Each grain is coloured by its vertical displacement since the start, on the
-//! [`DZ_PALETTE`] from blue (down) to red (up), scaled to the largest displacement seen
-//! ([`dz_bucket`]); a grain smaller than a dot is one dot. Over them: the box (bed and
-//! sides), the sediment surface ([`surface_outline`]: the top of the highest grain per
-//! x-bin one mean diameter wide) and, where the scene has an ice wall, its height. A
-//! legend line below gives the scale and names the lines.
+//! Each grain is coloured by its vertical displacement since the current stage began,
+//! on the [`DZ_PALETTE`] from blue (down) to red (up), scaled to the largest
+//! displacement in the view ([`dz_bucket`]); a grain smaller than a dot is one dot. Over
+//! them: the box (bed and sides), the sediment surface ([`surface_outline`]: the top of
+//! the highest grain per x-bin one mean diameter wide) and, where the scene has an ice
+//! wall, its height. A legend line below gives the scale and names the lines.
 
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Style, Stylize};

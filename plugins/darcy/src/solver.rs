@@ -124,6 +124,94 @@ pub fn face_point(grid: &Grid, c: [usize; 3], axis: usize, upper: bool) -> DVec3
     x
 }
 
+/// The grid's constant factors of a step's conductances.
+struct CellGeometry {
+    /// Cell volume V, m³.
+    volume: f64,
+    /// Face area A_f normal to each axis, m².
+    area: [f64; 3],
+    /// A_f/(h μ_f) along each axis, m/(Pa s): a face's conductance per unit permeability.
+    geo: [f64; 3],
+    /// Σ 2/h² over the axes, 1/m² (the explicit diffusion limit's factor).
+    explicit: f64,
+}
+
+impl CellGeometry {
+    /// The factors of `grid` for a fluid of viscosity μ_f in `props`.
+    fn of(grid: &Grid, props: &FluidProperties) -> Self {
+        let volume = grid.cell_volume();
+        let mu = props.viscosity;
+        let area = [grid.face_area(0), grid.face_area(1), grid.face_area(2)];
+        let inv_h = [1.0 / grid.h.x, 1.0 / grid.h.y, 1.0 / grid.h.z];
+        let geo = [area[0] * inv_h[0] / mu, area[1] * inv_h[1] / mu, area[2] * inv_h[2] / mu];
+        let explicit = inv_h.iter().map(|x| 2.0 * x * x).sum::<f64>();
+        Self { volume, area, geo, explicit }
+    }
+}
+
+/// The inputs of one implicit step, with the grid's factors.
+struct StepInputs<'a> {
+    grid: &'a Grid,
+    props: &'a FluidProperties,
+    bc: &'a FluidBoundary,
+    /// The (capped) cell porosity φ_i.
+    porosity: &'a [f64],
+    /// The porosity source Q_i, m³/s.
+    source: &'a [f64],
+    /// Step length Δt, s.
+    dt: f64,
+    cells: CellGeometry,
+}
+
+impl StepInputs<'_> {
+    /// Adds a boundary face's terms to cell `c`'s diagonal (m³/(Pa s)) and right-hand
+    /// side (m³/s): the inflow q A of an inflow face, or the conductance
+    /// C_b = 2 k A_f/(h μ_f) to the face pressure p_b of a held face (`k` the cell's
+    /// permeability, m²).
+    fn boundary_face(&self, c: usize, axis: usize, upper: bool, k: f64, diag: &mut f64, rhs: &mut f64) {
+        let (grid, bc) = (self.grid, self.bc);
+        match bc.face(Face::of(axis, upper)) {
+            FaceCondition::NoFlow => {}
+            FaceCondition::Inflow(qn) => {
+                *rhs += qn * self.cells.area[axis];
+            }
+            cond_kind @ (FaceCondition::Pressure | FaceCondition::FixedPressure(_)) => {
+                let cb = 2.0 * k * self.cells.geo[axis];
+                let pb = match cond_kind {
+                    FaceCondition::FixedPressure(v) => v,
+                    _ => bc.pressure.at(face_point(grid, grid.coords(c), axis, upper)),
+                };
+                *diag += cb;
+                *rhs += cb * pb;
+            }
+        }
+    }
+
+    /// The inflow into cell `c` through its boundary faces at pressure `p` (Pa), m³/s;
+    /// `links` are the cell's face links.
+    fn boundary_inflow(&self, c: usize, links: &[u32; 6], p: &[f64]) -> f64 {
+        let (grid, bc, area, geo) = (self.grid, self.bc, self.cells.area, self.cells.geo);
+        let k = self.props.permeability(self.porosity[c]);
+        let mut s = 0.0;
+        for d in 0..6 {
+            let (axis, upper) = (d / 2, d % 2 == 1);
+            if links[d] != CLOSED {
+                continue;
+            }
+            let cc = grid.coords(c);
+            match bc.face(Face::of(axis, upper)) {
+                FaceCondition::NoFlow => {}
+                FaceCondition::Inflow(qn) => s += qn * area[axis],
+                FaceCondition::FixedPressure(v) => s += 2.0 * k * geo[axis] * (v - p[c]),
+                FaceCondition::Pressure => {
+                    s += 2.0 * k * geo[axis] * (bc.pressure.at(face_point(grid, cc, axis, upper)) - p[c])
+                }
+            }
+        }
+        s
+    }
+}
+
 impl Solver {
     /// A solver with empty work arrays.
     pub fn new() -> Self {
@@ -135,6 +223,8 @@ impl Solver {
         &self.links
     }
 
+    /// Sizes the work arrays to the grid, and builds its face links and neighbour table
+    /// anew when the grid's shape or periodicity changed.
     fn prepare(&mut self, grid: &Grid) {
         let n = grid.len();
         if self.shape != Some((grid.n, grid.periodic)) {
@@ -172,20 +262,36 @@ impl Solver {
         let n = grid.len();
         assert!(porosity.len() == n && source.len() == n && p.len() == n, "field sizes match the grid");
         self.prepare(grid);
-        let vol = grid.cell_volume();
-        let mu = props.viscosity;
-        let area = [grid.face_area(0), grid.face_area(1), grid.face_area(2)];
-        let inv_h = [1.0 / grid.h.x, 1.0 / grid.h.y, 1.0 / grid.h.z];
-        let geo = [area[0] * inv_h[0] / mu, area[1] * inv_h[1] / mu, area[2] * inv_h[2] / mu];
-        let explicit = inv_h.iter().map(|x| 2.0 * x * x).sum::<f64>();
+        let inputs = StepInputs { grid, props, bc, porosity, source, dt, cells: CellGeometry::of(grid, props) };
+        let max_d = self.assemble(&inputs, p);
+        self.old.copy_from_slice(p);
 
-        // Assemble: conductances, diagonal, right-hand side.
+        let b_norm = chunked_sum(n, |i| self.rhs[i] * self.rhs[i]).sqrt();
+        let mut report = SolveReport { explicit_ratio: dt * max_d * inputs.cells.explicit, rhs_norm: b_norm, ..Default::default() };
+        if b_norm == 0.0 {
+            p.iter_mut().for_each(|x| *x = 0.0);
+            report.converged = true;
+        } else {
+            let (it, r_norm) = self.conjugate_gradients(p, b_norm, tol, max_iterations);
+            report.iterations = it;
+            report.residual = r_norm / b_norm;
+            report.converged = report.residual <= tol;
+        }
+        self.volume_balance(&inputs, p, &mut report);
+        report
+    }
+
+    /// Assembles the step's system: the face conductances C_f (m³/(Pa s)), the diagonal
+    /// S_i/Δt + Σ C, and the right-hand side S_i p_i⁰/Δt + Q_i + boundary terms (m³/s).
+    /// Returns the largest pressure diffusivity D of a cell, m²/s.
+    fn assemble(&mut self, inputs: &StepInputs, p: &[f64]) -> f64 {
+        let (props, porosity, source, dt) = (inputs.props, inputs.porosity, inputs.source, inputs.dt);
         let mut max_d = 0.0f64;
-        for c in 0..n {
+        for c in 0..inputs.grid.len() {
             let phi = porosity[c];
             let k = props.permeability(phi);
             max_d = max_d.max(props.diffusivity(phi));
-            let storage = props.compressibility * phi * vol / dt;
+            let storage = props.compressibility * phi * inputs.cells.volume / dt;
             let mut diag = storage;
             let mut rhs = storage * p[c] + source[c];
             for d in 0..6 {
@@ -196,23 +302,9 @@ impl Solver {
                 } else if link != CLOSED {
                     let kn = props.permeability(porosity[link as usize]);
                     let kf = if k + kn > 0.0 { 2.0 * k * kn / (k + kn) } else { 0.0 };
-                    kf * geo[axis]
+                    kf * inputs.cells.geo[axis]
                 } else {
-                    match bc.face(Face::of(axis, upper)) {
-                        FaceCondition::NoFlow => {}
-                        FaceCondition::Inflow(qn) => {
-                            rhs += qn * area[axis];
-                        }
-                        cond_kind @ (FaceCondition::Pressure | FaceCondition::FixedPressure(_)) => {
-                            let cb = 2.0 * k * geo[axis];
-                            let pb = match cond_kind {
-                                FaceCondition::FixedPressure(v) => v,
-                                _ => bc.pressure.at(face_point(grid, grid.coords(c), axis, upper)),
-                            };
-                            diag += cb;
-                            rhs += cb * pb;
-                        }
-                    }
+                    inputs.boundary_face(c, axis, upper, k, &mut diag, &mut rhs);
                     0.0
                 };
                 self.cond[c][d] = cond;
@@ -222,88 +314,70 @@ impl Solver {
             self.inv_diag[c] = 1.0 / diag;
             self.rhs[c] = rhs;
         }
-        self.old.copy_from_slice(p);
+        max_d
+    }
 
-        // Jacobi-preconditioned conjugate gradients, warm-started from p⁰.
-        let b_norm = chunked_sum(n, |i| self.rhs[i] * self.rhs[i]).sqrt();
-        let mut report = SolveReport { explicit_ratio: dt * max_d * explicit, rhs_norm: b_norm, ..Default::default() };
-        if b_norm == 0.0 {
-            p.iter_mut().for_each(|x| *x = 0.0);
-            report.converged = true;
-        } else {
+    /// Jacobi-preconditioned conjugate gradients on the assembled system, warm-started
+    /// from `p` (in: p⁰, out: the solution), to ‖r‖₂ ≤ `tol` ‖b‖₂ (`b_norm` = ‖b‖₂, m³/s)
+    /// or `max_iterations`. Returns the iterations and the final true ‖r‖₂ (m³/s).
+    fn conjugate_gradients(&mut self, p: &mut [f64], b_norm: f64, tol: f64, max_iterations: u32) -> (u32, f64) {
+        let n = p.len();
+        self.residual_into(p);
+        let mut r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
+        for i in 0..n {
+            self.d[i] = self.r[i] * self.inv_diag[i];
+        }
+        let mut rz = chunked_sum(n, |i| self.r[i] * self.d[i]);
+        let mut it = 0;
+        // CG's recursively updated residual drifts from the true one by rounding; near
+        // a tight tolerance the true residual can end just above it. Then CG restarts
+        // from the true residual (residual replacement), at most a few times.
+        let mut restarts = 0;
+        loop {
+            while r_norm > tol * b_norm && it < max_iterations {
+                self.apply();
+                let dq = chunked_sum(n, |i| self.d[i] * self.q[i]);
+                if dq <= 0.0 {
+                    break;
+                }
+                let alpha = rz / dq;
+                for i in 0..n {
+                    p[i] += alpha * self.d[i];
+                    self.r[i] -= alpha * self.q[i];
+                }
+                let rz_new = chunked_sum(n, |i| self.r[i] * self.r[i] * self.inv_diag[i]);
+                r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
+                let beta = rz_new / rz;
+                rz = rz_new;
+                for i in 0..n {
+                    self.d[i] = self.r[i] * self.inv_diag[i] + beta * self.d[i];
+                }
+                it += 1;
+            }
+            // The true residual (not the recursively updated one).
             self.residual_into(p);
-            let mut r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
+            r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
+            if r_norm <= tol * b_norm || it >= max_iterations || restarts >= MAX_RESTARTS {
+                break;
+            }
+            restarts += 1;
             for i in 0..n {
                 self.d[i] = self.r[i] * self.inv_diag[i];
             }
-            let mut rz = chunked_sum(n, |i| self.r[i] * self.d[i]);
-            let mut it = 0;
-            // CG's recursively updated residual drifts from the true one by rounding; near
-            // a tight tolerance the true residual can end just above it. Then CG restarts
-            // from the true residual (residual replacement), at most a few times.
-            let mut restarts = 0;
-            loop {
-                while r_norm > tol * b_norm && it < max_iterations {
-                    self.apply();
-                    let dq = chunked_sum(n, |i| self.d[i] * self.q[i]);
-                    if dq <= 0.0 {
-                        break;
-                    }
-                    let alpha = rz / dq;
-                    for i in 0..n {
-                        p[i] += alpha * self.d[i];
-                        self.r[i] -= alpha * self.q[i];
-                    }
-                    let rz_new = chunked_sum(n, |i| self.r[i] * self.r[i] * self.inv_diag[i]);
-                    r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
-                    let beta = rz_new / rz;
-                    rz = rz_new;
-                    for i in 0..n {
-                        self.d[i] = self.r[i] * self.inv_diag[i] + beta * self.d[i];
-                    }
-                    it += 1;
-                }
-                // The true residual (not the recursively updated one).
-                self.residual_into(p);
-                r_norm = chunked_sum(n, |i| self.r[i] * self.r[i]).sqrt();
-                if r_norm <= tol * b_norm || it >= max_iterations || restarts >= MAX_RESTARTS {
-                    break;
-                }
-                restarts += 1;
-                for i in 0..n {
-                    self.d[i] = self.r[i] * self.inv_diag[i];
-                }
-                rz = chunked_sum(n, |i| self.r[i] * self.d[i]);
-            }
-            report.iterations = it;
-            report.residual = r_norm / b_norm;
-            report.converged = report.residual <= tol;
+            rz = chunked_sum(n, |i| self.r[i] * self.d[i]);
         }
+        (it, r_norm)
+    }
 
-        // Fluid volume balance of the step, from its definitions.
+    /// The fluid volume balance of the step from its definitions (storage rate, boundary
+    /// inflow, porosity source and their imbalance, m³/s), written into `report`.
+    fn volume_balance(&self, inputs: &StepInputs, p: &[f64], report: &mut SolveReport) {
+        let n = inputs.grid.len();
+        let (props, porosity, source, vol, dt) = (inputs.props, inputs.porosity, inputs.source, inputs.cells.volume, inputs.dt);
         let storage_rate = chunked_sum(n, |c| props.compressibility * porosity[c] * vol / dt * (p[c] - self.old[c]));
         let source_rate = chunked_sum(n, |c| source[c]);
         let links = &self.links;
-        let boundary_inflow = chunked_sum(n, |c| {
-            let k = props.permeability(porosity[c]);
-            let mut s = 0.0;
-            for d in 0..6 {
-                let (axis, upper) = (d / 2, d % 2 == 1);
-                if links[c][d] != CLOSED {
-                    continue;
-                }
-                let cc = grid.coords(c);
-                match bc.face(Face::of(axis, upper)) {
-                    FaceCondition::NoFlow => {}
-                    FaceCondition::Inflow(qn) => s += qn * area[axis],
-                    FaceCondition::FixedPressure(v) => s += 2.0 * k * geo[axis] * (v - p[c]),
-                    FaceCondition::Pressure => {
-                        s += 2.0 * k * geo[axis] * (bc.pressure.at(face_point(grid, cc, axis, upper)) - p[c])
-                    }
-                }
-            }
-            s
-        });
+        let boundary_inflow = chunked_sum(n, |c| inputs.boundary_inflow(c, &links[c], p));
         let imbalance = storage_rate - boundary_inflow - source_rate;
         let scale = storage_rate.abs() + boundary_inflow.abs() + source_rate.abs();
         report.storage_rate = storage_rate;
@@ -311,7 +385,6 @@ impl Solver {
         report.source_rate = source_rate;
         report.imbalance = imbalance;
         report.relative_imbalance = if scale > 0.0 { imbalance.abs() / scale } else { 0.0 };
-        report
     }
 
     /// q = A d, in parallel chunks of cells.

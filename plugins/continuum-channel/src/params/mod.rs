@@ -6,12 +6,13 @@
 
 use std::path::Path;
 
-use esker_core::error::ParamError;
 use serde::{Deserialize, Serialize};
 
 use crate::forcing::MeltForcing;
 use crate::closure::{Overpressure, PlasticLimit, SedimentClosure, ViscousCreep, WidthFit};
 use crate::physics::CrossSection;
+
+mod check;
 
 /// Ice thickness H(s) along the channel (s = 0 at the head, s = L at the terminus).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -392,162 +393,7 @@ existence_factor: 1, channel exists where S >= factor * S_min [2]
 numerics: (max_relative_change: 1, initial_time_step: s, max_time_step: s, min_time_step: s, picard_tolerance: 1, max_picard_iterations, newton_tolerance: 1, flux_scheme: SecondOrderUpwind|FirstOrderFace)
 figure: (enabled: bool, file: name, width: px, height: px, space_time: Some(\"season.png\")) [profiles.png, no space-time figure]";
 
-fn positive(errors: &mut Vec<ParamError>, field: &str, value: f64, unit: &str) {
-    if !(value.is_finite() && value > 0.0) {
-        errors.push(ParamError::new(field, format!("must be a finite number > 0 {unit}, got {value}")));
-    }
-}
-
-fn finite(errors: &mut Vec<ParamError>, field: &str, value: f64) {
-    if !value.is_finite() {
-        errors.push(ParamError::new(field, format!("must be finite, got {value}")));
-    }
-}
-
 impl ContinuumChannelParams {
-    /// Physical and consistency checks; each error names the field.
-    pub fn check(&self) -> Vec<ParamError> {
-        let mut e = Vec::new();
-        if self.nodes < 3 || self.nodes > 50_000_000 {
-            e.push(ParamError::new("nodes", format!("must be between 3 and 5e7, got {}", self.nodes)));
-        }
-        positive(&mut e, "length", self.length, "m");
-        match &self.ice {
-            IceGeometry::SquareRoot { scale, offset, terminus_thickness } => {
-                if !(scale.is_finite() && *scale >= 0.0) {
-                    e.push(ParamError::new("ice.scale", format!("must be ≥ 0 m^1/2, got {scale}")));
-                }
-                if !(offset.is_finite() && *offset >= 0.0) {
-                    e.push(ParamError::new("ice.offset", format!("must be ≥ 0 m, got {offset}")));
-                }
-                if !(terminus_thickness.is_finite() && *terminus_thickness >= 0.0) {
-                    e.push(ParamError::new("ice.terminus_thickness", format!("must be ≥ 0 m, got {terminus_thickness}")));
-                }
-            }
-            IceGeometry::Linear { head_thickness, terminus_thickness } => {
-                if !(head_thickness.is_finite() && *head_thickness >= 0.0) {
-                    e.push(ParamError::new("ice.head_thickness", format!("must be ≥ 0 m, got {head_thickness}")));
-                }
-                if !(terminus_thickness.is_finite() && *terminus_thickness >= 0.0) {
-                    e.push(ParamError::new("ice.terminus_thickness", format!("must be ≥ 0 m, got {terminus_thickness}")));
-                }
-            }
-        }
-        finite(&mut e, "bed.head_elevation", self.bed.head_elevation);
-        finite(&mut e, "bed.terminus_elevation", self.bed.terminus_elevation);
-        finite(&mut e, "melt.head", self.melt.head);
-        finite(&mut e, "melt.terminus", self.melt.terminus);
-        finite(&mut e, "head_discharge", self.head_discharge);
-        for (field, message) in self.forcing.check() {
-            e.push(ParamError::new(&field, message));
-        }
-        if let Some(f) = &self.profile {
-            if f.is_empty() {
-                e.push(ParamError::new("profile", "must name a CSV file".to_string()));
-            }
-        }
-        if !(self.head_sediment_flux.is_finite() && self.head_sediment_flux >= 0.0) {
-            e.push(ParamError::new("head_sediment_flux", format!("must be ≥ 0 m³/s, got {}", self.head_sediment_flux)));
-        }
-        positive(&mut e, "initial_area", self.initial_area, "m²");
-        positive(&mut e, "min_area", self.min_area, "m²");
-        match &self.closure {
-            Closure::Plastic { a, b, .. } => {
-                let fit = WidthFit { a: *a, b: *b, a_std: None, b_std: None };
-                if let Some(m) = fit.problem() {
-                    e.push(ParamError::new("closure.a", m));
-                }
-            }
-            Closure::Viscous { viscosity, exponent, reference_stress, max_area } => {
-                positive(&mut e, "closure.viscosity", *viscosity, "Pa s");
-                if !(exponent.is_finite() && *exponent >= 1.0 && *exponent <= 10.0) {
-                    e.push(ParamError::new("closure.exponent", format!("must be in [1, 10], got {exponent}")));
-                }
-                positive(&mut e, "closure.reference_stress", *reference_stress, "Pa");
-                if !(max_area.is_finite() && *max_area > self.min_area) {
-                    e.push(ParamError::new(
-                        "closure.max_area",
-                        format!("must be finite and > min_area = {} m², got {max_area}", self.min_area),
-                    ));
-                }
-            }
-        }
-        if !(self.repose_angle.is_finite() && self.repose_angle > 0.0 && self.repose_angle < 90.0) {
-            e.push(ParamError::new("repose_angle", format!("must be in (0, 90) degrees, got {}", self.repose_angle)));
-        }
-        positive(&mut e, "manning", self.manning, "s m^-1/3");
-        positive(&mut e, "darcy_weisbach", self.darcy_weisbach, "");
-        if !(self.critical_shields.is_finite() && self.critical_shields >= 0.0) {
-            e.push(ParamError::new("critical_shields", format!("must be ≥ 0, got {}", self.critical_shields)));
-        }
-        positive(&mut e, "grain_diameter", self.grain_diameter, "m");
-        if !(self.porosity.is_finite() && self.porosity >= 0.0 && self.porosity < 1.0) {
-            e.push(ParamError::new("porosity", format!("must be in [0, 1), got {}", self.porosity)));
-        }
-        positive(&mut e, "ice_density", self.ice_density, "kg/m³");
-        positive(&mut e, "water_density", self.water_density, "kg/m³");
-        positive(&mut e, "sediment_density", self.sediment_density, "kg/m³");
-        if self.sediment_density.is_finite() && self.water_density.is_finite() && self.sediment_density <= self.water_density
-        {
-            e.push(ParamError::new(
-                "sediment_density",
-                format!("must exceed water_density = {} kg/m³ (grains would float), got {}", self.water_density, self.sediment_density),
-            ));
-        }
-        positive(&mut e, "gravity", self.gravity, "m/s²");
-        if !(self.existence_factor.is_finite() && self.existence_factor > 1.0) {
-            e.push(ParamError::new("existence_factor", format!("must be > 1, got {}", self.existence_factor)));
-        }
-        let n = &self.numerics;
-        if !(n.max_relative_change.is_finite() && n.max_relative_change > 0.0 && n.max_relative_change <= 10.0) {
-            e.push(ParamError::new("numerics.max_relative_change", format!("must be in (0, 10], got {}", n.max_relative_change)));
-        }
-        positive(&mut e, "numerics.initial_time_step", n.initial_time_step, "s");
-        positive(&mut e, "numerics.max_time_step", n.max_time_step, "s");
-        positive(&mut e, "numerics.min_time_step", n.min_time_step, "s");
-        if n.min_time_step > n.max_time_step {
-            e.push(ParamError::new(
-                "numerics.min_time_step",
-                format!("must not exceed max_time_step = {} s, got {}", n.max_time_step, n.min_time_step),
-            ));
-        }
-        positive(&mut e, "numerics.picard_tolerance", n.picard_tolerance, "");
-        positive(&mut e, "numerics.newton_tolerance", n.newton_tolerance, "");
-        if n.max_picard_iterations == 0 || n.max_picard_iterations > 1000 {
-            e.push(ParamError::new(
-                "numerics.max_picard_iterations",
-                format!("must be in 1..=1000, got {}", n.max_picard_iterations),
-            ));
-        }
-        if self.figure.enabled {
-            if self.figure.width < 200 || self.figure.height < 200 || self.figure.width > 8000 || self.figure.height > 8000 {
-                e.push(ParamError::new("figure.width", "figure size must be between 200 and 8000 px".to_string()));
-            }
-            let f = Path::new(&self.figure.file);
-            if self.figure.file.is_empty() || f.components().count() != 1 {
-                e.push(ParamError::new("figure.file", format!("must be a plain file name, got `{}`", self.figure.file)));
-            }
-            if let Some(st) = &self.figure.space_time {
-                if st.is_empty() || Path::new(st).components().count() != 1 || *st == self.figure.file {
-                    e.push(ParamError::new("figure.space_time", format!("must be a plain file name other than figure.file, got `{st}`")));
-                }
-            }
-        }
-        // Ice must not be negative anywhere (checked on the nodes; a profile file is checked
-        // when it is read).
-        if e.is_empty() && self.profile.is_none() {
-            let ds = self.length / (self.nodes - 1) as f64;
-            for i in 0..self.nodes {
-                let (h, _) = self.ice.thickness_and_slope(i as f64 * ds, self.length);
-                if !(h.is_finite() && h >= 0.0) {
-                    e.push(ParamError::new("ice", format!("gives ice thickness {h} m at s = {} m", i as f64 * ds)));
-                    break;
-                }
-            }
-        }
-        e
-    }
-
     /// The overpressure rule of a plastic closure (None for the viscous one).
     pub fn closure_overpressure(&self) -> Option<Overpressure> {
         match &self.closure {

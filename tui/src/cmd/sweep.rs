@@ -164,9 +164,43 @@ pub fn run_parallel_with(runs: &[(String, PathBuf, &LoadedScenario)], jobs: Opti
     Ok(())
 }
 
+/// Writes the sweep's table (`sweep.csv`, and printed), its fit (`fit.json`) and its
+/// figures (the observable against the parameter, with the fit and the reference line;
+/// the time series of every run); exit status 1 if a run did not complete.
 fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResult {
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("sweep.csv"), sweep::table_csv(spec, results))?;
+    print_table(spec, results);
+    // Units: the sweep file's, else those the modules declare for the observable.
+    let obs_unit =
+        if spec.observable_unit.is_empty() { observable_unit(&spec.observable).unwrap_or("") } else { spec.observable_unit.as_str() };
+    let pts: Vec<(f64, f64)> = results.iter().map(|r| (r.parameter, r.value)).collect();
+    let mut figure = vec![Series { label: format!("{} (runs)", spec.observable), points: pts.clone(), style: Style::Points }];
+    if spec.fit {
+        figure.push(fit_line(out, spec, &pts, obs_unit)?);
+    }
+    if let Some(r) = &spec.reference {
+        figure.push(reference_line(spec, r, &pts, obs_unit));
+    }
+    chart(
+        &out.join(format!("{}.png", spec.observable)),
+        &format!("{}: {} against {}", spec.name, spec.observable, spec.label),
+        &axis_label(&spec.label, Some(&spec.unit)),
+        &axis_label(&spec.observable, Some(obs_unit)),
+        &figure,
+        true,
+    )?;
+    if let Some(series) = &spec.series {
+        series_figure(out, spec, results, series)?;
+    }
+    println!("wrote {}/sweep.csv{} and figures", out.display(), if spec.fit { ", fit.json" } else { "" });
+    let failed = results.iter().filter(|r| r.status != "completed").count();
+    Ok(if failed > 0 { 1 } else { 0 })
+}
+
+/// Prints the sweep's table: parameter, observable, time to steady state and wall time
+/// of each run, with its status.
+fn print_table(spec: &SweepSpec, results: &[RunResult]) {
     println!("{:>10} {:>14} {:>16} {:>10}", format!("{} [{}]", spec.label, spec.unit), spec.observable, "time to steady", "wall time");
     for r in results {
         println!(
@@ -178,94 +212,108 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
             r.status
         );
     }
-    // Units: the sweep file's, else those the modules declare for the observable.
-    let obs_unit =
-        if spec.observable_unit.is_empty() { observable_unit(&spec.observable).unwrap_or("") } else { spec.observable_unit.as_str() };
-    let pts: Vec<(f64, f64)> = results.iter().map(|r| (r.parameter, r.value)).collect();
-    let mut figure = vec![Series { label: format!("{} (runs)", spec.observable), points: pts.clone(), style: Style::Points }];
-    if spec.fit {
-        let open: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.1 > 0.0).collect();
-        let fit = linear_fit(&open)
-            .ok_or_else(|| anyhow!("cannot fit: need at least two runs with a positive {}", spec.observable))?;
-        let all = linear_fit(&pts);
-        let doc = serde_json::json!({
-            "a": fit.a, "b": fit.b, "a_std": fit.a_std, "b_std": fit.b_std,
-            "model": format!("{} = a * {} + b", spec.observable, spec.label),
-            "a_unit": format!("{obs_unit}/{}", spec.unit), "b_unit": obs_unit,
-            "points": open.len(),
-            "excluded": format!("{} runs with {} <= 0 (closed)", pts.len() - open.len(), spec.observable),
-            "all_runs": all.map(|f| serde_json::json!({"a": f.a, "b": f.b, "a_std": f.a_std, "b_std": f.b_std, "points": pts.len()})),
-            "reference": spec.reference,
-        });
-        std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&doc)?)?;
-        println!(
-            "fit over the {} runs with {} > 0: {} = a·{} + b with a = {:.4e} ± {:.2e} {}/{}, b = {:.4} ± {:.3} {}",
-            open.len(),
+}
+
+/// The linear fit observable = a · parameter + b over the runs whose observable is > 0
+/// (`pts`: parameter, observable), written to `fit.json` (with the fit over all runs)
+/// and printed; returns its line over the fitted runs' span, for the figure.
+fn fit_line(out: &Path, spec: &SweepSpec, pts: &[(f64, f64)], obs_unit: &str) -> Result<Series> {
+    let open: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.1 > 0.0).collect();
+    let fit = linear_fit(&open).ok_or_else(|| anyhow!("cannot fit: need at least two runs with a positive {}", spec.observable))?;
+    let all = linear_fit(pts);
+    let doc = serde_json::json!({
+        "a": fit.a, "b": fit.b, "a_std": fit.a_std, "b_std": fit.b_std,
+        "model": format!("{} = a * {} + b", spec.observable, spec.label),
+        "a_unit": format!("{obs_unit}/{}", spec.unit), "b_unit": obs_unit,
+        "points": open.len(),
+        "excluded": format!("{} runs with {} <= 0 (closed)", pts.len() - open.len(), spec.observable),
+        "all_runs": all.map(|f| serde_json::json!({"a": f.a, "b": f.b, "a_std": f.a_std, "b_std": f.b_std, "points": pts.len()})),
+        "reference": spec.reference,
+    });
+    std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&doc)?)?;
+    println!(
+        "fit over the {} runs with {} > 0: {} = a·{} + b with a = {:.4e} ± {:.2e} {}/{}, b = {:.4} ± {:.3} {}",
+        open.len(),
+        spec.observable,
+        spec.observable,
+        spec.label,
+        fit.a,
+        fit.a_std,
+        obs_unit,
+        spec.unit,
+        fit.b,
+        fit.b_std,
+        obs_unit
+    );
+    if let Some(f) = all {
+        println!("fit over all {} runs: a = {:.4e} ± {:.2e}, b = {:.4} ± {:.3}", pts.len(), f.a, f.a_std, f.b, f.b_std);
+    }
+    let (lo, hi) = parameter_span(&open);
+    let a_unit = slope_unit(spec, obs_unit);
+    Ok(Series {
+        label: format!(
+            "fit over {} > 0: a = {:.3e} ± {:.1e}{a_unit}, b = {:.3} ± {:.2}{}",
             spec.observable,
-            spec.observable,
-            spec.label,
             fit.a,
             fit.a_std,
-            obs_unit,
-            spec.unit,
             fit.b,
             fit.b_std,
-            obs_unit
-        );
-        if let Some(f) = all {
-            println!("fit over all {} runs: a = {:.4e} ± {:.2e}, b = {:.4} ± {:.3}", pts.len(), f.a, f.a_std, f.b, f.b_std);
-        }
-        let (lo, hi) = open.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.0), h.max(p.0)));
-        let unit = |u: &str| if u.is_empty() { String::new() } else { format!(" {u}") };
-        let a_unit = if spec.unit.is_empty() { unit(obs_unit) } else { unit(&format!("{obs_unit}/{}", spec.unit)) };
-        figure.push(Series {
-            label: format!(
-                "fit over {} > 0: a = {:.3e} ± {:.1e}{a_unit}, b = {:.3} ± {:.2}{}",
-                spec.observable,
-                fit.a,
-                fit.a_std,
-                fit.b,
-                fit.b_std,
-                unit(obs_unit)
-            ),
-            points: vec![(lo, fit.a * lo + fit.b), (hi, fit.a * hi + fit.b)],
-            style: Style::Line,
-        });
+            unit_suffix(obs_unit)
+        ),
+        points: vec![(lo, fit.a * lo + fit.b), (hi, fit.a * hi + fit.b)],
+        style: Style::Line,
+    })
+}
+
+/// The sweep file's reference line observable = a · parameter + b, printed; returns it
+/// over the runs' span (`pts`: parameter, observable), for the figure.
+fn reference_line(spec: &SweepSpec, r: &sweep::ReferenceLine, pts: &[(f64, f64)], obs_unit: &str) -> Series {
+    let (lo, hi) = parameter_span(pts);
+    let a_unit = slope_unit(spec, obs_unit);
+    println!("reference, {}: a = {:.4e}{a_unit}, b = {:.4}{}", r.label, r.a, r.b, unit_suffix(obs_unit));
+    Series {
+        label: format!("{}: a = {:.3e}{a_unit}, b = {:.3}{}", r.label, r.a, r.b, unit_suffix(obs_unit)),
+        points: vec![(lo, r.a * lo + r.b), (hi, r.a * hi + r.b)],
+        style: Style::Line,
     }
-    if let Some(r) = &spec.reference {
-        let (lo, hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.0), h.max(p.0)));
-        let unit = |u: &str| if u.is_empty() { String::new() } else { format!(" {u}") };
-        let a_unit = if spec.unit.is_empty() { unit(obs_unit) } else { unit(&format!("{obs_unit}/{}", spec.unit)) };
-        println!("reference, {}: a = {:.4e}{a_unit}, b = {:.4}{}", r.label, r.a, r.b, unit(obs_unit));
-        figure.push(Series {
-            label: format!("{}: a = {:.3e}{a_unit}, b = {:.3}{}", r.label, r.a, r.b, unit(obs_unit)),
-            points: vec![(lo, r.a * lo + r.b), (hi, r.a * hi + r.b)],
-            style: Style::Line,
-        });
+}
+
+/// The least and greatest parameter of the points (parameter, observable).
+fn parameter_span(pts: &[(f64, f64)]) -> (f64, f64) {
+    pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.0), h.max(p.0)))
+}
+
+/// A unit as it follows a number: " u", or nothing for no unit.
+fn unit_suffix(u: &str) -> String {
+    if u.is_empty() {
+        String::new()
+    } else {
+        format!(" {u}")
     }
+}
+
+/// The unit of a line's slope a, observable unit per parameter unit, as it follows a
+/// number.
+fn slope_unit(spec: &SweepSpec, obs_unit: &str) -> String {
+    if spec.unit.is_empty() {
+        unit_suffix(obs_unit)
+    } else {
+        unit_suffix(&format!("{obs_unit}/{}", spec.unit))
+    }
+}
+
+/// The figure `SERIES.png`: the time series `series` of every run, one line a run.
+fn series_figure(out: &Path, spec: &SweepSpec, results: &[RunResult], series: &str) -> Result<()> {
+    let lines: Vec<Series> = results
+        .iter()
+        .map(|r| Series { label: format!("{} = {} {}", spec.label, r.parameter, spec.unit), points: r.series.clone(), style: Style::Line })
+        .collect();
     chart(
-        &out.join(format!("{}.png", spec.observable)),
-        &format!("{}: {} against {}", spec.name, spec.observable, spec.label),
-        &axis_label(&spec.label, Some(&spec.unit)),
-        &axis_label(&spec.observable, Some(obs_unit)),
-        &figure,
+        &out.join(format!("{series}.png")),
+        &format!("{}: {series} against time", spec.name),
+        "time since the stage began [s]",
+        &axis_label(series, if spec.series_unit.is_empty() { observable_unit(series) } else { Some(&spec.series_unit) }),
+        &lines,
         true,
-    )?;
-    if let Some(series) = &spec.series {
-        let lines: Vec<Series> = results
-            .iter()
-            .map(|r| Series { label: format!("{} = {} {}", spec.label, r.parameter, spec.unit), points: r.series.clone(), style: Style::Line })
-            .collect();
-        chart(
-            &out.join(format!("{series}.png")),
-            &format!("{}: {series} against time", spec.name),
-            "time since the stage began [s]",
-            &axis_label(series, if spec.series_unit.is_empty() { observable_unit(series) } else { Some(&spec.series_unit) }),
-            &lines,
-            true,
-        )?;
-    }
-    println!("wrote {}/sweep.csv{} and figures", out.display(), if spec.fit { ", fit.json" } else { "" });
-    let failed = results.iter().filter(|r| r.status != "completed").count();
-    Ok(if failed > 0 { 1 } else { 0 })
+    )
 }

@@ -63,6 +63,7 @@ pub mod runner;
 pub mod scenario;
 pub mod stage;
 pub mod stop;
+pub mod vtk;
 
 pub use glam::DVec3;
 

@@ -1,4 +1,5 @@
-//! Writers: ParaView `.vtu`/`.pvd` and the observables CSV. The CSV and PVD writers are
+//! Writers: ParaView `.vtu`/`.pvd` (the VTK files themselves through [`crate::vtk`]) and
+//! the observables CSV. The CSV and PVD writers are
 //! [`Observer`]s that a front end attaches to a run ([`run_writers`]); they know the
 //! run's events ([`crate::observer`]), not the runner.
 
@@ -9,53 +10,23 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 
 use crate::observer::{Observer, RunInfo, RunOutcome, Sample};
+use crate::vtk;
 
-/// Writes grains as VTK unstructured-grid points (ASCII), with scalar and vector point data.
+/// Writes grains as a VTK UnstructuredGrid of points ([`crate::vtk::write_points`]:
+/// binary data appended raw, one `VTK_VERTEX` cell per grain), with the scalar and then
+/// the vector point data in the order given (`radius` is the active scalar).
 pub fn write_vtu_points(
     w: &mut impl Write,
     points: &[DVec3],
     scalars: &[(String, Vec<f64>)],
     vectors: &[(&str, &[DVec3])],
 ) -> io::Result<()> {
-    let n = points.len();
-    writeln!(w, "<?xml version=\"1.0\"?>")?;
-    writeln!(w, "<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">")?;
-    writeln!(w, "<UnstructuredGrid><Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">")?;
-    writeln!(w, "<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">")?;
-    for p in points {
-        writeln!(w, "{} {} {}", p.x, p.y, p.z)?;
-    }
-    writeln!(w, "</DataArray></Points>")?;
-    writeln!(w, "<Cells><DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">")?;
-    for i in 0..n {
-        write!(w, "{i} ")?;
-    }
-    writeln!(w, "\n</DataArray><DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">")?;
-    for i in 0..n {
-        write!(w, "{} ", i + 1)?;
-    }
-    writeln!(w, "\n</DataArray><DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">")?;
-    for _ in 0..n {
-        write!(w, "1 ")?;
-    }
-    writeln!(w, "\n</DataArray></Cells>")?;
-    writeln!(w, "<PointData Scalars=\"radius\">")?;
-    for (name, values) in scalars {
-        writeln!(w, "<DataArray type=\"Float64\" Name=\"{name}\" format=\"ascii\">")?;
-        for v in values {
-            writeln!(w, "{v}")?;
-        }
-        writeln!(w, "</DataArray>")?;
-    }
-    for (name, values) in vectors {
-        writeln!(w, "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"3\" format=\"ascii\">")?;
-        for v in values.iter() {
-            writeln!(w, "{} {} {}", v.x, v.y, v.z)?;
-        }
-        writeln!(w, "</DataArray>")?;
-    }
-    writeln!(w, "</PointData></Piece></UnstructuredGrid></VTKFile>")?;
-    Ok(())
+    let arrays: Vec<vtk::Array> = scalars
+        .iter()
+        .map(|(name, values)| vtk::Array::scalar(name, values))
+        .chain(vectors.iter().map(|(name, values)| vtk::Array::vector(name, values)))
+        .collect();
+    vtk::write_points(w, points, &vtk::Attributes { scalars: Some("radius"), vectors: None, arrays: &arrays })
 }
 
 /// The file writers of a run folder `dir`: `observables.csv` ([`CsvWriter`]) and

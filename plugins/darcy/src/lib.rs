@@ -491,48 +491,27 @@ impl Darcy {
         Ok(())
     }
 
-    /// Writes the fluid grid as a VTK ImageData file (ASCII `.vti`, ParaView): one value
-    /// per cell of the pressure deviation p_f, the prescribed field of the boundary
-    /// conditions at the cell centre, the capped porosity, the permeability
-    /// k = k_c φ³/(1−φ)² and the cell-centred ∇p_f. The grid's z spacing is its current
-    /// cell height (the grid follows the ice wall).
+    /// Writes the fluid grid as a VTK ImageData file (`.vti`, ParaView; binary data
+    /// appended raw, [`esker_core::vtk::write_image`]): one value per cell of the pressure
+    /// deviation p_f, the prescribed field of the boundary conditions at the cell centre,
+    /// the capped porosity, the permeability k = k_c φ³/(1−φ)² and the cell-centred ∇p_f.
+    /// The grid's z spacing is its current cell height (the grid follows the ice wall).
     pub fn write_vti(&self, w: &mut impl std::io::Write, grid: &Grid, bc: &FluidBoundary) -> std::io::Result<()> {
-        let [nx, ny, nz] = grid.n;
+        use esker_core::vtk::{write_image, Array, Attributes, Image};
         let s = &self.state;
-        writeln!(w, "<?xml version=\"1.0\"?>")?;
-        writeln!(w, "<VTKFile type=\"ImageData\" version=\"0.1\" byte_order=\"LittleEndian\">")?;
-        writeln!(
-            w,
-            "<ImageData WholeExtent=\"0 {nx} 0 {ny} 0 {nz}\" Origin=\"{} {} {}\" Spacing=\"{} {} {}\">",
-            grid.lo.x, grid.lo.y, grid.lo.z, grid.h.x, grid.h.y, grid.h.z
-        )?;
-        writeln!(w, "<Piece Extent=\"0 {nx} 0 {ny} 0 {nz}\">")?;
-        writeln!(w, "<PointData></PointData>")?;
-        writeln!(w, "<CellData Scalars=\"fluid_pressure\" Vectors=\"pressure_gradient\">")?;
         let n = grid.len();
         let prescribed: Vec<f64> = (0..n).map(|c| bc.pressure.at(grid.centre(grid.coords(c)))).collect();
         let permeability: Vec<f64> = s.porosity.iter().map(|&phi| self.props.permeability(phi)).collect();
-        let scalars: [(&str, &[f64]); 4] = [
-            ("fluid_pressure", &s.pressure),
-            ("prescribed_pressure", &prescribed),
-            ("porosity", &s.porosity),
-            ("permeability", &permeability),
-        ];
         // Cell index i + nx (j + ny k) is VTK's cell order (x fastest).
-        for (name, values) in scalars {
-            writeln!(w, "<DataArray type=\"Float64\" Name=\"{name}\" format=\"ascii\">")?;
-            for v in values {
-                writeln!(w, "{v:e}")?;
-            }
-            writeln!(w, "</DataArray>")?;
-        }
-        writeln!(w, "<DataArray type=\"Float64\" Name=\"pressure_gradient\" NumberOfComponents=\"3\" format=\"ascii\">")?;
-        for g in &s.gradient {
-            writeln!(w, "{:e} {:e} {:e}", g.x, g.y, g.z)?;
-        }
-        writeln!(w, "</DataArray>")?;
-        writeln!(w, "</CellData></Piece></ImageData></VTKFile>")?;
-        Ok(())
+        let arrays = [
+            Array::scalar("fluid_pressure", &s.pressure),
+            Array::scalar("prescribed_pressure", &prescribed),
+            Array::scalar("porosity", &s.porosity),
+            Array::scalar("permeability", &permeability),
+            Array::vector("pressure_gradient", &s.gradient),
+        ];
+        let image = Image { cells: grid.n, origin: grid.lo, spacing: grid.h };
+        write_image(w, &image, &Attributes { scalars: Some("fluid_pressure"), vectors: Some("pressure_gradient"), arrays: &arrays })
     }
 
     /// The Eq 12 force on a grain of radius `r` at `x`, N.

@@ -112,11 +112,10 @@ fn a_large_gradient_closes_the_wide_channel() {
     assert_eq!(large.end.0, 0.0, "dp/dx = -10 kPa/m did not close the wide channel: W = {} m", large.end.0);
 }
 
-fn vtk_array(xml: &str, name: &str) -> Vec<f64> {
-    let start = xml.find(&format!("Name=\"{name}\"")).unwrap_or_else(|| panic!("no array {name}"));
-    let body = &xml[start..];
-    let body = &body[body.find('>').unwrap() + 1..body.find("</DataArray>").unwrap()];
-    body.split_whitespace().map(|v| v.parse::<f64>().expect("a number")).collect()
+/// The values of the array named `name` (`Points` for the points) of a VTK file's bytes.
+fn vtk_array(bytes: &[u8], name: &str) -> Vec<f64> {
+    let arrays = esker_core::vtk::read_arrays(bytes).unwrap();
+    arrays.into_iter().find(|a| a.name == name).unwrap_or_else(|| panic!("no array {name}")).values
 }
 
 /// The cheap check of the wet channel's boundary conditions in the real scene (a few
@@ -149,7 +148,8 @@ fn quick_wet_channel_keeps_the_imposed_gradient_in_the_bed() {
     fluid.sort();
     assert!(fluid.len() >= 2, "fluid frames: {fluid:?}");
     let last = fluid.last().unwrap();
-    let xml = std::fs::read_to_string(last).unwrap();
+    let bytes = std::fs::read(last).unwrap();
+    let xml = String::from_utf8_lossy(&bytes);
     let attr = |key: &str| -> Vec<f64> {
         let s = &xml[xml.find(&format!("{key}=\"")).unwrap() + key.len() + 2..];
         s[..s.find('"').unwrap()].split_whitespace().map(|v| v.parse().unwrap()).collect()
@@ -158,8 +158,8 @@ fn quick_wet_channel_keeps_the_imposed_gradient_in_the_bed() {
     let (nx, ny, nz) = (ext[1] as usize, ext[3] as usize, ext[5] as usize);
     let (origin, h) = (attr("Origin"), attr("Spacing"));
     let lx = origin[0] + nx as f64 * h[0];
-    let grad = vtk_array(&xml, "pressure_gradient");
-    let (p, held) = (vtk_array(&xml, "fluid_pressure"), vtk_array(&xml, "prescribed_pressure"));
+    let grad = vtk_array(&bytes, "pressure_gradient");
+    let (p, held) = (vtk_array(&bytes, "fluid_pressure"), vtk_array(&bytes, "prescribed_pressure"));
     assert_eq!((p.len(), held.len(), grad.len()), (nx * ny * nz, nx * ny * nz, 3 * nx * ny * nz));
     let height = nz as f64 * h[2];
     let far = lx - 2.0 * height;
@@ -176,13 +176,8 @@ fn quick_wet_channel_keeps_the_imposed_gradient_in_the_bed() {
     assert!(n > 0 && (g / -10e3 - 1.0).abs() < 0.1, "bed ∂p/∂x = {g} Pa/m over {n} cells (imposed −10 kPa/m)");
     // The grains of the same frame.
     let frame = last.file_stem().unwrap().to_str().unwrap().trim_start_matches("fluid_").to_string();
-    let vtu = std::fs::read_to_string(snaps.join(format!("grains_{frame}.vtu"))).unwrap();
-    let pts = {
-        let s = &vtu[vtu.find("<Points>").unwrap()..];
-        let s = &s[s.find('>').unwrap() + 1..];
-        let s = &s[s.find('>').unwrap() + 1..s.find("</DataArray>").unwrap()];
-        s.split_whitespace().map(|v| v.parse::<f64>().unwrap()).collect::<Vec<_>>()
-    };
+    let vtu = std::fs::read(snaps.join(format!("grains_{frame}.vtu"))).unwrap();
+    let pts = vtk_array(&vtu, "Points");
     let (r, fx, fz) = (vtk_array(&vtu, "radius"), vtk_array(&vtu, "fluid_force_x"), vtk_array(&vtu, "fluid_force_z"));
     let (mut jx, mut jz, mut m) = (0.0, 0.0, 0);
     for i in 0..r.len() {

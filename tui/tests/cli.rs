@@ -52,8 +52,8 @@ fn run_writes_csv_vtk_pvd_and_a_summary_with_the_csv_names() {
     assert!(frames >= 3, "{pvd}");
     for line in pvd.lines().filter(|l| l.contains("file=")) {
         let file = line.split("file=\"").nth(1).unwrap().split('"').next().unwrap();
-        let vtu = std::fs::read_to_string(out.join(file)).unwrap();
-        assert!(vtu.contains("NumberOfPoints=\"20\"") && vtu.contains("contact_pressure"));
+        let f = esker_analysis::frames::read_frame(&out.join(file), esker_analysis::frames::Fields::Only(&["contact_pressure"])).unwrap();
+        assert_eq!((f.len(), f.scalar("contact_pressure").unwrap().len()), (20, 20), "{file}");
     }
     assert!(out.join("restart.esk").exists());
 }

@@ -158,8 +158,8 @@ fn render_draws_a_real_run_and_names_what_is_missing() {
     assert!(e.contains(&format!("{}: no such folder", missing.display())), "{e}");
     // A truncated frame is an error naming the file, not a panic.
     let frame = run.join("snapshots/grains_00003.vtu");
-    let text = std::fs::read_to_string(&frame).unwrap();
-    std::fs::write(&frame, &text[..text.len() / 2]).unwrap();
+    let bytes = std::fs::read(&frame).unwrap();
+    std::fs::write(&frame, &bytes[..bytes.len() / 2]).unwrap();
     let e = fails(&[run.as_os_str()]);
     assert!(e.contains("grains_00003.vtu") && e.contains("truncated file?"), "{e}");
     let _ = std::fs::remove_dir_all(&run);

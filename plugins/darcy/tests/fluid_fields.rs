@@ -59,12 +59,12 @@ fn scene() -> DemScene {
     s
 }
 
-/// The values of the `DataArray` named `name`.
-fn array(xml: &str, name: &str) -> Vec<f64> {
-    let start = xml.find(&format!("Name=\"{name}\"")).unwrap_or_else(|| panic!("no array {name}"));
-    let body = &xml[start..];
-    let body = &body[body.find('>').unwrap() + 1..body.find("</DataArray>").unwrap()];
-    body.split_whitespace().map(|v| v.parse::<f64>().expect("a number")).collect()
+/// The values of the cell-data array named `name` of the file's `bytes`.
+fn array(bytes: &[u8], name: &str) -> Vec<f64> {
+    let arrays = esker_core::vtk::read_arrays(bytes).unwrap();
+    let a = arrays.into_iter().find(|a| a.name == name).unwrap_or_else(|| panic!("no array {name}"));
+    assert_eq!(a.section, "CellData", "{name}");
+    a.values
 }
 
 #[test]
@@ -73,17 +73,18 @@ fn the_scene_writes_the_fluid_grid_next_to_the_grains_with_one_value_per_cell() 
     let dir = tmp("fields");
     let files = s.write_fields(&dir, 3).unwrap();
     assert_eq!(files, vec![PathBuf::from("snapshots/grains_00003.vtu"), PathBuf::from("snapshots/fluid_00003.vti")]);
-    let xml = std::fs::read_to_string(dir.join(&files[1])).unwrap();
-    assert!(xml.contains("<VTKFile type=\"ImageData\""));
+    let bytes = std::fs::read(dir.join(&files[1])).unwrap();
+    let xml = String::from_utf8_lossy(&bytes);
+    assert!(xml.contains("<VTKFile type=\"ImageData\"") && xml.contains("<AppendedData encoding=\"raw\">"));
     // ⌊0.3/0.05⌋ = 5 (0.3/0.05 rounds below 6) × 2 × 4 cells from the origin.
     assert!(xml.contains("WholeExtent=\"0 5 0 2 0 4\""), "{}", &xml[..300]);
     assert!(xml.contains("Origin=\"0 0 0\"") && xml.contains("Spacing=\"0.06 0.05 0.05\""), "{}", &xml[..300]);
     let n = 5 * 2 * 4;
-    let p = array(&xml, "fluid_pressure");
-    let phi = array(&xml, "porosity");
-    let k = array(&xml, "permeability");
-    let prescribed = array(&xml, "prescribed_pressure");
-    let grad = array(&xml, "pressure_gradient");
+    let p = array(&bytes, "fluid_pressure");
+    let phi = array(&bytes, "porosity");
+    let k = array(&bytes, "permeability");
+    let prescribed = array(&bytes, "prescribed_pressure");
+    let grad = array(&bytes, "pressure_gradient");
     assert_eq!((p.len(), phi.len(), k.len(), prescribed.len(), grad.len()), (n, n, n, n, 3 * n));
     // The values are the solver's, cell by cell (x fastest, as VTK orders cells).
     let fields = s.fluids[0].module.grain_fields(&s.world);
@@ -100,6 +101,16 @@ fn the_scene_writes_the_fluid_grid_next_to_the_grains_with_one_value_per_cell() 
     }
     // The pressure drops towards +x, as the held faces impose.
     assert!(p[0] > p[4]);
+    // The grain frame holds the module's grain fields and the grains' own bits (binary
+    // data: nothing lost to printing).
+    let grains = esker_core::vtk::read_arrays(&std::fs::read(dir.join(&files[0])).unwrap()).unwrap();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for (name, values) in fields.iter().map(|(n, v)| (n.as_str(), v.as_slice())).chain([("radius", s.world.grains.radius.as_slice())]) {
+        let a = grains.iter().find(|a| a.name == name && a.section == "PointData").unwrap_or_else(|| panic!("no grain field {name}"));
+        assert_eq!(bits(&a.values), bits(values), "grain field {name}");
+    }
+    let points: Vec<f64> = s.world.grains.position.iter().flat_map(|p| p.to_array()).collect();
+    assert_eq!(bits(&grains[0].values), bits(&points), "grain centres");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

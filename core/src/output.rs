@@ -71,31 +71,32 @@ impl Observer for CsvWriter {
         // kept beside as `observables.before-resume.csv`, so no value is lost.
         if let Some(t_resume) = info.resumed_at {
             if let Ok(old) = std::fs::read_to_string(&self.path) {
-                let mut lines = old.lines();
-                if let Some(old_header) = lines.next() {
+                // Read with the csv crate (quoted cells, a last row cut short by a kill);
+                // a row that does not parse, or whose time is not a number, is dropped.
+                let mut rows = csv::ReaderBuilder::new().flexible(true).from_reader(old.as_bytes());
+                let old_names = rows.headers().cloned().unwrap_or_default();
+                if !old_names.is_empty() {
                     let names: Vec<&str> = header.split(',').collect();
-                    let old_names: Vec<&str> = old_header.split(',').collect();
-                    let map: Vec<Option<usize>> =
-                        names.iter().map(|n| old_names.iter().position(|o| o == n)).collect();
-                    if old_header != header {
+                    let same = old_names.iter().eq(names.iter().copied());
+                    let map: Vec<Option<usize>> = names.iter().map(|n| old_names.iter().position(|o| o == *n)).collect();
+                    if !same {
                         std::fs::write(self.path.with_file_name("observables.before-resume.csv"), &old)?;
                     }
                     let mut f = BufWriter::new(File::create(&self.path)?);
                     writeln!(f, "{header}")?;
-                    for l in lines {
-                        let t: f64 = l.split(',').next().and_then(|v| v.parse().ok()).unwrap_or(f64::INFINITY);
+                    let mut out = csv::WriterBuilder::new().flexible(true).from_writer(f);
+                    for row in rows.records().filter_map(Result::ok) {
+                        let t: f64 = row.get(0).and_then(|v| v.parse().ok()).unwrap_or(f64::INFINITY);
                         if t <= t_resume * (1.0 + 1e-12) {
-                            if old_header == header {
-                                writeln!(f, "{l}")?;
+                            if same {
+                                out.write_record(&row)?;
                             } else {
-                                let cells: Vec<&str> = l.split(',').collect();
-                                let row: Vec<&str> =
-                                    map.iter().map(|k| k.and_then(|k| cells.get(k).copied()).unwrap_or("")).collect();
-                                writeln!(f, "{}", row.join(","))?;
+                                out.write_record(map.iter().map(|k| k.and_then(|k| row.get(k)).unwrap_or("")))?;
                             }
                         }
                     }
-                    f.flush()?;
+                    out.flush()?;
+                    drop(out);
                     let f = std::fs::OpenOptions::new().append(true).open(&self.path)?;
                     self.file = Some(BufWriter::new(f));
                     return Ok(());
@@ -228,6 +229,14 @@ mod tests {
             "time,stage,a,c,b\n0e0,main,1,,2\n1e0,main,3,,4\n"
         );
         assert_eq!(std::fs::read_to_string(dir.join("observables.before-resume.csv")).unwrap(), old);
+        // Rows cut short (a run killed mid-row), empty cells, quoted cells and a row whose
+        // time is not a number; a column dropped by the new esker.
+        let old = "time,stage,a,b\n0e0,\"main, first\",1,\n1e0,main,,4\nx,main,9,9\n1e0,ma";
+        std::fs::write(dir.join("observables.csv"), old).unwrap();
+        let mut w = CsvWriter::new(&dir);
+        w.on_start(&info(&["b"], Some(1.0))).unwrap();
+        drop(w);
+        assert_eq!(std::fs::read_to_string(dir.join("observables.csv")).unwrap(), "time,stage,b\n0e0,\"main, first\",\n1e0,main,4\n1e0,ma,\n");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

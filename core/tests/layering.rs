@@ -12,7 +12,7 @@ use std::path::Path;
 /// core's top-level modules, bottom layer first.
 const LAYERS: &[&[&str]] = &[
     // Foundations: values, errors, messages and the stop flag; import nothing of the crate.
-    &["error", "finite", "fluid", "geometry", "grains", "rng", "log", "stage", "stop"],
+    &["error", "finite", "fluid", "geometry", "grains", "rng", "log", "stage", "stop", "vtk"],
     // Neighbour search, grain placement, the output-folder lock.
     &["neighbors", "packing", "lock"],
     // The DEM kernel's hot state and passes.

@@ -1,4 +1,5 @@
-//! Writers: ParaView `.vtu`/`.pvd` and the observables CSV. The CSV and PVD writers are
+//! Writers: ParaView `.vtu`/`.pvd` (the VTK files themselves through [`crate::vtk`]) and
+//! the observables CSV. The CSV and PVD writers are
 //! [`Observer`]s that a front end attaches to a run ([`run_writers`]); they know the
 //! run's events ([`crate::observer`]), not the runner.
 
@@ -9,53 +10,23 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 
 use crate::observer::{Observer, RunInfo, RunOutcome, Sample};
+use crate::vtk;
 
-/// Writes grains as VTK unstructured-grid points (ASCII), with scalar and vector point data.
+/// Writes grains as a VTK UnstructuredGrid of points ([`crate::vtk::write_points`]:
+/// binary data appended raw, one `VTK_VERTEX` cell per grain), with the scalar and then
+/// the vector point data in the order given (`radius` is the active scalar).
 pub fn write_vtu_points(
     w: &mut impl Write,
     points: &[DVec3],
     scalars: &[(String, Vec<f64>)],
     vectors: &[(&str, &[DVec3])],
 ) -> io::Result<()> {
-    let n = points.len();
-    writeln!(w, "<?xml version=\"1.0\"?>")?;
-    writeln!(w, "<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">")?;
-    writeln!(w, "<UnstructuredGrid><Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">")?;
-    writeln!(w, "<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">")?;
-    for p in points {
-        writeln!(w, "{} {} {}", p.x, p.y, p.z)?;
-    }
-    writeln!(w, "</DataArray></Points>")?;
-    writeln!(w, "<Cells><DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">")?;
-    for i in 0..n {
-        write!(w, "{i} ")?;
-    }
-    writeln!(w, "\n</DataArray><DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">")?;
-    for i in 0..n {
-        write!(w, "{} ", i + 1)?;
-    }
-    writeln!(w, "\n</DataArray><DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">")?;
-    for _ in 0..n {
-        write!(w, "1 ")?;
-    }
-    writeln!(w, "\n</DataArray></Cells>")?;
-    writeln!(w, "<PointData Scalars=\"radius\">")?;
-    for (name, values) in scalars {
-        writeln!(w, "<DataArray type=\"Float64\" Name=\"{name}\" format=\"ascii\">")?;
-        for v in values {
-            writeln!(w, "{v}")?;
-        }
-        writeln!(w, "</DataArray>")?;
-    }
-    for (name, values) in vectors {
-        writeln!(w, "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"3\" format=\"ascii\">")?;
-        for v in values.iter() {
-            writeln!(w, "{} {} {}", v.x, v.y, v.z)?;
-        }
-        writeln!(w, "</DataArray>")?;
-    }
-    writeln!(w, "</PointData></Piece></UnstructuredGrid></VTKFile>")?;
-    Ok(())
+    let arrays: Vec<vtk::Array> = scalars
+        .iter()
+        .map(|(name, values)| vtk::Array::scalar(name, values))
+        .chain(vectors.iter().map(|(name, values)| vtk::Array::vector(name, values)))
+        .collect();
+    vtk::write_points(w, points, &vtk::Attributes { scalars: Some("radius"), vectors: None, arrays: &arrays })
 }
 
 /// The file writers of a run folder `dir`: `observables.csv` ([`CsvWriter`]) and
@@ -100,31 +71,32 @@ impl Observer for CsvWriter {
         // kept beside as `observables.before-resume.csv`, so no value is lost.
         if let Some(t_resume) = info.resumed_at {
             if let Ok(old) = std::fs::read_to_string(&self.path) {
-                let mut lines = old.lines();
-                if let Some(old_header) = lines.next() {
+                // Read with the csv crate (quoted cells, a last row cut short by a kill);
+                // a row that does not parse, or whose time is not a number, is dropped.
+                let mut rows = csv::ReaderBuilder::new().flexible(true).from_reader(old.as_bytes());
+                let old_names = rows.headers().cloned().unwrap_or_default();
+                if !old_names.is_empty() {
                     let names: Vec<&str> = header.split(',').collect();
-                    let old_names: Vec<&str> = old_header.split(',').collect();
-                    let map: Vec<Option<usize>> =
-                        names.iter().map(|n| old_names.iter().position(|o| o == n)).collect();
-                    if old_header != header {
+                    let same = old_names.iter().eq(names.iter().copied());
+                    let map: Vec<Option<usize>> = names.iter().map(|n| old_names.iter().position(|o| o == *n)).collect();
+                    if !same {
                         std::fs::write(self.path.with_file_name("observables.before-resume.csv"), &old)?;
                     }
                     let mut f = BufWriter::new(File::create(&self.path)?);
                     writeln!(f, "{header}")?;
-                    for l in lines {
-                        let t: f64 = l.split(',').next().and_then(|v| v.parse().ok()).unwrap_or(f64::INFINITY);
+                    let mut out = csv::WriterBuilder::new().flexible(true).from_writer(f);
+                    for row in rows.records().filter_map(Result::ok) {
+                        let t: f64 = row.get(0).and_then(|v| v.parse().ok()).unwrap_or(f64::INFINITY);
                         if t <= t_resume * (1.0 + 1e-12) {
-                            if old_header == header {
-                                writeln!(f, "{l}")?;
+                            if same {
+                                out.write_record(&row)?;
                             } else {
-                                let cells: Vec<&str> = l.split(',').collect();
-                                let row: Vec<&str> =
-                                    map.iter().map(|k| k.and_then(|k| cells.get(k).copied()).unwrap_or("")).collect();
-                                writeln!(f, "{}", row.join(","))?;
+                                out.write_record(map.iter().map(|k| k.and_then(|k| row.get(k)).unwrap_or("")))?;
                             }
                         }
                     }
-                    f.flush()?;
+                    out.flush()?;
+                    drop(out);
                     let f = std::fs::OpenOptions::new().append(true).open(&self.path)?;
                     self.file = Some(BufWriter::new(f));
                     return Ok(());
@@ -257,6 +229,14 @@ mod tests {
             "time,stage,a,c,b\n0e0,main,1,,2\n1e0,main,3,,4\n"
         );
         assert_eq!(std::fs::read_to_string(dir.join("observables.before-resume.csv")).unwrap(), old);
+        // Rows cut short (a run killed mid-row), empty cells, quoted cells and a row whose
+        // time is not a number; a column dropped by the new esker.
+        let old = "time,stage,a,b\n0e0,\"main, first\",1,\n1e0,main,,4\nx,main,9,9\n1e0,ma";
+        std::fs::write(dir.join("observables.csv"), old).unwrap();
+        let mut w = CsvWriter::new(&dir);
+        w.on_start(&info(&["b"], Some(1.0))).unwrap();
+        drop(w);
+        assert_eq!(std::fs::read_to_string(dir.join("observables.csv")).unwrap(), "time,stage,b\n0e0,\"main, first\",\n1e0,main,4\n1e0,ma,\n");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -442,7 +442,7 @@ impl PairLaw for HookeanCoulomb {
         };
         // SAFETY: the caller's contract.
         unsafe {
-            if c.damping_factor > 0.0 {
+            if c.damping_factor > 0.0 || p.tangential_stiffness.is_some() {
                 rows::pair_rows::<DIAG, true>(c, rows)
             } else {
                 rows::pair_rows::<DIAG, false>(c, rows)

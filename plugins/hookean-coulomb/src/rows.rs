@@ -184,7 +184,9 @@ pub(crate) struct Constants {
     pub friction: f64,
     /// γ_n, N s/m.
     pub normal_damping: f64,
-    /// 2 ζ of mass-scaled damping (used when the loop's `SCALED`).
+    /// 2 ζ of mass-scaled damping, 0 for `normal_damping` (read when the loop's
+    /// `SCALED`: the instance for an own k_t or mass-scaled damping; the default loop
+    /// takes k_t = k_n and γ_n = `normal_damping` without computing either).
     pub damping_factor: f64,
     /// γ_t, N s/m.
     pub tangential_damping: f64,
@@ -327,7 +329,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool, const SCALED: bool>(c: Constant
             &vty[..m],
             &vtz[..m],
             &fnm[..m],
-            &kkt[..m],
+            if SCALED { &kkt[..m] } else { &kk[..m] },
             &tt[..m],
             &ri[..m],
             &rj[..m],
@@ -407,10 +409,11 @@ unsafe fn contact_phase<const DIAG: bool, const SCALED: bool>(
             *onz.get_unchecked_mut(q) = n.z;
             *oov.get_unchecked_mut(q) = overlap;
             *ok.get_unchecked_mut(q) = k;
-            *okt.get_unchecked_mut(q) = c.tangential_factor * (ri + rj) + c.tangential_constant;
             if SCALED {
+                *okt.get_unchecked_mut(q) = c.tangential_factor * (ri + rj) + c.tangential_constant;
                 let (mi, mj) = (*mass.get_unchecked(a), *mass.get_unchecked(b));
-                *og.get_unchecked_mut(q) = mass_scaled_damping(c.damping_factor, k, mi, mj);
+                let scaled = mass_scaled_damping(c.damping_factor, k, mi, mj);
+                *og.get_unchecked_mut(q) = select(c.damping_factor > 0.0, scaled, c.normal_damping);
             }
             *ot.get_unchecked_mut(q) = select(touching, 1.0, 0.0);
             *ori.get_unchecked_mut(q) = ri;

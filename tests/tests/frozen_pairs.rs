@@ -270,6 +270,7 @@ impl Kernel {
             domain: &self.domain,
             walls: &[],
             wall_contacts: &[],
+            wall_friction: &[],
         };
         let (_, maxima, _) =
             step::run(StepMode::Fused, &self.law, &self.domain, &mut self.grains, &mut self.pairs, &sp, ForceStart::Walls, None);

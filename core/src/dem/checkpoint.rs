@@ -26,6 +26,36 @@ pub(super) struct Checkpoint {
     pub(super) fluid_states: Vec<Vec<u8>>,
 }
 
+/// A named section after the [`Checkpoint`] in a restart payload: state that only some
+/// scenes have (the springs of contacts on walls with friction, `wall-springs`), so that
+/// a scene without it writes the bytes it wrote before the section existed and older
+/// restart files (no sections) still load. Each section's bytes are postcard.
+#[derive(Serialize, Deserialize)]
+pub(super) struct Extra {
+    /// The section's name.
+    pub(super) name: String,
+    /// Its postcard bytes.
+    pub(super) bytes: Vec<u8>,
+}
+
+/// The names of the sections this version reads.
+pub(super) const EXTRA_WALL_SPRINGS: &str = "wall-springs";
+
+/// Splits a payload into the checkpoint and its sections (none in files from before
+/// sections existed); a section this version does not know is refused.
+pub(super) fn read_payload(payload: &[u8]) -> Result<(Checkpoint, Vec<Extra>), ModelError> {
+    let bad = |e: postcard::Error| ModelError::Checkpoint(e.to_string());
+    let (ck, rest): (Checkpoint, &[u8]) = postcard::take_from_bytes(payload).map_err(bad)?;
+    let extras: Vec<Extra> = if rest.is_empty() { Vec::new() } else { postcard::from_bytes(rest).map_err(bad)? };
+    if let Some(e) = extras.iter().find(|e| e.name != EXTRA_WALL_SPRINGS) {
+        return Err(ModelError::Checkpoint(format!(
+            "the restart file has a section `{}` this version of esker does not know: it was written by a newer one",
+            e.name
+        )));
+    }
+    Ok((ck, extras))
+}
+
 /// Magic number and format version of checkpoints. postcard is not self-describing:
 /// bump the digit whenever a checkpointed struct (World, GrainSet, NeighborList, ...)
 /// changes, so old files are refused with a clear message instead of misread.
@@ -72,6 +102,5 @@ pub fn decode_checkpoint<'a>(kind: &str, bytes: &'a [u8]) -> Result<&'a [u8], Mo
 
 /// The world stored in a DEM checkpoint payload.
 pub fn world_from_checkpoint(payload: &[u8]) -> Result<World, ModelError> {
-    let ck: Checkpoint = postcard::from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
-    Ok(ck.world)
+    Ok(read_payload(payload)?.0.world)
 }

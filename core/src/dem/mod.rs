@@ -13,8 +13,9 @@
 //!    (the drift comes out of the previous step's sweep);
 //! 2. pair forces of every candidate pair, block by block, through the [`ContactLaw`]
 //!    into the per-pair result (force, torque on i, torque on j);
-//! 3. grain-wall contacts (frictionless walls, the wall reactions summed in grain
-//!    order), then the boundary-condition and fluid modules' hooks (ice-wall load,
+//! 3. grain-wall contacts (their normal forces, the wall reactions summed in grain
+//!    order; on walls the law gives friction, the tangential springs carried from the
+//!    last step, `friction`), then the boundary-condition and fluid modules' hooks (ice-wall load,
 //!    Eq 12); modules that add grain forces get accumulators to add them to;
 //! 4. dynamic walls' accelerations;
 //! 5. one sweep per grain ([`crate::kernel::sweep`]): gather its pair results in a fixed
@@ -51,11 +52,13 @@ use crate::scenario::{IntegrationParameters, StageSpec};
 pub use crate::kernel::{GRAIN_CHUNK, PAIR_CHUNK};
 
 mod checkpoint;
+mod friction;
 mod step;
 mod walls;
 
 use checkpoint::Checkpoint;
 pub use checkpoint::{decode_checkpoint, encode_checkpoint, fnv1a, world_from_checkpoint};
+use friction::WallFrictionState;
 use walls::WallCandidates;
 
 /// A module with the stages it is active in.
@@ -125,6 +128,8 @@ pub struct DemScene {
     pairs: HotPairs,
     wall_contacts: Vec<WallContact>,
     wall_candidates: WallCandidates,
+    /// The tangential parts and springs of contacts on walls with friction.
+    wall_friction: WallFrictionState,
     has_prev_acceleration: bool,
     last_max_overlap: f64,
     last_max_step_move: f64,
@@ -175,6 +180,7 @@ impl DemScene {
             pairs: HotPairs { skin, ..Default::default() },
             wall_contacts: Vec::new(),
             wall_candidates: WallCandidates::default(),
+            wall_friction: WallFrictionState::default(),
             has_prev_acceleration: false,
             last_max_overlap: 0.0,
             last_max_step_move: 0.0,
@@ -520,13 +526,28 @@ impl Model for DemScene {
             boundary_states: self.boundaries.iter().map(|b| b.module.save_state()).collect(),
             fluid_states: self.fluids.iter().map(|f| f.module.save_state()).collect(),
         };
-        let payload = postcard::to_allocvec(&ck).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+        let bad = |e: postcard::Error| ModelError::Checkpoint(e.to_string());
+        let mut payload = postcard::to_allocvec(&ck).map_err(bad)?;
+        let mut extras = Vec::new();
+        if !self.wall_friction.springs.is_empty() {
+            let bytes = postcard::to_allocvec(&self.wall_friction.springs).map_err(bad)?;
+            extras.push(checkpoint::Extra { name: checkpoint::EXTRA_WALL_SPRINGS.into(), bytes });
+        }
+        if !extras.is_empty() {
+            payload.extend(postcard::to_allocvec(&extras).map_err(bad)?);
+        }
         Ok(encode_checkpoint("dem", &payload))
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
         let payload = decode_checkpoint("dem", bytes)?;
-        let ck: Checkpoint = postcard::from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+        let (ck, extras) = checkpoint::read_payload(payload)?;
+        let mut wall_springs = Vec::new();
+        for e in &extras {
+            if e.name == checkpoint::EXTRA_WALL_SPRINGS {
+                wall_springs = postcard::from_bytes(&e.bytes).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+            }
+        }
         if ck.boundary_states.len() != self.boundaries.len() || ck.fluid_states.len() != self.fluids.len() {
             return Err(ModelError::Checkpoint("the checkpoint was written by a scene with other modules".into()));
         }
@@ -556,6 +577,8 @@ impl Model for DemScene {
         self.drift = None;
         // Made from the old positions under the same build count: make it again.
         self.wall_candidates = WallCandidates::default();
+        self.wall_friction.clear();
+        self.wall_friction.springs = wall_springs;
         Ok(())
     }
 }

@@ -241,6 +241,7 @@ impl DemScene {
         let mut wall_overlap = 0.0f64;
         if self.world.walls.walls.is_empty() {
             self.wall_contacts.clear();
+            self.wall_friction.clear();
         } else {
             let walls = &self.world.walls.walls;
             self.wall_candidates.refresh(walls, &self.grains, self.pairs.builds, self.pairs.skin, &self.world.domain);
@@ -248,6 +249,11 @@ impl DemScene {
             let ctx = WallContext { grains: self.grains.arrays(), domain: &self.world.domain, dt };
             self.contact.wall_forces(&ctx, &mut self.wall_contacts);
             self.contact_failure()?;
+            if self.wall_friction.prepare(&*self.contact, walls, &self.grains, &self.wall_contacts) {
+                self.contact.wall_friction_forces(&ctx, &self.wall_contacts, &mut self.wall_friction.entries);
+                self.contact_failure()?;
+                self.wall_friction.keep(&self.grains, &self.wall_contacts);
+            }
             for wall in self.world.walls.walls.iter_mut() {
                 wall.grain_force = 0.0;
             }
@@ -269,6 +275,13 @@ impl DemScene {
             g.torque.resize(g.len(), DVec3::ZERO);
             for c in &self.wall_contacts {
                 g.force[c.grain as usize] += self.world.walls.walls[c.wall as usize].normal * c.force;
+            }
+            for (c, e) in self.wall_contacts.iter().zip(&self.wall_friction.entries) {
+                if e.friction > 0.0 {
+                    let i = c.grain as usize;
+                    g.force[i] += e.force;
+                    g.torque[i] += e.torque(self.grains.radius[i]);
+                }
             }
         }
         for b in self.boundaries.iter_mut().filter(|b| b.active) {
@@ -311,6 +324,7 @@ impl DemScene {
             domain: &self.world.domain,
             walls: &self.world.walls.walls,
             wall_contacts: &self.wall_contacts,
+            wall_friction: &self.wall_friction.entries,
         };
         let start = if touching {
             ForceStart::Accumulators(&self.world.grains.force, &self.world.grains.torque)

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use super::{HotGrains, HotPairs, SharedMut, GRAIN_CHUNK};
 use crate::geometry::{Domain, Wall};
 use crate::grains::GrainFlags;
-use crate::plugin::WallContact;
+use crate::plugin::{WallContact, WallFriction};
 
 /// Where each grain's force starts before the pair forces are added.
 pub enum ForceStart<'a> {
@@ -56,6 +56,9 @@ pub struct SweepParams<'a> {
     pub domain: &'a Domain,
     /// Walls (normals of the wall contacts).
     pub walls: &'a [Wall],
+    /// The tangential parts of the wall contacts, one per contact in their order, or
+    /// empty when no wall has friction.
+    pub wall_friction: &'a [WallFriction],
     /// This step's wall contacts, sorted by grain, then wall.
     pub wall_contacts: &'a [WallContact],
 }
@@ -200,8 +203,8 @@ impl<'a> GrainPass<'a> {
     /// wall contacts (at or before `i`'s first one).
     #[inline(always)]
     fn start_of(&self, i: usize, wc: &mut usize) -> (DVec3, DVec3, f64) {
-        let (contacts, walls) = (self.s.wall_contacts, self.s.walls);
-        let (mut f, t) = match &self.start {
+        let (contacts, walls, friction) = (self.s.wall_contacts, self.s.walls, self.s.wall_friction);
+        let (mut f, mut t) = match &self.start {
             ForceStart::Walls => (DVec3::ZERO, DVec3::ZERO),
             ForceStart::Accumulators(f, t) => (f[i], t[i]),
         };
@@ -210,6 +213,12 @@ impl<'a> GrainPass<'a> {
             let c = &contacts[*wc];
             if let ForceStart::Walls = self.start {
                 f += walls[c.wall as usize].normal * c.force;
+                // A wall with friction (the law's `wall_friction` > 0): its tangential
+                // force and torque; frictionless contacts add nothing, not even a zero.
+                if let Some(e) = friction.get(*wc).filter(|e| e.friction > 0.0) {
+                    f += e.force;
+                    t += e.torque(self.radius[i]);
+                }
             }
             nsum += c.force;
             *wc += 1;

@@ -8,8 +8,9 @@
 //!   springs and result slots ([`PairResults`], one [`PairResult`] per pair);
 //! - [`PairInput`] and [`PairForce`]: one pair's inputs and result, for a law written one
 //!   pair at a time ([`PairLaw`]);
-//! - [`WallContext`] and [`WallContact`]: the grain-wall contacts (walls are
-//!   frictionless: only a normal force).
+//! - [`WallContext`] and [`WallContact`]: the grain-wall contacts and their normal
+//!   force; [`WallFriction`]: the tangential part of a contact on a wall with friction
+//!   (μ_w > 0, a law's own parameter), with its tangential spring.
 //!
 //! All quantities are SI: positions and overlaps in m, velocities in m/s, angular
 //! velocities in rad/s, forces in N, torques in N m.
@@ -232,6 +233,38 @@ pub struct WallContact {
     pub approach_speed: f64,
     /// Output: normal force magnitude pushing the grain away from the wall, N (≥ 0).
     pub force: f64,
+}
+
+/// The tangential part of one grain-wall contact on a wall with friction (μ_w > 0),
+/// one per [`WallContact`] of the step and in its order; the core fills the inputs and
+/// carries `spring` from step to step while the grain touches the wall (a contact that
+/// opens forgets it, as a pair's does), the law writes `spring` and `force`. The core
+/// adds `force` to the grain and the torque (−r n) × `force`, r the grain's radius.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WallFriction {
+    /// Coulomb friction coefficient μ_w of the wall (0: the law leaves the entry alone).
+    pub friction: f64,
+    /// The wall's unit normal, pointing into the grains.
+    pub normal: DVec3,
+    /// Velocity of the grain's contact point relative to the wall, tangential part,
+    /// v_t = v + ω × (−r n) − ((v + ω × (−r n))·n) n, m/s (walls move along their normal
+    /// only).
+    pub tangential_velocity: DVec3,
+    /// In: the tangential spring (elastic tangential displacement) of the last step, m;
+    /// out: this step's, in the wall's plane.
+    pub spring: DVec3,
+    /// Output: the tangential (friction) force on the grain, N (|force| ≤ μ_w times the
+    /// contact's normal force).
+    pub force: DVec3,
+}
+
+impl WallFriction {
+    /// The torque of the friction force on a grain of radius `r` (m) about its centre,
+    /// (−r n) × force, N m.
+    #[inline]
+    pub fn torque(&self, r: f64) -> DVec3 {
+        (self.normal * -r).cross(self.force)
+    }
 }
 
 /// Inputs of a grain-wall contact call.

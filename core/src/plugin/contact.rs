@@ -10,7 +10,7 @@
 
 use glam::DVec3;
 
-use super::batch::{GrainArrays, PairBlock, PairContext, PairForce, PairInput, WallContact, WallContext};
+use super::batch::{GrainArrays, PairBlock, PairContext, PairForce, PairInput, WallContact, WallContext, WallFriction};
 use crate::grains::GrainSet;
 
 /// A grain-grain and grain-wall contact law, called on blocks of pairs.
@@ -32,8 +32,20 @@ pub trait ContactLaw: Send + Sync {
     /// of the smaller radius, max(0, δ_n / min(r_i, r_j)), so the core can stop a run
     /// whose contacts are too soft.
     fn pair_block(&self, ctx: &PairContext<'_>, block: &mut PairBlock<'_>) -> f64;
-    /// Normal forces of a chunk of grain-wall contacts (walls are frictionless).
+    /// Normal forces of a chunk of grain-wall contacts (the friction, if any, comes after:
+    /// `wall_friction_forces`).
     fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]);
+    /// Coulomb friction coefficient μ_w of grain contacts with the wall named `wall`
+    /// (`ice`, `x-`, ...); 0 (the default, the paper's walls) leaves the wall
+    /// frictionless and costs nothing.
+    fn wall_friction(&self, _wall: &str) -> f64 {
+        0.0
+    }
+    /// Tangential forces of the contacts on walls with friction: for each `friction[k]`
+    /// with `friction > 0`, belonging to `contacts[k]` (whose normal force
+    /// [`ContactLaw::wall_forces`] wrote), the spring update and the friction force.
+    /// Called only when some wall has friction. Default: nothing (frictionless).
+    fn wall_friction_forces(&self, _ctx: &WallContext<'_>, _contacts: &[WallContact], _friction: &mut [WallFriction]) {}
     /// The error that stopped the law, if any (a dynamic plugin that failed or panicked
     /// inside [`ContactLaw::pair_block`] or another call). The scene checks it after each
     /// batch of calls and stops the run with [`ModelError::Module`]. Laws that cannot fail
@@ -58,8 +70,20 @@ pub trait PairLaw: Send + Sync + 'static {
     /// Force and torques of one pair at time step `dt` (s); `history` is the pair's
     /// tangential spring (m), updated in place.
     fn pair(&self, dt: f64, input: &PairInput, history: &mut DVec3) -> PairForce;
-    /// Normal forces of a chunk of grain-wall contacts (walls are frictionless).
+    /// Normal forces of a chunk of grain-wall contacts (the friction, if any, comes after:
+    /// `wall_friction_forces`).
     fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]);
+    /// Coulomb friction coefficient μ_w of grain contacts with the wall named `wall`
+    /// (`ice`, `x-`, ...); 0 (the default, the paper's walls) leaves the wall
+    /// frictionless and costs nothing.
+    fn wall_friction(&self, _wall: &str) -> f64 {
+        0.0
+    }
+    /// Tangential forces of the contacts on walls with friction: for each `friction[k]`
+    /// with `friction > 0`, belonging to `contacts[k]` (whose normal force
+    /// [`ContactLaw::wall_forces`] wrote), the spring update and the friction force.
+    /// Called only when some wall has friction. Default: nothing (frictionless).
+    fn wall_friction_forces(&self, _ctx: &WallContext<'_>, _contacts: &[WallContact], _friction: &mut [WallFriction]) {}
     /// The block loop itself; returns the block's largest
     /// [`overlap_fraction_bits`](crate::kernel::pairs::overlap_fraction_bits) as a
     /// double. The default calls [`PairLaw::pair`] pair by pair
@@ -94,5 +118,11 @@ impl<L: PairLaw> ContactLaw for L {
     }
     fn wall_forces(&self, ctx: &WallContext<'_>, contacts: &mut [WallContact]) {
         PairLaw::wall_forces(self, ctx, contacts)
+    }
+    fn wall_friction(&self, wall: &str) -> f64 {
+        PairLaw::wall_friction(self, wall)
+    }
+    fn wall_friction_forces(&self, ctx: &WallContext<'_>, contacts: &[WallContact], friction: &mut [WallFriction]) {
+        PairLaw::wall_friction_forces(self, ctx, contacts, friction)
     }
 }

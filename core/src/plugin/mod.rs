@@ -41,7 +41,7 @@ pub mod module;
 pub mod registry;
 pub mod world;
 
-pub use batch::{GrainArrays, PairBlock, PairContext, PairForce, PairInput, PairResult, PairResults, WallContact, WallContext};
+pub use batch::{GrainArrays, PairBlock, PairContext, PairForce, PairInput, PairResult, PairResults, WallContact, WallContext, WallFriction};
 pub use boundary::BoundaryCondition;
 pub use contact::{ContactLaw, PairLaw};
 pub use coupling::FluidCoupling;

@@ -8,8 +8,15 @@
 //!
 //! Stiffness k_n, by default π E (r_i + r_j) / 4 as in the authors' code (DESIGN §3:
 //! this reproduces the paper's Δt = 1.44e-6 s with Table 1; the printed Eq 11 is off by a
-//! factor 2), and k_t = k_n unless `tangential_stiffness` is given. Grain-wall contacts are frictionless with the stiffness of a pair of two
-//! equal grains, π E r_i / 2.
+//! factor 2), and k_t = k_n unless `tangential_stiffness` is given. Grain-wall contacts
+//! have the stiffness of a pair of two equal grains, π E r_i / 2.
+//!
+//! Walls are frictionless unless `wall_friction: μ_w` (every wall) or
+//! `wall_friction_by_name: {"z-": 0.5}` (single walls) gives them friction, as LAMMPS
+//! `fix wall/gran ... xmu`: each contact on such a wall then keeps a tangential spring in
+//! the wall's plane from step to step (the core carries it, and saves it in restart
+//! files), with k_t as above (the wall stiffness, or `tangential_stiffness`) and γ_t,
+//! capped at μ_w f_n ([`wall_friction_force`]). The torque (−r n) × f_t spins the grain.
 //!
 //! Other codes' stiffness settings ([`HookeanCoulombParams`]):
 //!
@@ -54,8 +61,9 @@ use esker_core::error::{ModelError, ParamError};
 use esker_core::grains::GrainSet;
 use esker_core::plugin::{
     BuildContext, ModuleInstance, ModuleKind, PairForce, PairInput, PairLaw, Plugin, PluginConfig, Registry, RegistryError,
-    TypedFactory, WallContact, WallContext,
+    TypedFactory, WallContact, WallContext, WallFriction,
 };
+use std::collections::BTreeMap;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -87,7 +95,8 @@ pub struct HookeanCoulombParams {
     pub normal_stiffness: Option<f64>,
     /// A constant tangential stiffness k_t, N/m, for the spring of every grain pair (LAMMPS
     /// `gran/hooke/history` `kt`; `kt NULL` there means 2/7 k_n). None: k_t = k_n of
-    /// each pair. (Grain-wall contacts are frictionless and have no tangential spring.)
+    /// each pair. On walls with friction it is also the grain-wall tangential stiffness
+    /// (None there: k_t = the contact's k_n).
     pub tangential_stiffness: Option<f64>,
     /// Coulomb friction coefficient μ (Table 1: 0.5).
     pub friction: f64,
@@ -101,8 +110,18 @@ pub struct HookeanCoulombParams {
     /// Coefficient of restitution of grain-wall contacts (m_eff = the grain's mass).
     /// None: `restitution` if given, else `normal_damping`.
     pub wall_restitution: Option<f64>,
-    /// Tangential viscous damping γ_t, N s/m (0 in the paper).
+    /// Tangential viscous damping γ_t, N s/m (0 in the paper), of pairs and of contacts
+    /// on walls with friction.
     pub tangential_damping: f64,
+    /// Coulomb friction coefficient μ_w of grain-wall contacts on every wall (LAMMPS
+    /// `fix wall/gran` `xmu`): a tangential spring with history on each contact, capped at
+    /// μ_w times its normal force, as between grains. 0 (the default, the paper's walls):
+    /// frictionless, no tangential force.
+    pub wall_friction: f64,
+    /// μ_w of single walls by name, over `wall_friction`: `{"z-": 0.5, "ice": 0.3}`. The
+    /// names are the walls' (`x-` ... `z+` of `lateral-walls`, `ice` of the ice wall, a
+    /// `plane-wall`'s `name`); a name no wall of the running stage has changes nothing.
+    pub wall_friction_by_name: BTreeMap<String, f64>,
 }
 
 impl Default for HookeanCoulombParams {
@@ -117,6 +136,8 @@ impl Default for HookeanCoulombParams {
             restitution: None,
             wall_restitution: None,
             tangential_damping: 0.0,
+            wall_friction: 0.0,
+            wall_friction_by_name: BTreeMap::new(),
         }
     }
 }
@@ -167,6 +188,17 @@ impl PluginConfig for HookeanCoulombParams {
         }
         if !(self.tangential_damping >= 0.0) {
             e.push(ParamError::new("tangential_damping", format!("damping {} N s/m must be ≥ 0", self.tangential_damping)));
+        }
+        if !(self.wall_friction >= 0.0 && self.wall_friction.is_finite()) {
+            e.push(ParamError::new("wall_friction", format!("wall friction coefficient {} must be ≥ 0", self.wall_friction)));
+        }
+        for (name, mu) in &self.wall_friction_by_name {
+            if !(*mu >= 0.0 && mu.is_finite()) {
+                e.push(ParamError::new(
+                    "wall_friction_by_name",
+                    format!("friction coefficient {mu} of wall `{name}` must be ≥ 0"),
+                ));
+            }
         }
         e
     }
@@ -301,6 +333,38 @@ impl HookeanCoulomb {
     #[inline]
     pub fn wall_stiffness(&self, r: f64) -> f64 {
         2.0 * self.stiffness_factor * r + self.stiffness_constant
+    }
+
+    /// Grain-wall tangential stiffness k_t, N/m (walls with friction): the constant
+    /// `tangential_stiffness`, or [`HookeanCoulomb::wall_stiffness`].
+    #[inline]
+    pub fn wall_tangential_stiffness(&self, r: f64) -> f64 {
+        match self.params.tangential_stiffness {
+            Some(kt) => kt,
+            None => self.wall_stiffness(r),
+        }
+    }
+}
+
+/// The tangential force of one contact on a wall with friction μ_w (`e.friction`) and
+/// normal force `normal_force` (N), tangential stiffness `kt` (N/m), damping `gamma_t`
+/// (N s/m), step `dt` (s): the spring is kept in the wall's plane, grows by v_t Δt, and
+/// the force −k_t ξ − γ_t v_t is capped at μ_w f_n, the spring then set to what the
+/// capped force holds (as for a pair, Eq 11).
+pub fn wall_friction_force(e: &mut WallFriction, normal_force: f64, kt: f64, gamma_t: f64, dt: f64) {
+    let n = e.normal;
+    let vt = e.tangential_velocity;
+    let spring = e.spring - n * e.spring.dot(n) + vt * dt;
+    let elastic = -(spring * kt) - vt * gamma_t;
+    let cap = e.friction * normal_force;
+    let len = elastic.length();
+    if len > cap {
+        let force = if len > 0.0 { elastic * (cap / len) } else { DVec3::ZERO };
+        e.force = force;
+        e.spring = -(force + vt * gamma_t) * (1.0 / kt);
+    } else {
+        e.force = elastic;
+        e.spring = spring;
     }
 }
 
@@ -458,6 +522,20 @@ impl PairLaw for HookeanCoulomb {
             c.force = (k * c.overlap + self.wall_normal_damping(k, m[g]) * c.approach_speed).max(0.0);
         }
     }
+
+    fn wall_friction(&self, wall: &str) -> f64 {
+        self.params.wall_friction_by_name.get(wall).copied().unwrap_or(self.params.wall_friction)
+    }
+
+    fn wall_friction_forces(&self, ctx: &WallContext<'_>, contacts: &[WallContact], friction: &mut [WallFriction]) {
+        let r = ctx.grains.radius;
+        for (c, e) in contacts.iter().zip(friction.iter_mut()) {
+            if e.friction > 0.0 {
+                let kt = self.wall_tangential_stiffness(r[c.grain as usize]);
+                wall_friction_force(e, c.force, kt, self.params.tangential_damping, ctx.dt);
+            }
+        }
+    }
 }
 
 /// Registers `hookean-coulomb`.
@@ -477,7 +555,9 @@ impl Plugin for HookeanCoulombPlugin {
              normal_damping: N s/m, dashpot γ_n (0: the paper's runs)\n\
              restitution: 1, coefficient of restitution of grain pairs in [0.14, 1]: mass-scaled γ_n = 2ζ√(k m_eff) (None: normal_damping)\n\
              wall_restitution: 1, the same for grain-wall contacts (None: restitution, else normal_damping)\n\
-             tangential_damping: N s/m, dashpot γ_t (0)",
+             tangential_damping: N s/m, dashpot γ_t (0)\n\
+             wall_friction: 1, Coulomb μ_w of grain-wall contacts with a tangential spring, as fix wall/gran xmu (0: frictionless walls)\n\
+             wall_friction_by_name: {wall: μ_w}, per wall over wall_friction, e.g. {\"z-\": 0.5}",
         ))
     }
 }

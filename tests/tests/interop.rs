@@ -494,3 +494,50 @@ fn lammps_writes_esker_reads_esker_writes_lammps_reads() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// LAMMPS's `gamma_n` and `gamma_t` (1/s): `normal_damping_rate` and
+/// `tangential_damping_rate` make each pair's dashpots γ m_eff and γ_t m_eff, so a pair
+/// of unequal grains damps with its reduced mass. Checked on one step of a pair that
+/// approaches at v_n and slides at v_t from a zero spring: f_n = k δ + γ m_eff v_n and
+/// f_t = −k_t v_t Δt − γ_t m_eff v_t.
+#[test]
+fn the_damping_rates_scale_with_the_reduced_mass() {
+    use esker_core::plugin::{PairInput, PairLaw};
+    let (kn, r, overlap, vn, vt, dt, gn, gt) = (1.1e6, 0.01, 1e-5, 0.02, 1e-3, 1e-6, 80.0, 40.0);
+    for (mi, mj) in [(1e-2, 1e-2), (8e-3, 1e-3), (3e-2, 5e-3)] {
+        let law = HookeanCoulomb::new(HookeanCoulombParams {
+            normal_stiffness: Some(kn),
+            normal_damping_rate: Some(gn),
+            tangential_damping_rate: Some(gt),
+            friction: 10.0,
+            ..Default::default()
+        });
+        let input = PairInput {
+            d: DVec3::new(2.0 * r - overlap, 0.0, 0.0),
+            ri: r,
+            rj: r,
+            vi: DVec3::new(vn, vt, 0.0),
+            vj: DVec3::ZERO,
+            wi: DVec3::ZERO,
+            wj: DVec3::ZERO,
+            mi,
+            mj,
+        };
+        let mut spring = DVec3::ZERO;
+        let f = law.pair(dt, &input, &mut spring);
+        let m_eff = mi * mj / (mi + mj);
+        let fn_expected = kn * overlap + gn * m_eff * vn;
+        let ft_expected = kn * vt * dt + gt * m_eff * vt;
+        let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
+        assert!(rel(f.normal_force, fn_expected) < 1e-12, "m {mi}, {mj}: f_n {} against {fn_expected}", f.normal_force);
+        assert!(rel(-f.force.y, ft_expected) < 1e-12, "m {mi}, {mj}: f_t {} against {ft_expected}", -f.force.y);
+    }
+    // Both forms of one dashpot, or a rate beside restitution, are refused.
+    use esker_core::plugin::PluginConfig;
+    let errs = HookeanCoulombParams { tangential_damping_rate: Some(1.0), tangential_damping: 0.1, ..Default::default() }.validate();
+    assert!(errs.iter().any(|e| e.field == "tangential_damping_rate" && e.message.contains("give one")), "{errs:?}");
+    let errs = HookeanCoulombParams { normal_damping_rate: Some(1.0), restitution: Some(0.5), ..Default::default() }.validate();
+    assert!(errs.iter().any(|e| e.field == "normal_damping_rate"), "{errs:?}");
+    let errs = HookeanCoulombParams { normal_damping_rate: Some(-1.0), ..Default::default() }.validate();
+    assert!(errs.iter().any(|e| e.field == "normal_damping_rate" && e.message.contains("≥ 0")), "{errs:?}");
+}

@@ -157,6 +157,9 @@ fn hookean_coulomb_block_loop_gives_the_per_pair_bits_on_every_path() {
         HookeanCoulombParams { tangential_stiffness: Some(3.0e6), normal_damping: 0.5, ..Default::default() },
         // Mass-scaled damping (the grains' masses differ with their radii).
         HookeanCoulombParams { restitution: Some(0.5), friction: 0.4, ..Default::default() },
+        // LAMMPS's mass-scaled gamma_n and gamma_t (1/s).
+        HookeanCoulombParams { normal_damping_rate: Some(80.0), tangential_damping_rate: Some(40.0), ..Default::default() },
+        HookeanCoulombParams { restitution: Some(0.7), tangential_damping_rate: Some(25.0), friction: 0.3, ..Default::default() },
     ];
     let mut compared = 0;
     for (l, params) in laws.into_iter().enumerate() {

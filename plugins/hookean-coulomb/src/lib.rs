@@ -35,6 +35,10 @@
 //!
 //! - `normal_damping: γ_n`: one dashpot in N s/m for every pair and wall contact (0 in
 //!   the paper's runs);
+//! - `normal_damping_rate: Some(γ)` and `tangential_damping_rate: Some(γ_t)`, in 1/s:
+//!   LAMMPS `gran/hooke/history`'s `gamma_n` and `gamma_t`, the dashpots
+//!   γ m_eff and γ_t m_eff of each contact (a wall: the grain's mass), instead of
+//!   `normal_damping` and `tangential_damping`;
 //! - `restitution: Some(e)` (grain pairs) and `wall_restitution: Some(e_w)` (grain-wall
 //!   contacts; `restitution` when not given): the dashpot of each contact is
 //!   γ_n = 2 ζ √(k_n m_eff), m_eff = m_i m_j / (m_i + m_j) (a wall: m_eff = m_i), with
@@ -113,6 +117,14 @@ pub struct HookeanCoulombParams {
     /// Tangential viscous damping γ_t, N s/m (0 in the paper), of pairs and of contacts
     /// on walls with friction.
     pub tangential_damping: f64,
+    /// Mass-scaled normal damping as LAMMPS `gran/hooke` `gamma_n`, 1/s: the dashpot of
+    /// each contact is γ_n = rate · m_eff, N s/m (a wall: the grain's mass), instead of
+    /// `normal_damping`. None: `normal_damping` (or `restitution`, which takes
+    /// precedence on the contacts it covers).
+    pub normal_damping_rate: Option<f64>,
+    /// Mass-scaled tangential damping as LAMMPS `gamma_t`, 1/s: γ_t = rate · m_eff
+    /// instead of `tangential_damping`. None: `tangential_damping`.
+    pub tangential_damping_rate: Option<f64>,
     /// Coulomb friction coefficient μ_w of grain-wall contacts on every wall (LAMMPS
     /// `fix wall/gran` `xmu`): a tangential spring with history on each contact, capped at
     /// μ_w times its normal force, as between grains. 0 (the default, the paper's walls):
@@ -138,6 +150,8 @@ impl Default for HookeanCoulombParams {
             tangential_damping: 0.0,
             wall_friction: 0.0,
             wall_friction_by_name: BTreeMap::new(),
+            normal_damping_rate: None,
+            tangential_damping_rate: None,
         }
     }
 }
@@ -188,6 +202,27 @@ impl PluginConfig for HookeanCoulombParams {
         }
         if !(self.tangential_damping >= 0.0) {
             e.push(ParamError::new("tangential_damping", format!("damping {} N s/m must be ≥ 0", self.tangential_damping)));
+        }
+        for (field, rate, absolute, name) in [
+            ("normal_damping_rate", self.normal_damping_rate, self.normal_damping, "normal_damping"),
+            ("tangential_damping_rate", self.tangential_damping_rate, self.tangential_damping, "tangential_damping"),
+        ] {
+            if let Some(rate) = rate {
+                if !(rate >= 0.0 && rate.is_finite()) {
+                    e.push(ParamError::new(field, format!("damping rate {rate} 1/s must be ≥ 0")));
+                } else if absolute != 0.0 {
+                    e.push(ParamError::new(
+                        field,
+                        format!("{field} {rate} 1/s and {name} {absolute} N s/m both set the dashpot: give one of them"),
+                    ));
+                }
+            }
+        }
+        if self.normal_damping_rate.is_some() && self.restitution.is_some() {
+            e.push(ParamError::new(
+                "normal_damping_rate",
+                "restitution sets the normal dashpot of pairs and (without wall_restitution of its own) walls: normal_damping_rate would not be used; give one of them",
+            ));
         }
         if !(self.wall_friction >= 0.0 && self.wall_friction.is_finite()) {
             e.push(ParamError::new("wall_friction", format!("wall friction coefficient {} must be ≥ 0", self.wall_friction)));
@@ -295,8 +330,30 @@ impl HookeanCoulomb {
     pub fn pair_normal_damping(&self, k: f64, mi: f64, mj: f64) -> f64 {
         if self.pair_damping_factor > 0.0 {
             rows::mass_scaled_damping(self.pair_damping_factor, k, mi, mj)
+        } else if let Some(rate) = self.params.normal_damping_rate.filter(|&r| r > 0.0) {
+            rate * (mi * mj / (mi + mj))
         } else {
             self.params.normal_damping
+        }
+    }
+
+    /// The tangential dashpot γ_t of a pair of masses `mi`, `mj` (kg), N s/m:
+    /// `tangential_damping_rate` · m_eff, else `tangential_damping`.
+    #[inline(always)]
+    pub fn pair_tangential_damping(&self, mi: f64, mj: f64) -> f64 {
+        match self.params.tangential_damping_rate.filter(|&r| r > 0.0) {
+            Some(rate) => rate * (mi * mj / (mi + mj)),
+            None => self.params.tangential_damping,
+        }
+    }
+
+    /// The tangential dashpot of a contact on a wall with friction, grain mass `m`
+    /// (kg), N s/m: `tangential_damping_rate` · m, else `tangential_damping`.
+    #[inline]
+    pub fn wall_tangential_damping(&self, m: f64) -> f64 {
+        match self.params.tangential_damping_rate.filter(|&r| r > 0.0) {
+            Some(rate) => rate * m,
+            None => self.params.tangential_damping,
         }
     }
 
@@ -307,6 +364,8 @@ impl HookeanCoulomb {
     pub fn wall_normal_damping(&self, k: f64, m: f64) -> f64 {
         if self.wall_damping_factor > 0.0 {
             self.wall_damping_factor * (k * m).sqrt()
+        } else if let Some(rate) = self.params.normal_damping_rate.filter(|&r| r > 0.0) {
+            rate * m
         } else {
             self.params.normal_damping
         }
@@ -482,7 +541,7 @@ impl PairLaw for HookeanCoulomb {
             self.pair_tangential_stiffness(input.ri, input.rj),
             p.friction,
             self.pair_normal_damping(k, input.mi, input.mj),
-            p.tangential_damping,
+            self.pair_tangential_damping(input.mi, input.mj),
             dt,
             input,
             history,
@@ -503,10 +562,16 @@ impl PairLaw for HookeanCoulomb {
             normal_damping: p.normal_damping,
             damping_factor: self.pair_damping_factor,
             tangential_damping: p.tangential_damping,
+            normal_rate: p.normal_damping_rate.unwrap_or(0.0),
+            tangential_rate: p.tangential_damping_rate.unwrap_or(0.0),
         };
         // SAFETY: the caller's contract.
         unsafe {
-            if c.damping_factor > 0.0 || p.tangential_stiffness.is_some() {
+            if c.damping_factor > 0.0
+                || p.tangential_stiffness.is_some()
+                || c.normal_rate > 0.0
+                || c.tangential_rate > 0.0
+            {
                 rows::pair_rows::<DIAG, true>(c, rows)
             } else {
                 rows::pair_rows::<DIAG, false>(c, rows)
@@ -528,11 +593,12 @@ impl PairLaw for HookeanCoulomb {
     }
 
     fn wall_friction_forces(&self, ctx: &WallContext<'_>, contacts: &[WallContact], friction: &mut [WallFriction]) {
-        let r = ctx.grains.radius;
+        let (r, m) = (ctx.grains.radius, ctx.grains.mass);
         for (c, e) in contacts.iter().zip(friction.iter_mut()) {
             if e.friction > 0.0 {
                 let kt = self.wall_tangential_stiffness(r[c.grain as usize]);
-                wall_friction_force(e, c.force, kt, self.params.tangential_damping, ctx.dt);
+                let gamma_t = self.wall_tangential_damping(m[c.grain as usize]);
+                wall_friction_force(e, c.force, kt, gamma_t, ctx.dt);
             }
         }
     }
@@ -556,6 +622,8 @@ impl Plugin for HookeanCoulombPlugin {
              restitution: 1, coefficient of restitution of grain pairs in [0.14, 1]: mass-scaled γ_n = 2ζ√(k m_eff) (None: normal_damping)\n\
              wall_restitution: 1, the same for grain-wall contacts (None: restitution, else normal_damping)\n\
              tangential_damping: N s/m, dashpot γ_t (0)\n\
+             normal_damping_rate: 1/s, mass-scaled γ_n = rate·m_eff as LAMMPS gamma_n (None: normal_damping)\n\
+             tangential_damping_rate: 1/s, mass-scaled γ_t = rate·m_eff as LAMMPS gamma_t (None: tangential_damping)\n\
              wall_friction: 1, Coulomb μ_w of grain-wall contacts with a tangential spring, as fix wall/gran xmu (0: frictionless walls)\n\
              wall_friction_by_name: {wall: μ_w}, per wall over wall_friction, e.g. {\"z-\": 0.5}",
         ))

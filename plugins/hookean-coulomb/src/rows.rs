@@ -190,6 +190,12 @@ pub(crate) struct Constants {
     pub damping_factor: f64,
     /// γ_t, N s/m.
     pub tangential_damping: f64,
+    /// Mass-scaled normal dashpot rate (1/s): γ_n = rate · m_eff when > 0 and no
+    /// restitution (read when `SCALED`).
+    pub normal_rate: f64,
+    /// Mass-scaled tangential dashpot rate (1/s): γ_t = rate · m_eff when > 0 (read when
+    /// `SCALED`).
+    pub tangential_rate: f64,
 }
 
 /// Mass-scaled normal dashpot 2 ζ √(k m_eff), m_eff = m_i m_j / (m_i + m_j), N s/m;
@@ -208,6 +214,7 @@ struct Scratch {
     stiffness: [f64; CHUNK],
     tangential: [f64; CHUNK],
     damping: [f64; CHUNK],
+    tangential_damping: [f64; CHUNK],
     touching: [f64; CHUNK],
     ri: [f64; CHUNK],
     rj: [f64; CHUNK],
@@ -245,6 +252,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool, const SCALED: bool>(c: Constant
         stiffness: [0.0; CHUNK],
         tangential: [0.0; CHUNK],
         damping: [0.0; CHUNK],
+        tangential_damping: [0.0; CHUNK],
         touching: [0.0; CHUNK],
         ri: [0.0; CHUNK],
         rj: [0.0; CHUNK],
@@ -262,6 +270,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool, const SCALED: bool>(c: Constant
             stiffness: kk,
             tangential: kkt,
             damping: gg,
+            tangential_damping: ggt,
             touching: tt,
             ri,
             rj,
@@ -300,6 +309,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool, const SCALED: bool>(c: Constant
                 &mut kk[..m],
                 &mut kkt[..m],
                 &mut gg[..m],
+                &mut ggt[..m],
                 &mut tt[..m],
                 &mut ri[..m],
                 &mut rj[..m],
@@ -320,7 +330,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool, const SCALED: bool>(c: Constant
             &mut hy[lo..hi],
             &mut hz[lo..hi],
         );
-        friction_phase(
+        friction_phase::<SCALED>(
             c,
             &nx[..m],
             &ny[..m],
@@ -330,6 +340,7 @@ pub(crate) unsafe fn pair_rows<const DIAG: bool, const SCALED: bool>(c: Constant
             &vtz[..m],
             &fnm[..m],
             if SCALED { &kkt[..m] } else { &kk[..m] },
+            &ggt[..m],
             &tt[..m],
             &ri[..m],
             &rj[..m],
@@ -384,6 +395,7 @@ unsafe fn contact_phase<const DIAG: bool, const SCALED: bool>(
     ok: &mut [f64],
     okt: &mut [f64],
     og: &mut [f64],
+    ogt: &mut [f64],
     ot: &mut [f64],
     ori: &mut [f64],
     orj: &mut [f64],
@@ -413,7 +425,10 @@ unsafe fn contact_phase<const DIAG: bool, const SCALED: bool>(
                 *okt.get_unchecked_mut(q) = c.tangential_factor * (ri + rj) + c.tangential_constant;
                 let (mi, mj) = (*mass.get_unchecked(a), *mass.get_unchecked(b));
                 let scaled = mass_scaled_damping(c.damping_factor, k, mi, mj);
-                *og.get_unchecked_mut(q) = select(c.damping_factor > 0.0, scaled, c.normal_damping);
+                let m_eff = mi * mj / (mi + mj);
+                let absolute = select(c.normal_rate > 0.0, c.normal_rate * m_eff, c.normal_damping);
+                *og.get_unchecked_mut(q) = select(c.damping_factor > 0.0, scaled, absolute);
+                *ogt.get_unchecked_mut(q) = select(c.tangential_rate > 0.0, c.tangential_rate * m_eff, c.tangential_damping);
             }
             *ot.get_unchecked_mut(q) = select(touching, 1.0, 0.0);
             *ori.get_unchecked_mut(q) = ri;
@@ -489,7 +504,7 @@ fn rotation_phase(
 /// and the pair's force and torques (zero when they do not touch).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn friction_phase(
+fn friction_phase<const SCALED: bool>(
     c: Constants,
     nx: &[f64],
     ny: &[f64],
@@ -499,6 +514,7 @@ fn friction_phase(
     vtz: &[f64],
     fnm: &[f64],
     kt: &[f64],
+    gt: &[f64],
     tt: &[f64],
     rri: &[f64],
     rrj: &[f64],
@@ -525,6 +541,7 @@ fn friction_phase(
     let m = m
         .min(fnm.len())
         .min(kt.len())
+        .min(gt.len())
         .min(tt.len())
         .min(rri.len())
         .min(rrj.len());
@@ -542,8 +559,9 @@ fn friction_phase(
         .min(tjx.len())
         .min(tjy.len())
         .min(tjz.len());
-    let (mu, gamma_t) = (c.friction, c.tangential_damping);
+    let mu = c.friction;
     for q in 0..m {
+        let gamma_t = if SCALED { gt[q] } else { c.tangential_damping };
         let n = DVec3::new(nx[q], ny[q], nz[q]);
         let vt = DVec3::new(vtx[q], vty[q], vtz[q]);
         let (fn_mag, k_t, touching, ri, rj) = (fnm[q], kt[q], tt[q] != 0.0, rri[q], rrj[q]);

@@ -46,20 +46,7 @@ pub fn rebuild(
     let skin = pairs.skin;
     let cutoff = 2.0 * r_max + skin;
     let grid = CellGrid::new(domain, cutoff, order, n);
-
-    // Old springs keyed by grain identity (lower id first, spring as seen from it).
-    let mut old: HashMap<(u32, u32), DVec3> = HashMap::with_capacity(pairs.len());
-    for k in 0..pairs.len() {
-        let h = pairs.history.get(k);
-        if h != DVec3::ZERO {
-            let (a, b) = (grains.id[pairs.i[k] as usize], grains.id[pairs.j[k] as usize]);
-            if a < b {
-                old.insert((a, b), h);
-            } else {
-                old.insert((b, a), -h);
-            }
-        }
-    }
+    let old = springs_by_identity(grains, pairs);
 
     let cell_index = |g: &HotGrains| -> Vec<usize> {
         (0..n).into_par_iter().with_min_len(super::GRAIN_CHUNK).map(|k| grid.index(grid.coord(g.position.get(k)))).collect()
@@ -76,51 +63,8 @@ pub fn rebuild(
         }
     }
 
-    // Grains per cell (counting sort; indices stay ascending within a cell).
-    let ncell = grid.count();
-    let mut start = vec![0u32; ncell + 1];
-    for &c in &cell_of {
-        start[c + 1] += 1;
-    }
-    for c in 0..ncell {
-        start[c + 1] += start[c];
-    }
-    let mut fill = start.clone();
-    let mut members = vec![0u32; n];
-    for (k, &c) in cell_of.iter().enumerate() {
-        members[fill[c] as usize] = k as u32;
-        fill[c] += 1;
-    }
-
-    let pos = &grains.position;
-    let rad = &grains.radius;
-    let fixed = |k: usize| grains.flags[k] & GrainFlags::FIXED != 0;
-    let per_grain: Vec<Vec<u32>> = (0..n)
-        .into_par_iter()
-        .with_min_len(256)
-        .map_init(Vec::new, |stencil, i| {
-            let xi = pos.get(i);
-            let c = grid.coord(xi);
-            grid.stencil(c, stencil);
-            let fixed_i = fixed(i);
-            let mut js = Vec::new();
-            for &cell in stencil.iter() {
-                for &j in &members[start[cell] as usize..start[cell + 1] as usize] {
-                    if (j as usize) <= i || (fixed_i && fixed(j as usize)) {
-                        continue;
-                    }
-                    let d = domain.min_image(pos.get(j as usize) - xi);
-                    let reach = rad[i] + rad[j as usize] + skin;
-                    if d.length_squared() < reach * reach {
-                        js.push(j);
-                    }
-                }
-            }
-            js.sort_unstable();
-            js
-        })
-        .collect();
-
+    let (start, members) = cell_members(&cell_of, grid.count());
+    let per_grain = candidates(grains, domain, &grid, &start, &members, skin);
     let total: usize = per_grain.iter().map(Vec::len).sum();
     pairs.i.clear();
     pairs.j.clear();
@@ -145,4 +89,81 @@ pub fn rebuild(
     grains.reference = grains.position.clone();
     pairs.builds += 1;
     applied
+}
+
+/// The springs of the current list keyed by grain identity (lower id first, the spring
+/// as seen from it); zero springs are left out.
+fn springs_by_identity(grains: &HotGrains, pairs: &HotPairs) -> HashMap<(u32, u32), DVec3> {
+    let mut old: HashMap<(u32, u32), DVec3> = HashMap::with_capacity(pairs.len());
+    for k in 0..pairs.len() {
+        let h = pairs.history.get(k);
+        if h != DVec3::ZERO {
+            let (a, b) = (grains.id[pairs.i[k] as usize], grains.id[pairs.j[k] as usize]);
+            if a < b {
+                old.insert((a, b), h);
+            } else {
+                old.insert((b, a), -h);
+            }
+        }
+    }
+    old
+}
+
+/// Grains per cell by a counting sort: `members[start[c]..start[c + 1]]` are the grains
+/// of cell `c`, indices ascending within a cell.
+fn cell_members(cell_of: &[usize], ncell: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; ncell + 1];
+    for &c in cell_of {
+        start[c + 1] += 1;
+    }
+    for c in 0..ncell {
+        start[c + 1] += start[c];
+    }
+    let mut fill = start.clone();
+    let mut members = vec![0u32; cell_of.len()];
+    for (k, &c) in cell_of.iter().enumerate() {
+        members[fill[c] as usize] = k as u32;
+        fill[c] += 1;
+    }
+    (start, members)
+}
+
+/// For each grain i, the grains j > i closer than r_i + r_j + `skin` (ascending), from
+/// the cells of its stencil; pairs of two fixed grains are left out.
+fn candidates(
+    grains: &HotGrains,
+    domain: &Domain,
+    grid: &CellGrid,
+    start: &[u32],
+    members: &[u32],
+    skin: f64,
+) -> Vec<Vec<u32>> {
+    let pos = &grains.position;
+    let rad = &grains.radius;
+    let fixed = |k: usize| grains.flags[k] & GrainFlags::FIXED != 0;
+    (0..grains.len())
+        .into_par_iter()
+        .with_min_len(256)
+        .map_init(Vec::new, |stencil, i| {
+            let xi = pos.get(i);
+            let c = grid.coord(xi);
+            grid.stencil(c, stencil);
+            let fixed_i = fixed(i);
+            let mut js = Vec::new();
+            for &cell in stencil.iter() {
+                for &j in &members[start[cell] as usize..start[cell + 1] as usize] {
+                    if (j as usize) <= i || (fixed_i && fixed(j as usize)) {
+                        continue;
+                    }
+                    let d = domain.min_image(pos.get(j as usize) - xi);
+                    let reach = rad[i] + rad[j as usize] + skin;
+                    if d.length_squared() < reach * reach {
+                        js.push(j);
+                    }
+                }
+            }
+            js.sort_unstable();
+            js
+        })
+        .collect()
 }

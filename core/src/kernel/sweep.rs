@@ -405,19 +405,7 @@ impl<'a> GrainPass<'a> {
             let fl = GrainFlags(self.flags[i]);
             let (acc, ang) = constrained(fl, f * self.inv_m[i], if rotation { t * self.inv_i[i] } else { DVec3::ZERO });
             let prev = if first { acc } else { DVec3::new(ax[k], ay[k], az[k]) };
-            let jerk = (acc - prev) * inv_dt;
-            let v = DVec3::new(vx[k], vy[k], vz[k]);
-            let mut dx = v * dt + acc * dt2 + jerk * dt3;
-            let mut nv = v + acc * dt + jerk * dt2;
-            if fl.has(GrainFlags::FIXED) {
-                dx = DVec3::ZERO;
-                nv = DVec3::ZERO;
-            } else if fl.has(GrainFlags::VERTICAL_ONLY) {
-                dx.x = 0.0;
-                dx.y = 0.0;
-                nv.x = 0.0;
-                nv.y = 0.0;
-            }
+            let (dx, nv) = taylor(fl, DVec3::new(vx[k], vy[k], vz[k]), acc, (acc - prev) * inv_dt, dt, dt2, dt3);
             let x = DVec3::new(
                 domain.wrap_axis(0, px[k] + dx.x),
                 domain.wrap_axis(1, py[k] + dx.y),
@@ -437,12 +425,7 @@ impl<'a> GrainPass<'a> {
             az[k] = acc.z;
             if rotation {
                 let aprev = if first { ang } else { DVec3::new(alx[k], aly[k], alz[k]) };
-                let ajerk = (ang - aprev) * inv_dt;
-                let mut w = DVec3::new(wx[k], wy[k], wz[k]);
-                w += ang * dt + ajerk * dt2;
-                if fl.has(GrainFlags::FIXED | GrainFlags::VERTICAL_ONLY | GrainFlags::NO_ROTATION) {
-                    w = DVec3::ZERO;
-                }
+                let w = spin(fl, DVec3::new(wx[k], wy[k], wz[k]), ang, (ang - aprev) * inv_dt, dt, dt2);
                 wx[k] = w.x;
                 wy[k] = w.y;
                 wz[k] = w.z;
@@ -461,6 +444,38 @@ impl<'a> GrainPass<'a> {
         }
         (max_mv, max_dr)
     }
+}
+
+/// The third-order Taylor step of a grain (Kruggel-Emden et al. 2008) from velocity `v`,
+/// acceleration `acc` and jerk `jerk` over `dt` (`dt2` = Δt²/2, `dt3` = Δt³/6): its
+/// displacement (m) and new velocity (m/s), both zero for a fixed grain and vertical for
+/// a `VERTICAL_ONLY` one.
+#[inline(always)]
+fn taylor(fl: GrainFlags, v: DVec3, acc: DVec3, jerk: DVec3, dt: f64, dt2: f64, dt3: f64) -> (DVec3, DVec3) {
+    let mut dx = v * dt + acc * dt2 + jerk * dt3;
+    let mut nv = v + acc * dt + jerk * dt2;
+    if fl.has(GrainFlags::FIXED) {
+        dx = DVec3::ZERO;
+        nv = DVec3::ZERO;
+    } else if fl.has(GrainFlags::VERTICAL_ONLY) {
+        dx.x = 0.0;
+        dx.y = 0.0;
+        nv.x = 0.0;
+        nv.y = 0.0;
+    }
+    (dx, nv)
+}
+
+/// The new angular velocity (rad/s) from `w`, angular acceleration `ang` and its jerk
+/// (second-order Taylor step); zero for a grain that may not spin.
+#[inline(always)]
+fn spin(fl: GrainFlags, w: DVec3, ang: DVec3, ajerk: DVec3, dt: f64, dt2: f64) -> DVec3 {
+    let mut w = w;
+    w += ang * dt + ajerk * dt2;
+    if fl.has(GrainFlags::FIXED | GrainFlags::VERTICAL_ONLY | GrainFlags::NO_ROTATION) {
+        w = DVec3::ZERO;
+    }
+    w
 }
 
 /// A grain's linear and angular acceleration (m/s², rad/s²) under its constraints: none

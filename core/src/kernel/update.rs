@@ -203,6 +203,30 @@ fn sel3(c: bool, a: DVec3, b: DVec3) -> DVec3 {
     DVec3::new(sel(c, a.x, b.x), sel(c, a.y, b.y), sel(c, a.z, b.z))
 }
 
+/// The Taylor step of [`update_kernel`] with selects: displacement (m) and new velocity
+/// (m/s), x and y zero when `xy0` (fixed or vertical-only), z zero when `fixed`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn taylor_select(xy0: bool, fixed: bool, v: DVec3, acc: DVec3, jerk: DVec3, dt: f64, dt2: f64, dt3: f64) -> (DVec3, DVec3) {
+    let dx0 = v * dt + acc * dt2 + jerk * dt3;
+    let nv0 = v + acc * dt + jerk * dt2;
+    let dx = DVec3::new(sel(xy0, 0.0, dx0.x), sel(xy0, 0.0, dx0.y), sel(fixed, 0.0, dx0.z));
+    let nv = DVec3::new(sel(xy0, 0.0, nv0.x), sel(xy0, 0.0, nv0.y), sel(fixed, 0.0, nv0.z));
+    (dx, nv)
+}
+
+/// The squared drift (m²) of position `x` from reference `r`, minimum image on periodic
+/// axes, branch-free.
+#[inline(always)]
+fn drift_select(x: DVec3, r: DVec3, axes: &[Axis; 3]) -> f64 {
+    let d = DVec3::new(
+        min_image_select(x.x - r.x, &axes[0]),
+        min_image_select(x.y - r.y, &axes[1]),
+        min_image_select(x.z - r.z, &axes[2]),
+    );
+    d.length_squared()
+}
+
 /// Non-negative (or NaN → ∞) value as ordered bits, for an integer maximum that
 /// vectorises.
 #[inline(always)]
@@ -327,12 +351,8 @@ unsafe fn update_kernel<const FIRST: bool, const ROT: bool, const REF: bool>(
             let acc = DVec3::new(sel(xy0, 0.0, acc0.x), sel(xy0, 0.0, acc0.y), sel(fixed, 0.0, acc0.z));
             let ang = if ROT { sel3(no_rot, DVec3::ZERO, t * *inv_i.get_unchecked(k)) } else { DVec3::ZERO };
             let prev = if FIRST { acc } else { DVec3::new(*ax.get_unchecked(k), *ay.get_unchecked(k), *az.get_unchecked(k)) };
-            let jerk = (acc - prev) * inv_dt;
             let v = DVec3::new(*vx.get_unchecked(k), *vy.get_unchecked(k), *vz.get_unchecked(k));
-            let dx0 = v * dt + acc * dt2 + jerk * dt3;
-            let nv0 = v + acc * dt + jerk * dt2;
-            let dx = DVec3::new(sel(xy0, 0.0, dx0.x), sel(xy0, 0.0, dx0.y), sel(fixed, 0.0, dx0.z));
-            let nv = DVec3::new(sel(xy0, 0.0, nv0.x), sel(xy0, 0.0, nv0.y), sel(fixed, 0.0, nv0.z));
+            let (dx, nv) = taylor_select(xy0, fixed, v, acc, (acc - prev) * inv_dt, dt, dt2, dt3);
             let x = DVec3::new(
                 wrap_select(*px.get_unchecked(k) + dx.x, &a0),
                 wrap_select(*py.get_unchecked(k) + dx.y, &a1),
@@ -368,12 +388,8 @@ unsafe fn update_kernel<const FIRST: bool, const ROT: bool, const REF: bool>(
             let moved = dx.length_squared() * (inv_r * inv_r);
             top_mv = top_mv.max(max_bits(moved));
             if REF {
-                let d = DVec3::new(
-                    min_image_select(x.x - *rx.get_unchecked(k), &a0),
-                    min_image_select(x.y - *ry.get_unchecked(k), &a1),
-                    min_image_select(x.z - *rz.get_unchecked(k), &a2),
-                );
-                top_dr = top_dr.max(max_bits(d.length_squared()));
+                let r = DVec3::new(*rx.get_unchecked(k), *ry.get_unchecked(k), *rz.get_unchecked(k));
+                top_dr = top_dr.max(max_bits(drift_select(x, r, &[a0, a1, a2])));
             }
         }
     }

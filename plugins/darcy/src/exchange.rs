@@ -1,0 +1,205 @@
+//! Grains ↔ grid (steps 1 and 3 of the crate overview): the deposit spreads each grain's
+//! volume (m³) and momentum over the eight nearest cell centres with the cloud-in-cell
+//! kernel, giving the capped porosity and the mean grain velocity (m/s) per cell; the
+//! Eq 12 force f = −V ∇p_f − ρ_f V g (N) is gathered back at each grain with the same
+//! kernel. Both run over fixed chunks of grains in parallel, with an AVX2 build of the
+//! per-chunk loop that does the same operations in the same order (the same bits).
+
+use esker_core::plugin::World;
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::grid::{self, Grid};
+use crate::solver;
+use crate::Darcy;
+
+/// Grains per deposit task. Fixed (not tied to the thread count), so the per-cell sums
+/// are added in the same order whatever the number of threads.
+pub const DEPOSIT_CHUNK: usize = 8192;
+
+impl Darcy {
+    /// Spreads grain volumes and velocities onto the grid: fills `state.porosity`
+    /// (capped) and `velocity`.
+    pub(crate) fn deposit(&mut self, world: &World) {
+        let grid = self.state.grid.as_ref().expect("grid built");
+        let ncell = grid.len();
+        let g = &world.grains;
+        self.state.stencils.resize(g.len(), grid::Stencil::default());
+        let nchunks = g.len().div_ceil(DEPOSIT_CHUNK);
+        self.chunk_buffers.resize_with(nchunks, Vec::new);
+        // One pass per fixed chunk of grains: the kernel stencil of each grain, then its
+        // volume and momentum scattered into the chunk's own cell buffer.
+        let avx2 = deposit_avx2_available();
+        self.chunk_buffers.par_iter_mut().zip(self.state.stencils.par_chunks_mut(DEPOSIT_CHUNK)).enumerate().for_each(|(ci, (buf, sts))| {
+            buf.clear();
+            buf.resize(ncell, [0.0; 4]);
+            let start = ci * DEPOSIT_CHUNK;
+            let (x, r, u) = (&g.position[start..], &g.radius[start..], &g.velocity[start..]);
+            if avx2 {
+                // SAFETY: the CPU has AVX2 (checked above).
+                #[cfg(target_arch = "x86_64")]
+                unsafe {
+                    deposit_chunk_avx2(grid, buf, sts, x, r, u)
+                }
+            } else {
+                deposit_chunk(grid, buf, sts, x, r, u);
+            }
+        });
+        self.state.stencil_ids.clear();
+        self.state.stencil_ids.extend_from_slice(&g.id);
+        let vol = grid.cell_volume();
+        let (lo, hi) = (self.params.porosity_min, self.params.porosity_max);
+        self.solid.resize(ncell, 0.0);
+        self.velocity.resize(ncell, DVec3::ZERO);
+        self.state.porosity.resize(ncell, 0.0);
+        let bufs = &self.chunk_buffers;
+        let reduce = |c: usize, s: &mut f64, u: &mut DVec3, phi: &mut f64| {
+            let mut acc = [0.0; 4];
+            for b in bufs {
+                for k in 0..4 {
+                    acc[k] += b[c][k];
+                }
+            }
+            *s = acc[0];
+            *u = if acc[0] > 0.0 { DVec3::new(acc[1], acc[2], acc[3]) / acc[0] } else { DVec3::ZERO };
+            *phi = (1.0 - acc[0] / vol).clamp(lo, hi);
+        };
+        if ncell <= solver::CELL_CHUNK {
+            for c in 0..ncell {
+                reduce(c, &mut self.solid[c], &mut self.velocity[c], &mut self.state.porosity[c]);
+            }
+        } else {
+            self.solid
+                .par_iter_mut()
+                .zip(self.velocity.par_iter_mut())
+                .zip(self.state.porosity.par_iter_mut())
+                .enumerate()
+                .with_min_len(solver::CELL_CHUNK)
+                .for_each(|(c, ((s, u), phi))| reduce(c, s, u, phi));
+        }
+    }
+
+    /// Adds the Eq 12 force of the fluid to every grain's force (N); see
+    /// [`FluidCoupling::apply_forces`](esker_core::plugin::FluidCoupling::apply_forces).
+    pub(crate) fn apply_fluid_forces(&mut self, world: &mut World) {
+        if self.gradient4.len() != self.state.gradient.len() {
+            self.refresh_gradient4();
+        }
+        let Some(grid) = self.state.grid.as_ref() else { return };
+        // The fluid is evaluated at fluid steps: the force uses the kernel stencils of the
+        // last deposit (the grains' positions at the last fluid step; exactly the current
+        // ones with step_interval 1), unless the grains were reordered since (a
+        // neighbour-list rebuild): then the stencils are taken at the current positions
+        // and kept. One pass: f += −V ∇p(x) − ρ_f V g.
+        let reuse = self.state.stencil_ids == world.grains.id;
+        let gravity = world.gravity;
+        let rho = self.params.density;
+        let grad = &self.gradient4;
+        let g = &mut world.grains;
+        self.state.stencils.resize(g.len(), grid::Stencil::default());
+        let avx2 = deposit_avx2_available();
+        let chunk = esker_core::dem::GRAIN_CHUNK;
+        g.force
+            .par_chunks_mut(chunk)
+            .zip(self.state.stencils.par_chunks_mut(chunk))
+            .zip(g.position.par_chunks(chunk).zip(g.radius.par_chunks(chunk)))
+            .for_each(|((f, st), (x, r))| {
+                let c = FluidForce { grid, gradient: grad, reuse, density: rho, gravity };
+                if avx2 {
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    #[cfg(target_arch = "x86_64")]
+                    unsafe {
+                        fluid_force_chunk_avx2(&c, f, st, x, r)
+                    }
+                } else {
+                    fluid_force_chunk(&c, f, st, x, r);
+                }
+            });
+        if !reuse {
+            self.state.stencil_ids.clear();
+            self.state.stencil_ids.extend_from_slice(&g.id);
+        }
+    }
+
+    /// The Eq 12 force on a grain of radius `r` at `x`, N.
+    #[inline]
+    pub(crate) fn grain_force(&self, grid: &Grid, gravity: DVec3, x: DVec3, r: f64) -> DVec3 {
+        let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+        let gp = grid.interpolate(&self.state.gradient, x);
+        -v * gp - self.params.density * v * gravity
+    }
+}
+
+/// Whether [`deposit_chunk`] may run its AVX2 build on this CPU.
+fn deposit_avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// One chunk of the deposit: each grain's kernel stencil into `sts`, its volume and
+/// momentum scattered into the chunk's cell buffer (`x`, `r`, `u`: the chunk's
+/// positions, radii and velocities, at least `sts.len()` each).
+#[inline(always)]
+fn deposit_chunk(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: &[DVec3], r: &[f64], u: &[DVec3]) {
+    for (o, st) in sts.iter_mut().enumerate() {
+        *st = grid.stencil(x[o]);
+        let r = r[o];
+        let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+        let u = u[o];
+        st.scatter4(buf, v, [1.0, u.x, u.y, u.z]);
+    }
+}
+
+/// [`deposit_chunk`] built for AVX2 (a cell's four components in one register). The same
+/// operations in the same order, and no fused multiply-add, so the same bits.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx")]
+unsafe fn deposit_chunk_avx2(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: &[DVec3], r: &[f64], u: &[DVec3]) {
+    deposit_chunk(grid, buf, sts, x, r, u)
+}
+
+/// What [`fluid_force_chunk`] needs besides the grains.
+struct FluidForce<'a> {
+    grid: &'a Grid,
+    /// The pressure gradient per cell as four lanes (x, y, z, unused), Pa/m.
+    gradient: &'a [[f64; 4]],
+    /// Keep the stencils of the last deposit (the grains were not reordered since).
+    reuse: bool,
+    /// ρ_f, kg/m³.
+    density: f64,
+    /// g, m/s².
+    gravity: DVec3,
+}
+
+/// Eq 12 onto one chunk of grains: f += −V ∇p(x) − ρ_f V g, with the stencils of the
+/// last deposit or, when `c.reuse` is not set, new ones at the current positions.
+#[inline(always)]
+fn fluid_force_chunk(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: &[DVec3], r: &[f64]) {
+    for (k, (f, st)) in f.iter_mut().zip(st.iter_mut()).enumerate() {
+        if !c.reuse {
+            *st = c.grid.stencil(x[k]);
+        }
+        let r = r[k];
+        let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+        *f += -v * st.gather4(c.gradient) - c.density * v * c.gravity;
+    }
+}
+
+/// [`fluid_force_chunk`] built for AVX2: the same operations, so the same bits.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx")]
+unsafe fn fluid_force_chunk_avx2(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: &[DVec3], r: &[f64]) {
+    fluid_force_chunk(c, f, st, x, r)
+}

@@ -494,3 +494,33 @@ fn lammps_writes_esker_reads_esker_writes_lammps_reads() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// CSV tables are split by the `csv` crate: a quoted header field or value reads as its
+/// text, CRLF ends, blank and comment lines are skipped with the lines after them still
+/// named right (also after a quoted value that holds a newline), and the guards of the
+/// line reader stay: a line over 64 kB and a line that is not UTF-8 are refused by line.
+#[test]
+fn csv_tables_take_quoted_fields_and_refuse_a_line_over_64_kb() {
+    let dir = scratch("csv-quoted");
+    let table = "# by hand\r\n\"X\", \"y\",\"z\" ,\"radius\"\r\n\r\n  # after spaces\n0.05,\"0.05\",0.05,0.005\n\n0.05,0.05,0.07,0.004";
+    std::fs::write(dir.join("q.csv"), table).unwrap();
+    let p = bed_scenario(&dir, "quoted", r#"Csv("q.csv")"#, 0.0, r#"(name: "load", duration: 0.001)"#);
+    let (g, _) = built_grains(&p).expect("builds");
+    assert_eq!(g.len(), 2);
+    assert_eq!(g.radius[esker_tests::index_of(&g, 1)], 0.004);
+    assert_eq!(g.position[esker_tests::index_of(&g, 0)], DVec3::new(0.05, 0.05, 0.05));
+    let _ = std::fs::remove_dir_all(&dir);
+    let src = r#"Csv("g.csv")"#;
+    refused("csv-after-comments", "g.csv", "x,y,z,radius\n# one\n\n   \n0.05,0.05,0.05,abc\n", src, &["g.csv:5: column `radius`: `abc` is not a number"]);
+    refused("csv-crlf", "g.csv", "x,y,z,radius\r\n\r\n0.05,0.05,0.05,0.005\r\n0.05,0.05,0.07,-1\r\n", src, &["g.csv:4: column `radius`: -1 m must be positive"]);
+    refused("csv-quoted-newline", "g.csv", "x,y,z,radius\n\"0.05\n\",0.05,0.05,0.005\n0.05,0.05\n", src, &["g.csv:4: 2 fields, but the header names 4 columns"]);
+    refused("csv-quoted-header", "g.csv", "\"x\",\"y\",\"z\",\"radius\",\"densty\"\n", src, &["g.csv:1: header: unknown column `densty`"]);
+    let long = format!("x,y,z,radius\n0.05,0.05,0.05,0.005\n{}\n", "1".repeat(70_000));
+    refused("csv-long-line", "g.csv", &long, src, &["g.csv:3: a line longer than 64 kB"]);
+    let dir = scratch("csv-utf8");
+    std::fs::write(dir.join("u.csv"), b"x,y,z,radius\n0.05,0.05,\xff0.05,0.005\n").unwrap();
+    let p = bed_scenario(&dir, "utf8", r#"Csv("u.csv")"#, 0.0, r#"(name: "load", duration: 0.001)"#);
+    let e = built_grains(&p).err().expect("refused");
+    assert!(e.contains("u.csv:2: not UTF-8 text (byte 11 of the line)"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

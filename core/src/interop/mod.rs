@@ -223,16 +223,7 @@ pub(crate) fn for_each_line(
 ) -> Result<(), ImportError> {
     let io = |source| ImportError::Io { path: path.to_path_buf(), source };
     let whole = |message: String| ImportError::File { path: path.to_path_buf(), message };
-    let file = std::fs::File::open(path).map_err(io)?;
-    if let Ok(meta) = file.metadata() {
-        if meta.is_dir() {
-            return Err(whole("it is a folder, not a grain file".into()));
-        }
-        if meta.is_file() && meta.len() > MAX_IMPORT_BYTES {
-            return Err(whole(too_large(meta.len())));
-        }
-    }
-    let mut reader = std::io::BufReader::new(file.take(MAX_IMPORT_BYTES + 1));
+    let mut reader = open_bounded(path)?;
     let mut buf = Vec::new();
     let mut total = 0u64;
     let mut line = 0usize;
@@ -248,23 +239,46 @@ pub(crate) fn for_each_line(
             return Err(whole(too_large(total)));
         }
         if buf.len() > MAX_LINE_BYTES {
-            return Err(ImportError::Line {
-                path: path.to_path_buf(),
-                line,
-                message: format!("a line longer than {} kB; is this a grain file?", MAX_LINE_BYTES >> 10),
-            });
+            return Err(ImportError::Line { path: path.to_path_buf(), line, message: long_line() });
         }
         let text = std::str::from_utf8(&buf).map_err(|e| ImportError::Line {
             path: path.to_path_buf(),
             line,
-            message: format!("not UTF-8 text (byte {} of the line)", e.valid_up_to() + 1),
+            message: not_utf8(e.valid_up_to() + 1),
         })?;
         each(line, text.trim_end_matches(['\n', '\r']))?;
     }
 }
 
+/// A grain file opened for reading at most [`MAX_IMPORT_BYTES`] + 1 bytes (one more, to
+/// tell a file that is too large); a folder, and a file known to be larger, are refused.
+fn open_bounded(path: &Path) -> Result<std::io::BufReader<std::io::Take<std::fs::File>>, ImportError> {
+    let io = |source| ImportError::Io { path: path.to_path_buf(), source };
+    let whole = |message: String| ImportError::File { path: path.to_path_buf(), message };
+    let file = std::fs::File::open(path).map_err(io)?;
+    if let Ok(meta) = file.metadata() {
+        if meta.is_dir() {
+            return Err(whole("it is a folder, not a grain file".into()));
+        }
+        if meta.is_file() && meta.len() > MAX_IMPORT_BYTES {
+            return Err(whole(too_large(meta.len())));
+        }
+    }
+    Ok(std::io::BufReader::new(file.take(MAX_IMPORT_BYTES + 1)))
+}
+
 fn too_large(len: u64) -> String {
     format!("more than {} MiB (the limit of a grain file, {:.1} MiB read); is it a grain file?", MAX_IMPORT_BYTES >> 20, len as f64 / (1u64 << 20) as f64)
+}
+
+/// The message for a line longer than [`MAX_LINE_BYTES`].
+fn long_line() -> String {
+    format!("a line longer than {} kB; is this a grain file?", MAX_LINE_BYTES >> 10)
+}
+
+/// The message for a line that is not UTF-8 from its 1-based byte `byte` on.
+fn not_utf8(byte: usize) -> String {
+    format!("not UTF-8 text (byte {byte} of the line)")
 }
 
 /// Parses a finite number of a column; the message names the column.

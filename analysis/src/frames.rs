@@ -117,7 +117,54 @@ pub fn parse_frame(bytes: &[u8], path: &Path, fields: Fields<'_>) -> Result<Fram
         let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
         anyhow!("{file}: line {line}: not text (binary data outside <AppendedData>)")
     })?;
+    let (header, piece, n) = read_header(path, text)?;
     let data = data_start.map_or(&[][..], |s| &bytes[s..]);
+    let src = Source { path, text, data, appended: data_start.is_some(), header, n };
+    let mut frame = Frame { path: path.to_path_buf(), points: Vec::new(), arrays: Vec::new(), fields: Vec::new() };
+    let have_points = read_arrays(&src, piece, fields, &mut frame)?;
+    if !bytes.trim_ascii_end().ends_with(b"</VTKFile>") {
+        bail!("{file}: ends before </VTKFile> (truncated file?)");
+    }
+    if !have_points {
+        bail!("{file}: no <Points> array");
+    }
+    if let Fields::Only(names) = fields {
+        for want in names {
+            if !frame.fields.iter().any(|f| f == want) {
+                bail!("{file}: no point field `{want}`; fields: {}", frame.fields.join(", "));
+            }
+        }
+    }
+    Ok(frame)
+}
+
+/// The frame being parsed, for the array readers.
+struct Source<'a> {
+    /// The file (for messages).
+    path: &'a Path,
+    /// The XML part of the file.
+    text: &'a str,
+    /// The appended data after `<AppendedData encoding="raw">_` (empty without one).
+    data: &'a [u8],
+    /// Whether the file has an `<AppendedData>` block.
+    appended: bool,
+    /// Bytes of the count that heads each appended block (4 or 8).
+    header: usize,
+    /// The piece's NumberOfPoints.
+    n: usize,
+}
+
+impl Source<'_> {
+    /// "FILE: line L" of byte `offset` of the text.
+    fn at(&self, offset: usize) -> String {
+        format!("{}: line {}", self.path.display(), line_of(self.text, offset))
+    }
+}
+
+/// The `<VTKFile>` and `<Piece>` tags of a frame's `text`: the appended blocks' count
+/// size (bytes), where the piece starts (byte of `text`) and its NumberOfPoints.
+fn read_header(path: &Path, text: &str) -> Result<(usize, usize, usize)> {
+    let file = path.display();
     let at = |offset: usize| format!("{file}: line {}", line_of(text, offset));
     let Some(vtk) = text.find("<VTKFile type=\"UnstructuredGrid\"") else {
         bail!("{file}: not a VTK unstructured grid (no `<VTKFile type=\"UnstructuredGrid\"`)");
@@ -135,12 +182,19 @@ pub fn parse_frame(bytes: &[u8], path: &Path, fields: Fields<'_>) -> Result<Fram
     let n: usize = attribute(piece_tag, "NumberOfPoints")
         .and_then(|v| v.parse().ok())
         .ok_or_else(|| anyhow!("{}: <Piece> without a NumberOfPoints", at(piece)))?;
-    let mut frame = Frame { path: path.to_path_buf(), points: Vec::new(), arrays: Vec::new(), fields: Vec::new() };
+    Ok((header, piece, n))
+}
+
+/// Reads the DataArrays of the piece that starts at byte `piece` into `frame`: the points,
+/// and the point-data arrays `fields` (every point-data name goes to `frame.fields`).
+/// Whether there was a points array.
+fn read_arrays(src: &Source<'_>, piece: usize, fields: Fields<'_>, frame: &mut Frame) -> Result<bool> {
+    let text = src.text;
     let mut have_points = false;
     let mut section = "";
     let mut cursor = piece;
     while let Some(lt) = text[cursor..].find('<').map(|k| cursor + k) {
-        let gt = text[lt..].find('>').map(|k| lt + k).ok_or_else(|| anyhow!("{}: unclosed tag (truncated file?)", at(lt)))?;
+        let gt = text[lt..].find('>').map(|k| lt + k).ok_or_else(|| anyhow!("{}: unclosed tag (truncated file?)", src.at(lt)))?;
         let tag = &text[lt..gt];
         cursor = gt + 1;
         if let Some(name) = ["Points", "Cells", "PointData", "CellData"].iter().find(|s| {
@@ -156,22 +210,12 @@ pub fn parse_frame(bytes: &[u8], path: &Path, fields: Fields<'_>) -> Result<Fram
         if !tag.starts_with("<DataArray") {
             continue;
         }
-        // A self-closing element (`<DataArray .../>`, appended data) has no text.
-        let body = if tag.ends_with('/') {
-            (cursor, "")
-        } else {
-            let close = text[cursor..]
-                .find("</DataArray>")
-                .map(|k| cursor + k)
-                .ok_or_else(|| anyhow!("{}: a DataArray is not closed (truncated file?)", at(lt)))?;
-            let body = (cursor, &text[cursor..close]);
-            cursor = close + "</DataArray>".len();
-            body
-        };
+        let (body, next) = array_body(src, tag, lt, cursor)?;
+        cursor = next;
         let name = attribute(tag, "Name").unwrap_or("");
         let components: usize = match attribute(tag, "NumberOfComponents") {
             None => 1,
-            Some(c) => c.parse().map_err(|_| anyhow!("{}: DataArray `{name}`: NumberOfComponents `{c}`", at(lt)))?,
+            Some(c) => c.parse().map_err(|_| anyhow!("{}: DataArray `{name}`: NumberOfComponents `{c}`", src.at(lt)))?,
         };
         let wanted = match section {
             "Points" => true,
@@ -187,28 +231,7 @@ pub fn parse_frame(bytes: &[u8], path: &Path, fields: Fields<'_>) -> Result<Fram
         if !wanted {
             continue;
         }
-        let label = if section == "Points" { "the points".to_string() } else { format!("field `{name}`") };
-        if section == "Points" && components != 3 {
-            bail!("{}: the points have {components} components, not 3", at(lt));
-        }
-        let expected = n
-            .checked_mul(components)
-            .filter(|_| components > 0)
-            .ok_or_else(|| anyhow!("{}: {label}: {components} components of {n} points", at(lt)))?;
-        let values = match attribute(tag, "format").unwrap_or("ascii") {
-            "ascii" => parse_values(text, body, expected).map_err(|e| anyhow!("{file}: {label}: {e}"))?,
-            "appended" => {
-                if data_start.is_none() {
-                    bail!("{}: {label}: format `appended`, but the file has no <AppendedData> (truncated file?)", at(lt));
-                }
-                let vtk_type = attribute(tag, "type").unwrap_or("");
-                let offset: usize = attribute(tag, "offset")
-                    .and_then(|o| o.parse().ok())
-                    .ok_or_else(|| anyhow!("{}: {label}: an appended array without an offset", at(lt)))?;
-                decode_block(data, offset, header, vtk_type, expected).map_err(|e| anyhow!("{}: {label}: {e}", at(lt)))?
-            }
-            f => bail!("{}: {label}: format `{f}` is not read (only appended raw and ascii, as esker writes them)", at(lt)),
-        };
+        let values = array_values(src, (tag, lt), body, section, components)?;
         if section == "Points" {
             frame.points = values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
             have_points = true;
@@ -216,20 +239,51 @@ pub fn parse_frame(bytes: &[u8], path: &Path, fields: Fields<'_>) -> Result<Fram
             frame.arrays.push(PointArray { name: name.to_string(), components, values });
         }
     }
-    if !bytes.trim_ascii_end().ends_with(b"</VTKFile>") {
-        bail!("{file}: ends before </VTKFile> (truncated file?)");
+    Ok(have_points)
+}
+
+/// The text of the DataArray whose start tag `tag` (at byte `lt`) ends before byte
+/// `cursor`, with its byte offset, and the byte after the element.
+fn array_body<'a>(src: &Source<'a>, tag: &str, lt: usize, cursor: usize) -> Result<((usize, &'a str), usize)> {
+    let text = src.text;
+    // A self-closing element (`<DataArray .../>`, appended data) has no text.
+    if tag.ends_with('/') {
+        return Ok(((cursor, ""), cursor));
     }
-    if !have_points {
-        bail!("{file}: no <Points> array");
+    let close = text[cursor..]
+        .find("</DataArray>")
+        .map(|k| cursor + k)
+        .ok_or_else(|| anyhow!("{}: a DataArray is not closed (truncated file?)", src.at(lt)))?;
+    Ok(((cursor, &text[cursor..close]), close + "</DataArray>".len()))
+}
+
+/// The values of a wanted DataArray (start tag `tag` at byte `lt`, text `body`) of
+/// `section` with `components` per point, from its ascii text or its appended block.
+fn array_values(src: &Source<'_>, (tag, lt): (&str, usize), body: (usize, &str), section: &str, components: usize) -> Result<Vec<f64>> {
+    let (file, n) = (src.path.display(), src.n);
+    let name = attribute(tag, "Name").unwrap_or("");
+    let label = if section == "Points" { "the points".to_string() } else { format!("field `{name}`") };
+    if section == "Points" && components != 3 {
+        bail!("{}: the points have {components} components, not 3", src.at(lt));
     }
-    if let Fields::Only(names) = fields {
-        for want in names {
-            if !frame.fields.iter().any(|f| f == want) {
-                bail!("{file}: no point field `{want}`; fields: {}", frame.fields.join(", "));
+    let expected = n
+        .checked_mul(components)
+        .filter(|_| components > 0)
+        .ok_or_else(|| anyhow!("{}: {label}: {components} components of {n} points", src.at(lt)))?;
+    Ok(match attribute(tag, "format").unwrap_or("ascii") {
+        "ascii" => parse_values(src.text, body, expected).map_err(|e| anyhow!("{file}: {label}: {e}"))?,
+        "appended" => {
+            if !src.appended {
+                bail!("{}: {label}: format `appended`, but the file has no <AppendedData> (truncated file?)", src.at(lt));
             }
+            let vtk_type = attribute(tag, "type").unwrap_or("");
+            let offset: usize = attribute(tag, "offset")
+                .and_then(|o| o.parse().ok())
+                .ok_or_else(|| anyhow!("{}: {label}: an appended array without an offset", src.at(lt)))?;
+            decode_block(src.data, offset, src.header, vtk_type, expected).map_err(|e| anyhow!("{}: {label}: {e}", src.at(lt)))?
         }
-    }
-    Ok(frame)
+        f => bail!("{}: {label}: format `{f}` is not read (only appended raw and ascii, as esker writes them)", src.at(lt)),
+    })
 }
 
 /// The `expected` numbers of a DataArray's text `body` (its byte offset in `text`).

@@ -20,9 +20,9 @@
 //!
 //! The table is split into fields by the `csv` crate, so a field may be quoted (`"x"`, or
 //! `"a, b"` with its comma); fields are trimmed of white space. The file is read through
-//! [`Guarded`], which refuses what [`for_each_line`](super::for_each_line) refuses (a file
-//! over [`MAX_IMPORT_BYTES`], a line over [`MAX_LINE_BYTES`], a line that is not UTF-8)
-//! with the same messages, before the `csv` reader sees the bytes.
+//! a guard that refuses what the line reader of the other formats refuses (a file over
+//! [`MAX_IMPORT_BYTES`], a line over [`MAX_LINE_BYTES`], a line that is not UTF-8) with
+//! the same messages, before the `csv` reader sees the bytes.
 
 use std::io::{BufRead, Read};
 use std::path::Path;

@@ -223,6 +223,7 @@ pub(crate) fn for_each_line(
 ) -> Result<(), ImportError> {
     let io = |source| ImportError::Io { path: path.to_path_buf(), source };
     let whole = |message: String| ImportError::File { path: path.to_path_buf(), message };
+    let at = |line: usize, message: String| ImportError::Line { path: path.to_path_buf(), line, message };
     let mut reader = open_bounded(path)?;
     let mut buf = Vec::new();
     let mut total = 0u64;
@@ -239,13 +240,9 @@ pub(crate) fn for_each_line(
             return Err(whole(too_large(total)));
         }
         if buf.len() > MAX_LINE_BYTES {
-            return Err(ImportError::Line { path: path.to_path_buf(), line, message: long_line() });
+            return Err(at(line, long_line()));
         }
-        let text = std::str::from_utf8(&buf).map_err(|e| ImportError::Line {
-            path: path.to_path_buf(),
-            line,
-            message: not_utf8(e.valid_up_to() + 1),
-        })?;
+        let text = std::str::from_utf8(&buf).map_err(|e| at(line, not_utf8(e.valid_up_to() + 1)))?;
         each(line, text.trim_end_matches(['\n', '\r']))?;
     }
 }
@@ -253,9 +250,8 @@ pub(crate) fn for_each_line(
 /// A grain file opened for reading at most [`MAX_IMPORT_BYTES`] + 1 bytes (one more, to
 /// tell a file that is too large); a folder, and a file known to be larger, are refused.
 fn open_bounded(path: &Path) -> Result<std::io::BufReader<std::io::Take<std::fs::File>>, ImportError> {
-    let io = |source| ImportError::Io { path: path.to_path_buf(), source };
     let whole = |message: String| ImportError::File { path: path.to_path_buf(), message };
-    let file = std::fs::File::open(path).map_err(io)?;
+    let file = std::fs::File::open(path).map_err(|source| ImportError::Io { path: path.to_path_buf(), source })?;
     if let Ok(meta) = file.metadata() {
         if meta.is_dir() {
             return Err(whole("it is a folder, not a grain file".into()));

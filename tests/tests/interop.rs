@@ -540,6 +540,7 @@ fn the_damping_rates_scale_with_the_reduced_mass() {
     assert!(errs.iter().any(|e| e.field == "normal_damping_rate"), "{errs:?}");
     let errs = HookeanCoulombParams { normal_damping_rate: Some(-1.0), ..Default::default() }.validate();
     assert!(errs.iter().any(|e| e.field == "normal_damping_rate" && e.message.contains("≥ 0")), "{errs:?}");
+}
 
 /// CSV tables are split by the `csv` crate: a quoted header field or value reads as its
 /// text, CRLF ends, blank and comment lines are skipped with the lines after them still

@@ -118,7 +118,8 @@ pub fn build_model(loaded: &LoadedScenario) -> Result<Box<dyn Model>, ModelError
         return Err(ModelError::Stopped(format!("building the scene ({} grains made)", grains.len())));
     }
     let world = World { grains, domain, ..Default::default() };
-    Ok(Box::new(DemScene::new(world, contact, boundaries, fluids, s.integration.clone())))
+    let open_faces = s.domain.as_ref().map_or([false; 6], DomainSpec::open_face_mask);
+    Ok(Box::new(DemScene::new(world, contact, boundaries, fluids, s.integration.clone()).with_open_faces(open_faces)))
 }
 
 /// Builds the scene's modules around a single grain, so that what building refuses is
@@ -135,7 +136,7 @@ pub fn check_build(loaded: &LoadedScenario) -> Result<(), ScenarioError> {
             GrainSource::Explicit(e) => e.grains.first().map_or(0.01, |g| g.radius),
             _ => 0.01,
         };
-        let domain = s.domain.clone().unwrap_or(DomainSpec { lo: DVec3::ZERO, hi: DVec3::ONE, periodic: (false, false, false) });
+        let domain = s.domain.clone().unwrap_or(DomainSpec { lo: DVec3::ZERO, hi: DVec3::ONE, periodic: (false, false, false), open_faces: Vec::new() });
         let centre = 0.5 * (domain.lo + domain.hi);
         let size = domain.hi - domain.lo;
         let radius = radius.min(0.25 * size.min_element());

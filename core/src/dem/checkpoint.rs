@@ -1,7 +1,8 @@
 //! The grain scene's checkpoint: what a restart file holds ([`Checkpoint`]) and the
 //! container every esker checkpoint shares, `magic | kind-len | kind | hash | payload`
 //! ([`encode_checkpoint`], [`decode_checkpoint`]), whose FNV-1a hash finds truncated and
-//! corrupt files before postcard reads them.
+//! corrupt files before postcard reads them. A scene whose grains come and go appends a
+//! [`CheckpointExtension`] (its counters) to the payload.
 
 use serde::{Deserialize, Serialize};
 
@@ -24,6 +25,17 @@ pub(super) struct Checkpoint {
     pub(super) boundary_states: Vec<Vec<u8>>,
     /// Each fluid module's saved state.
     pub(super) fluid_states: Vec<Vec<u8>>,
+}
+
+/// What follows [`Checkpoint`] in the payload of a scene whose grains come and go (open
+/// faces, an inserting module): postcard-encoded right after it. Scenes without either
+/// write nothing there, so their restart files keep their bytes.
+#[derive(Serialize, Deserialize)]
+pub(super) struct CheckpointExtension {
+    /// Grains removed through open faces so far.
+    pub(super) grains_lost: u64,
+    /// The id the next inserted grain gets.
+    pub(super) next_id: u32,
 }
 
 /// Magic number and format version of checkpoints. postcard is not self-describing:

@@ -28,10 +28,25 @@
 //! candidates (`walls`), and the restart file with the checkpoint container
 //! ([`encode_checkpoint`], [`decode_checkpoint`]; `checkpoint`).
 //!
-//! Δt follows Eq 13, Δt = ε / sqrt(max k / min m). The run is stopped with a message that
-//! names the cause and the fix when overlaps grow beyond `max_overlap` of a radius, a
+//! Δt follows Eq 13, Δt = ε / sqrt(max k / min m) (over the grains present and those a
+//! pour may add, [`BoundaryCondition::grains_to_come`]). The run is stopped with a message
+//! that names the cause and the fix when overlaps grow beyond `max_overlap` of a radius, a
 //! grain moves more than half its radius in one step, a value becomes non-finite or a
-//! grain leaves the box.
+//! grain leaves the box through a face that is not open.
+//!
+//! **Grains that come and go** (`step`). A grain whose centre has crossed one of the box's
+//! open faces ([`DemScene::with_open_faces`], the scenario's `domain.open_faces`) is taken
+//! out of the hot state at the next neighbour-list build, before the build: the pairs of
+//! the remaining grains keep their springs (the list is renumbered, not rebuilt, so the
+//! build carries them over by identity as usual), and the count goes to the `grains_lost`
+//! observable, with one log line per step that removes some. A module that inserts grains
+//! ([`BoundaryCondition::next_insertion`], the `pour` module) gets the up-to-date view
+//! before the step its insertion is due; its grains are appended with fresh ids and the
+//! list is built again before the step. Both are sequential and in grain order, so the
+//! bits do not depend on the thread count; a scene with neither runs exactly as before
+//! (no extra column, the same checkpoint bytes). Their counters (`grains_lost`, the next
+//! free id) ride in the restart file after the checkpoint proper (`checkpoint`), only
+//! when the scene has open faces or an inserting module.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -54,7 +69,7 @@ mod checkpoint;
 mod step;
 mod walls;
 
-use checkpoint::Checkpoint;
+use checkpoint::{Checkpoint, CheckpointExtension};
 pub use checkpoint::{decode_checkpoint, encode_checkpoint, fnv1a, world_from_checkpoint};
 use walls::WallCandidates;
 
@@ -139,6 +154,14 @@ pub struct DemScene {
     /// The view's grain order differs from the kernel's (a rebuild reordered the grains
     /// since the view was last brought up to date in full).
     view_order_stale: bool,
+    /// Which faces grains may leave through ([`crate::scenario::FACE_NAMES`] order).
+    open_faces: [bool; 6],
+    /// Grains removed through open faces so far.
+    grains_lost: u64,
+    /// Whether some boundary module inserts grains ([`BoundaryCondition::inserts_grains`]).
+    inserts: bool,
+    /// The id the next inserted grain gets (one above every id the scene has had).
+    next_id: u32,
     /// The step count at which the view's positions and velocities were last brought up
     /// to date (None: not since the last change).
     view_motion_at: Option<u64>,
@@ -162,6 +185,8 @@ impl DemScene {
         let skin = params.skin * mean_r;
         let mut grains = HotGrains::default();
         grains.load(&world.grains);
+        let inserts = boundaries.iter().any(|b| b.module.inserts_grains());
+        let next_id = next_free_id(&world.grains);
         Self {
             world,
             contact,
@@ -185,7 +210,34 @@ impl DemScene {
             sampled_normal_force_sum: Vec::new(),
             view_order_stale: false,
             view_motion_at: None,
+            open_faces: [false; 6],
+            grains_lost: 0,
+            inserts,
+            next_id,
         }
+    }
+
+    /// Opens faces of the box ([`crate::scenario::FACE_NAMES`] order: x-, x+, y-, y+, z-,
+    /// z+): grains whose centre crosses one are removed and counted (`grains_lost`)
+    /// instead of stopping the run. Faces of periodic axes are ignored.
+    pub fn with_open_faces(mut self, open: [bool; 6]) -> Self {
+        let periodic = self.world.domain.periodic;
+        for (k, o) in open.iter().enumerate() {
+            self.open_faces[k] = *o && !periodic[k / 2];
+        }
+        self
+    }
+
+    /// Grains removed through open faces so far.
+    pub fn grains_lost(&self) -> u64 {
+        self.grains_lost
+    }
+
+    /// Whether grains may come or go in this scene (open faces or an inserting module):
+    /// it then reports `grains` (and `grains_lost` with open faces) and its checkpoints
+    /// carry the counters.
+    fn grains_vary(&self) -> bool {
+        self.inserts || self.open_faces.iter().any(|&o| o)
     }
 
     /// Neighbour-list builds so far.
@@ -218,7 +270,11 @@ impl DemScene {
 
     /// The Eq 13 time step for the current grains, s.
     pub fn stable_time_step(&self) -> f64 {
-        let g = &self.world.grains;
+        self.stable_time_step_of(&self.world.grains)
+    }
+
+    /// The Eq 13 time step for the grains `g`, s.
+    fn stable_time_step_of(&self, g: &crate::grains::GrainSet) -> f64 {
         let k = self.contact.max_stiffness(g);
         let m = g.mass.iter().cloned().fold(f64::INFINITY, f64::min);
         if k > 0.0 && m.is_finite() {
@@ -228,8 +284,23 @@ impl DemScene {
         }
     }
 
+    /// The Eq 13 time step for the current grains and those the active modules may add
+    /// ([`BoundaryCondition::grains_to_come`]), s.
+    fn stable_time_step_with_arrivals(&self) -> f64 {
+        let mut limit = self.stable_time_step();
+        for b in self.boundaries.iter().filter(|b| b.active) {
+            if let Some(extra) = b.module.grains_to_come() {
+                let mut all = extra;
+                all.radius.extend_from_slice(&self.world.grains.radius);
+                all.mass.extend_from_slice(&self.world.grains.mass);
+                limit = limit.min(self.stable_time_step_of(&all));
+            }
+        }
+        limit
+    }
+
     fn choose_time_step(&self) -> Result<f64, ModelError> {
-        let limit = self.stable_time_step();
+        let limit = self.stable_time_step_with_arrivals();
         self.contact_failure()?;
         let mut dt = match self.params.time_step {
             Some(dt) => {
@@ -288,8 +359,8 @@ impl DemScene {
         n * (HotGrains::bytes_per_grain() + HotPairs::bytes_per_grain()) + p.len() * HotPairs::bytes_per_pair()
     }
 
-    fn core_observables() -> Vec<ObservableInfo> {
-        vec![
+    fn core_observables(&self) -> Vec<ObservableInfo> {
+        let mut v = vec![
             ObservableInfo::new("step", "1", "time steps taken"),
             ObservableInfo::new("time_step", "s", "time step Δt (Eq 13)"),
             ObservableInfo::new("kinetic_energy", "J", "translational + rotational kinetic energy of the grains"),
@@ -298,13 +369,21 @@ impl DemScene {
             ObservableInfo::new("max_overlap", "1", "largest overlap in the last step, as a fraction of the smaller radius"),
             ObservableInfo::new("contacts", "1", "grain-grain contacts with positive overlap"),
             ObservableInfo::new("neighbor_rebuilds", "1", "neighbour-list rebuilds so far"),
-        ]
+        ];
+        if self.grains_vary() {
+            v.push(ObservableInfo::new("grains", "1", "grains in the scene"));
+        }
+        if self.open_faces.iter().any(|&o| o) {
+            v.push(ObservableInfo::new("grains_lost", "1", "grains removed through the box's open faces so far"));
+        }
+        v
     }
 
     /// Brings the kernel in line with the view at a stage start or a resume.
     fn enter_stage(&mut self) -> Result<(), ModelError> {
         self.load_view();
         if self.grains.reference.len() != self.grains.len() || self.pairs.row.len() != self.grains.len() + 1 {
+            self.remove_lost();
             self.check_state()?;
             self.rebuild();
             self.sync_view();
@@ -351,6 +430,7 @@ impl Model for DemScene {
         // fluid's first porosity is then summed in the same order as the next ones).
         if self.pairs.row.len() != self.world.grains.len() + 1 {
             self.load_view();
+            self.remove_lost();
             self.check_state()?;
             self.rebuild();
             self.sync_view();
@@ -406,7 +486,7 @@ impl Model for DemScene {
     }
 
     fn observable_names(&self) -> Vec<ObservableInfo> {
-        let mut v = Self::core_observables();
+        let mut v = self.core_observables();
         for b in &self.boundaries {
             v.extend(b.module.observables());
         }
@@ -437,6 +517,12 @@ impl Model for DemScene {
             contacts as f64,
             self.pairs.builds as f64,
         ]);
+        if self.grains_vary() {
+            out.push(g.len() as f64);
+        }
+        if self.open_faces.iter().any(|&o| o) {
+            out.push(self.grains_lost as f64);
+        }
         for b in &self.boundaries {
             let before = out.len();
             b.module.sample(&self.world, out);
@@ -520,13 +606,23 @@ impl Model for DemScene {
             boundary_states: self.boundaries.iter().map(|b| b.module.save_state()).collect(),
             fluid_states: self.fluids.iter().map(|f| f.module.save_state()).collect(),
         };
-        let payload = postcard::to_allocvec(&ck).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+        let mut payload = postcard::to_allocvec(&ck).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+        if self.grains_vary() {
+            let ext = CheckpointExtension { grains_lost: self.grains_lost, next_id: self.next_id };
+            payload.extend(postcard::to_allocvec(&ext).map_err(|e| ModelError::Checkpoint(e.to_string()))?);
+        }
         Ok(encode_checkpoint("dem", &payload))
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
         let payload = decode_checkpoint("dem", bytes)?;
-        let ck: Checkpoint = postcard::from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+        let (ck, rest): (Checkpoint, &[u8]) =
+            postcard::take_from_bytes(payload).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+        let ext: Option<CheckpointExtension> = if rest.is_empty() {
+            None
+        } else {
+            Some(postcard::from_bytes(rest).map_err(|e| ModelError::Checkpoint(format!("the grain counters after the state: {e}")))?)
+        };
         if ck.boundary_states.len() != self.boundaries.len() || ck.fluid_states.len() != self.fluids.len() {
             return Err(ModelError::Checkpoint("the checkpoint was written by a scene with other modules".into()));
         }
@@ -538,6 +634,8 @@ impl Model for DemScene {
         }
         self.world = ck.world;
         let n = self.world.grains.len();
+        self.grains_lost = ext.as_ref().map_or(0, |e| e.grains_lost);
+        self.next_id = ext.map_or(0, |e| e.next_id).max(next_free_id(&self.world.grains));
         match HotPairs::from_neighbor_list(&ck.neighbors, n) {
             Some((pairs, reference)) => {
                 self.pairs = pairs;
@@ -558,6 +656,11 @@ impl Model for DemScene {
         self.wall_candidates = WallCandidates::default();
         Ok(())
     }
+}
+
+/// One above the largest id of `g` (0 without grains).
+fn next_free_id(g: &crate::grains::GrainSet) -> u32 {
+    g.id.iter().max().map_or(0, |&m| m.saturating_add(1))
 }
 
 fn esker_grain_bytes() -> usize {

@@ -1,7 +1,8 @@
 //! The grain scene's time step ([`DemScene::step`]) and what it needs around the
 //! kernel: the neighbour rebuild, the view (`world.grains`) kept in line with the
-//! kernel's hot state, and the checks that stop an unstable run with its cause and fix.
-//! The order of one step is in the parent module's overview.
+//! kernel's hot state, grains removed through open faces and inserted by modules, and the
+//! checks that stop an unstable run with its cause and fix. The order of one step is in
+//! the parent module's overview.
 
 use std::time::Instant;
 
@@ -11,7 +12,9 @@ use rayon::prelude::*;
 use super::DemScene;
 use crate::error::ModelError;
 use crate::geometry::WallMotion;
-use crate::grains::GrainFlags;
+use crate::grains::{GrainFlags, GrainSet};
+use crate::kernel::Vec3s;
+use crate::scenario::FACE_NAMES;
 use crate::kernel::sweep::{ForceStart, Sampled, SweepParams};
 use crate::kernel::GRAIN_CHUNK;
 use crate::plugin::WallContext;
@@ -49,6 +52,179 @@ impl DemScene {
                 cause,
                 "The integration is unstable or a boundary is missing: lower integration.safety_factor (ε), soften youngs_modulus, or close the box with walls.",
             ));
+        }
+        Ok(())
+    }
+
+    /// Takes the grains whose centre has crossed an open face out of the hot state (the
+    /// pairs of the others renumbered with their springs, so that the next build carries
+    /// them over), counts them in `grains_lost` and logs one line. Called before each
+    /// neighbour build; does nothing without open faces.
+    pub(super) fn remove_lost(&mut self) {
+        if !self.open_faces.iter().any(|&o| o) {
+            return;
+        }
+        let (open, d) = (self.open_faces, self.world.domain);
+        let g = &self.grains;
+        let n = g.len();
+        // The face a grain left through (the first open one its centre is beyond).
+        let face = |k: usize| -> Option<usize> {
+            let x = g.position.get(k);
+            (0..6).find(|&f| {
+                let a = f / 2;
+                open[f] && if f % 2 == 0 { x[a] < d.lo[a] } else { x[a] > d.hi[a] }
+            })
+        };
+        let lost: Vec<(u32, usize)> = (0..n)
+            .into_par_iter()
+            .with_min_len(GRAIN_CHUNK)
+            .filter_map(|k| face(k).map(|f| (k as u32, f)))
+            .collect();
+        if lost.is_empty() {
+            return;
+        }
+        let mut per_face = [0u64; 6];
+        let mut gone = vec![false; n];
+        for &(k, f) in &lost {
+            per_face[f] += 1;
+            gone[k as usize] = true;
+        }
+        let keep: Vec<u32> = (0..n as u32).filter(|&k| !gone[k as usize]).collect();
+        // Old index -> new index (u32::MAX: removed); monotone, so the pairs stay sorted.
+        let mut new_index = vec![u32::MAX; n];
+        for (new, &old) in keep.iter().enumerate() {
+            new_index[old as usize] = new as u32;
+        }
+        let p = &mut self.pairs;
+        if p.row.len() == n + 1 && p.history.len() == p.len() {
+            let (mut i, mut j, mut h) = (Vec::with_capacity(p.len()), Vec::with_capacity(p.len()), Vec::with_capacity(p.len()));
+            for q in 0..p.len() {
+                let (a, b) = (new_index[p.i[q] as usize], new_index[p.j[q] as usize]);
+                if a != u32::MAX && b != u32::MAX {
+                    i.push(a);
+                    j.push(b);
+                    h.push(p.history.get(q));
+                }
+            }
+            p.i = i;
+            p.j = j;
+            p.history = Vec3s::from_dvec3(&h);
+            p.index(keep.len());
+        } else {
+            // A list of other grains (a module changed them at a stage start): nothing
+            // to carry over by index; the build that follows starts it afresh.
+            p.i.clear();
+            p.j.clear();
+            p.history = Vec3s::default();
+        }
+        let mut reference = std::mem::take(&mut self.grains.reference);
+        if reference.len() == n {
+            reference.permute(&keep);
+        } else {
+            reference = Vec3s::default();
+        }
+        self.grains.permute(&keep);
+        self.grains.reference = reference;
+        for v in [&mut self.sampled_force, &mut self.sampled_torque] {
+            if v.len() == n {
+                let old = std::mem::take(v);
+                *v = keep.iter().map(|&k| old[k as usize]).collect();
+            }
+        }
+        if self.sampled_normal_force_sum.len() == n {
+            let old = std::mem::take(&mut self.sampled_normal_force_sum);
+            self.sampled_normal_force_sum = keep.iter().map(|&k| old[k as usize]).collect();
+        }
+        self.view_order_stale = true;
+        self.view_motion_at = None;
+        self.drift = None;
+        self.wall_candidates = Default::default();
+        self.grains_lost += lost.len() as u64;
+        let faces: Vec<String> =
+            (0..6).filter(|&f| per_face[f] > 0).map(|f| format!("{}: {}", FACE_NAMES[f], per_face[f])).collect();
+        crate::log::message(&format!(
+            "t = {:.6e} s (step {}): {} grain{} left through open faces ({}); {} lost so far, {} remain",
+            self.world.time,
+            self.world.step,
+            lost.len(),
+            if lost.len() == 1 { "" } else { "s" },
+            faces.join(", "),
+            self.grains_lost,
+            keep.len()
+        ));
+    }
+
+    /// Lets the active modules whose insertion is due add their grains
+    /// ([`crate::plugin::BoundaryCondition::insert_grains`]) before the step: the view is
+    /// brought up to date for them, their grains are appended with fresh ids and loaded
+    /// into the kernel, and the neighbour list is built again.
+    fn insert_due(&mut self) -> Result<(), ModelError> {
+        let now = self.world.time;
+        let due = |b: &super::ScheduledBoundary| b.active && b.module.next_insertion().is_some_and(|t| now >= t);
+        if !self.boundaries.iter().any(due) {
+            return Ok(());
+        }
+        self.sync_view();
+        let mut added = 0usize;
+        for k in 0..self.boundaries.len() {
+            if !due(&self.boundaries[k]) {
+                continue;
+            }
+            let mut new = GrainSet::new();
+            let b = &mut self.boundaries[k];
+            b.module.insert_grains(&self.world, &mut new)?;
+            let name = b.module.name().to_string();
+            let m = new.len();
+            let lens = [
+                new.id.len(), new.mass.len(), new.inertia.len(), new.position.len(), new.velocity.len(),
+                new.angular_velocity.len(), new.flags.len(),
+            ];
+            if lens.iter().any(|&l| l != m) {
+                return Err(ModelError::Module { module: name, message: "inserted grains with arrays of different lengths".into() });
+            }
+            for q in 0..m {
+                let ok = new.radius[q] > 0.0
+                    && new.mass[q] > 0.0
+                    && new.inertia[q] > 0.0
+                    && new.radius[q].is_finite()
+                    && new.mass[q].is_finite()
+                    && new.inertia[q].is_finite()
+                    && new.position[q].is_finite()
+                    && new.velocity[q].is_finite()
+                    && new.angular_velocity[q].is_finite();
+                if !ok {
+                    return Err(ModelError::Module {
+                        module: name,
+                        message: format!("inserted a grain with a non-positive or non-finite radius, mass or inertia, or a non-finite position or velocity (grain {q} of the batch)"),
+                    });
+                }
+            }
+            let g = &mut self.world.grains;
+            for q in 0..m {
+                g.id.push(self.next_id);
+                self.next_id = self.next_id.checked_add(1).ok_or_else(|| ModelError::Module {
+                    module: name.clone(),
+                    message: "grain ids ran out (2^32 grains inserted)".into(),
+                })?;
+                g.radius.push(new.radius[q]);
+                g.mass.push(new.mass[q]);
+                g.inertia.push(new.inertia[q]);
+                g.position.push(new.position[q]);
+                g.velocity.push(new.velocity[q]);
+                g.angular_velocity.push(new.angular_velocity[q]);
+                g.acceleration.push(self.world.gravity);
+                g.angular_acceleration.push(DVec3::ZERO);
+                g.force.push(DVec3::ZERO);
+                g.torque.push(DVec3::ZERO);
+                g.displacement.push(DVec3::ZERO);
+                g.normal_force_sum.push(0.0);
+                g.flags.push(new.flags[q]);
+            }
+            added += m;
+        }
+        if added > 0 {
+            self.load_view();
+            self.rebuild();
         }
         Ok(())
     }
@@ -170,6 +346,9 @@ impl DemScene {
     pub(super) fn step_inner(&mut self, sampled: bool) -> Result<(), ModelError> {
         let dt = self.world.dt;
         let t0 = self.clock();
+        if self.inserts {
+            self.insert_due()?;
+        }
         self.rebuild_if_drifted()?;
         let t1 = self.clock();
         let (wall_overlap, touching) = self.walls_and_modules(dt)?;
@@ -225,6 +404,7 @@ impl DemScene {
         };
         let half_skin = 0.5 * self.pairs.skin;
         if !(drift_sq <= half_skin * half_skin) {
+            self.remove_lost();
             self.check_state()?;
             self.rebuild();
         }

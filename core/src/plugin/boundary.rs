@@ -1,9 +1,13 @@
 //! The [`BoundaryCondition`] trait: walls, body forces and constraints (gravity, the ice
 //! wall, lateral walls, frozen layers), with hooks called at stage starts and ends and
-//! once per step, observables of their own, and state for checkpoints.
+//! once per step, observables of their own, and state for checkpoints. A module may also
+//! add grains to a running scene between steps (the `pour` module, LAMMPS `fix pour`):
+//! [`BoundaryCondition::next_insertion`] says when, [`BoundaryCondition::insert_grains`]
+//! what.
 
 use super::World;
 use crate::error::ModelError;
+use crate::grains::GrainSet;
 use crate::model::ObservableInfo;
 
 /// Walls, body forces and constraints. Each hook is called once per step.
@@ -49,5 +53,31 @@ pub trait BoundaryCondition: Send + Sync {
     /// Restores [`BoundaryCondition::save_state`].
     fn load_state(&mut self, _bytes: &[u8]) -> Result<(), ModelError> {
         Ok(())
+    }
+    /// Whether this module adds grains during a run ([`BoundaryCondition::insert_grains`]).
+    /// A scene with such a module reports the `grains` observable (the grain count).
+    fn inserts_grains(&self) -> bool {
+        false
+    }
+    /// The simulation time, s, at or after which the module wants to add grains
+    /// ([`BoundaryCondition::insert_grains`] is called before the first step that starts
+    /// at or after it); None: no insertion pending. Asked once per step of the stages the
+    /// module is active in, so it must be cheap.
+    fn next_insertion(&self) -> Option<f64> {
+        None
+    }
+    /// Adds grains to `new` (with [`GrainSet::push`] or by filling every array), which
+    /// starts empty. `world.grains` is up to date; the new grains must not overlap its
+    /// grains nor each other. The scene gives them fresh ids (their `id` here is ignored),
+    /// the acceleration of gravity (so that the jerk of their first step is zero) and zero
+    /// force sums, then rebuilds the neighbour list before the step.
+    fn insert_grains(&mut self, _world: &World, _new: &mut GrainSet) -> Result<(), ModelError> {
+        Ok(())
+    }
+    /// Grains that stand for the ones this module may add (its smallest and largest, at
+    /// their density), so that the time step chosen when a stage starts (Eq 13) is stable
+    /// for them too; None: it adds none.
+    fn grains_to_come(&self) -> Option<GrainSet> {
+        None
     }
 }

@@ -46,6 +46,10 @@ pub fn write_summary(dir: &Path, info: &RunInfo, o: &RunOutcome, key: Option<u64
             "expectation": e.description, "passed": e.passed, "detail": e.detail,
         })).collect::<Vec<_>>(),
     });
+    // A scene with open faces: the grains it lost, beside the other counts.
+    if let Some((_, lost)) = o.final_values.iter().find(|(n, _)| n == "grains_lost") {
+        doc["grains_lost"] = json_num(*lost);
+    }
     if let Some(k) = key {
         doc["key"] = json!(format!("{k:016x}"));
     }

@@ -343,6 +343,34 @@ pub struct DomainSpec {
     /// Periodic axes (x, y, z).
     #[serde(default)]
     pub periodic: (bool, bool, bool),
+    /// Faces of the box that grains may leave through (LAMMPS's `f` boundary with
+    /// `thermo_modify lost ignore`): any of `x-`, `x+`, `y-`, `y+`, `z-`, `z+`, each once,
+    /// none on a periodic axis; e.g. `open_faces: ["x+", "z+"]`. A grain whose centre has
+    /// crossed an open face is removed at the next neighbour-list build and counted in the
+    /// `grains_lost` observable (and in `summary.json`); one that leaves through any other
+    /// face still stops the run as unstable. Empty (the default): every face is closed,
+    /// and the scene reports no `grains_lost` column. (Always serialised, so that
+    /// `--set domain.open_faces=[...]` opens faces of a file that lists none.)
+    #[serde(default)]
+    pub open_faces: Vec<String>,
+}
+
+/// The names of the box's faces, in the order [`DomainSpec::open_face_mask`] indexes
+/// them: `x-`, `x+`, `y-`, `y+`, `z-`, `z+`.
+pub const FACE_NAMES: [&str; 6] = ["x-", "x+", "y-", "y+", "z-", "z+"];
+
+impl DomainSpec {
+    /// The open faces as a mask in [`FACE_NAMES`] order (`2 * axis` the lower face,
+    /// `2 * axis + 1` the upper); unknown names are left out (validation refuses them).
+    pub fn open_face_mask(&self) -> [bool; 6] {
+        let mut m = [false; 6];
+        for f in &self.open_faces {
+            if let Some(k) = FACE_NAMES.iter().position(|n| n == f) {
+                m[k] = true;
+            }
+        }
+        m
+    }
 }
 
 /// Time stepping and neighbour search (rapier's `IntegrationParameters`).

@@ -6,7 +6,7 @@
 //! [`crate::scenario`]; nothing above.
 
 use super::load::LoadedScenario;
-use super::schema::{ExplicitSpec, GrainSource, LatticeSpec, RandomSpec, Scenario, TiledSpec};
+use super::schema::{ExplicitSpec, GrainSource, LatticeSpec, RandomSpec, Scenario, TiledSpec, FACE_NAMES};
 use crate::error::{ParamError, ScenarioError};
 
 impl LoadedScenario {
@@ -246,6 +246,21 @@ fn check_domain_and_modules(s: &Scenario, bad: &mut impl FnMut(&str, String)) {
     if let Some(d) = &s.domain {
         if (0..3).any(|a| !(d.hi[a] > d.lo[a])) {
             bad("domain.hi", "the box's upper corner must lie above its lower corner on every axis".into());
+        }
+        let periodic = [d.periodic.0, d.periodic.1, d.periodic.2];
+        for (k, f) in d.open_faces.iter().enumerate() {
+            let field = format!("domain.open_faces[{k}]");
+            match FACE_NAMES.iter().position(|n| n == f) {
+                None => bad(&field, format!("unknown face `{f}`; the faces are {}", FACE_NAMES.join(", "))),
+                Some(face) if periodic[face / 2] => bad(
+                    &field,
+                    format!("face `{f}` lies on a periodic axis (`domain.periodic`), which has no face to leave through"),
+                ),
+                Some(_) => {}
+            }
+            if d.open_faces[..k].contains(f) {
+                bad(&field, format!("face `{f}` is listed twice"));
+            }
         }
     }
     let derives_domain =

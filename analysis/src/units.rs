@@ -19,6 +19,9 @@ pub const OBSERVABLE_UNITS: &[(&str, &str)] = &[
     ("max_overlap", "1"),
     ("contacts", "1"),
     ("neighbor_rebuilds", "1"),
+    // The DEM core, in scenes whose grains come and go (open faces, a pour).
+    ("grains", "1"),
+    ("grains_lost", "1"),
     // lateral-walls (one per face) and frozen-layers.
     ("stress_xlo", "Pa"),
     ("stress_xhi", "Pa"),
@@ -27,6 +30,9 @@ pub const OBSERVABLE_UNITS: &[(&str, &str)] = &[
     ("stress_zlo", "Pa"),
     ("stress_zhi", "Pa"),
     ("frozen_grains", "1"),
+    // pour.
+    ("grains_poured", "1"),
+    ("grains_not_placed", "1"),
     // ice-wall.
     ("wall_position", "m"),
     ("wall_velocity", "m/s"),

@@ -1,7 +1,9 @@
-//! Grains that leave through the box's open faces (`domain.open_faces`): the scenes of
-//! tests/scenarios/open/ run through the runner; the removed grains are counted
-//! (`grains_lost`, summary.json), a face not declared open still stops the run, and a
-//! stopped run resumes to the bits of a straight one.
+//! Grains that leave through the box's open faces (`domain.open_faces`) and grains poured
+//! into a running scene (the `pour` module): the scenes of tests/scenarios/open/ run
+//! through the runner; the removed grains are counted (`grains_lost`, summary.json), a
+//! face not declared open still stops the run, a heap poured on a rough base comes to
+//! rest, and both kinds of scene resume from a stop to the bits of a straight run and
+//! give the same bits on 1 and 2 threads.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -68,7 +70,6 @@ impl Ran {
         self.outcome.final_value(name).unwrap_or_else(|| panic!("no final `{name}`"))
     }
     /// The samples of one column of observables.csv (empty cells left out).
-    #[allow(dead_code)]
     fn series(&self, name: &str) -> Vec<f64> {
         let text = String::from_utf8(self.file("observables.csv")).unwrap();
         let mut lines = text.lines();
@@ -149,9 +150,27 @@ fn open_faces_are_checked_with_the_field_named() {
     }
 }
 
-/// A spill stopped halfway and resumed ends with the bits of a straight run.
+/// The pour and an open face, stopped and resumed, end with the bits of a straight run;
+/// the pour's scene gives the same bits on 1 and 2 threads.
 #[test]
-fn a_spill_resumes_to_the_bits_of_a_straight_run() {
+fn pouring_and_spilling_resume_to_the_bits_of_a_straight_run() {
+    // The heap's first 0.3 s (about 1,200 grains poured onto the 1,600 of the base: more
+    // than a grain chunk), with the far x+ face open.
+    let short = ["stages[0].duration=0.3", r#"domain.open_faces=["x+"]"#];
+    let straight = run_in("heap.ron", &short, 2, &fresh_dir("pour-straight"), false, None);
+    assert_eq!(straight.outcome.status, RunStatus::Completed, "{:?}", straight.outcome.status);
+    assert!(straight.final_value("grains_poured") > 1000.0);
+    let dir = fresh_dir("pour-resumed");
+    let stopped = run_in("heap.ron", &short, 2, &dir, false, Some(3));
+    assert_eq!(stopped.outcome.status, RunStatus::Stopped, "{:?}", stopped.outcome.status);
+    let resumed = run_in("heap.ron", &short, 2, &dir, true, None);
+    assert_eq!(resumed.outcome.status, RunStatus::Completed, "{:?}", resumed.outcome.status);
+    assert!(straight.file("restart.esk") == resumed.file("restart.esk"), "restart.esk differs after a resume");
+    assert!(straight.file("observables.csv") == resumed.file("observables.csv"), "observables.csv differs after a resume");
+    let one = run_in("heap.ron", &short, 1, &fresh_dir("pour-one-thread"), false, None);
+    assert!(straight.file("restart.esk") == one.file("restart.esk"), "1 and 2 threads differ");
+
+    // The spill, stopped halfway.
     let straight = run_in("spill.ron", &[], 2, &fresh_dir("spill-straight"), false, None);
     let dir = fresh_dir("spill-resumed");
     let stopped = run_in("spill.ron", &[], 2, &dir, false, Some(60));
@@ -161,4 +180,52 @@ fn a_spill_resumes_to_the_bits_of_a_straight_run() {
     assert_eq!(resumed.lost, straight.lost);
     assert!(straight.file("restart.esk") == resumed.file("restart.esk"), "spill: restart.esk differs after a resume");
     assert!(straight.file("observables.csv") == resumed.file("observables.csv"), "spill: observables.csv differs after a resume");
+}
+
+/// Issue: "grains cannot be poured into a running scene, so a heap cannot be built".
+/// 5,000 grains poured on a rough base (tests/scenarios/open/heap.ron) form a heap, higher
+/// at its axis than at its foot, and come to rest.
+#[test]
+fn a_heap_poured_from_five_thousand_grains_on_a_rough_base_forms_and_comes_to_rest() {
+    let r = run_in("heap.ron", &[], 2, &fresh_dir("heap"), false, None);
+    assert_eq!(r.outcome.status, RunStatus::Completed, "{:?}", r.outcome.status);
+    assert_eq!(r.final_value("grains_poured"), 5000.0);
+    assert_eq!(r.final_value("grains_not_placed"), 0.0);
+    assert_eq!(r.free.len(), 5000);
+    assert_eq!(r.grains, 5000 + 1444, "poured + base");
+    // At rest: the kinetic energy fell three orders of magnitude below its peak during
+    // the pour, and the median grain moves slower than 1 mm/s.
+    let ke = r.series("kinetic_energy");
+    let peak = ke.iter().cloned().fold(0.0, f64::max);
+    let last = *ke.last().unwrap();
+    let mut speed: Vec<f64> = r.free.iter().map(|(_, v)| v.length()).collect();
+    speed.sort_by(f64::total_cmp);
+    let median = speed[speed.len() / 2];
+    // A heap: on the base (no grain fell through it), centred under the pour, its top
+    // more than five grain diameters high, its axis higher than its foot.
+    let axis = DVec3::new(0.494, 0.494, 0.0);
+    let off = |x: DVec3| ((x - axis) * DVec3::new(1.0, 1.0, 0.0)).length();
+    let mean_z = |lo: f64, hi: f64| {
+        let z: Vec<f64> = r.free.iter().filter(|(x, _)| (lo..hi).contains(&off(*x))).map(|(x, _)| x.z).collect();
+        (z.iter().sum::<f64>() / z.len().max(1) as f64, z.len())
+    };
+    let (z_axis, n_axis) = mean_z(0.0, 0.05);
+    let (z_foot, n_foot) = mean_z(0.30, 0.40);
+    let top = r.free.iter().filter(|(x, _)| off(*x) < 0.05).map(|(x, _)| x.z).fold(0.0, f64::max);
+    let lowest = r.free.iter().map(|(x, _)| x.z).fold(f64::INFINITY, f64::min);
+    let mut reach: Vec<f64> = r.free.iter().map(|(x, _)| off(*x)).collect();
+    reach.sort_by(f64::total_cmp);
+    let r90 = reach[reach.len() * 9 / 10];
+    eprintln!(
+        "heap: {:.1} s wall; KE peak {peak:.3e} J, final {last:.3e} J; median speed {median:.2e} m/s; top {top:.3} m on the axis, mean z {z_axis:.3} m on the axis ({n_axis}), {z_foot:.3} m at 0.30-0.40 m ({n_foot}); 90 % within {r90:.3} m",
+        r.wall_s
+    );
+    assert!(last < 1e-3 * peak, "not at rest: KE {last:.3e} J against a peak of {peak:.3e} J");
+    assert!(median < 1e-3, "not at rest: median speed {median:.2e} m/s");
+    // (A grain nestled in a hollow of the base sits at z ≥ 14.8 mm; one on the floor under
+    // it at z = r ≤ 11 mm.)
+    assert!(lowest > 0.013, "a grain fell through the base (z = {lowest:.4} m)");
+    assert!(top > 0.1, "no heap: its top on the axis at {top:.3} m");
+    assert!(z_axis > z_foot + 0.03, "not a heap: a mean height of {z_axis:.3} m on the axis, {z_foot:.3} m at its foot");
+    assert!(r90 < 0.45, "spread out: 90 % of the grains within {r90:.3} m of the axis");
 }

@@ -7,6 +7,8 @@
 //! - `frozen-layers`: the authors' frozen bed base and till frozen to the ice (DESIGN §3):
 //!   grains with z below a height, and grains within a distance of the ice wall, move
 //!   only vertically and do not rotate.
+//! - `pour`: grains poured into the running scene in a box at a rate, without overlap,
+//!   from a seed (LAMMPS `fix pour`; [`pour`]).
 
 use esker_core::error::{ModelError, ParamError};
 use esker_core::geometry::Wall;
@@ -18,6 +20,9 @@ use esker_core::plugin::{
 };
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
+
+pub mod pour;
+pub use pour::{Pour, PourParams, PourRegion};
 
 /// Parameters of `gravity`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -317,7 +322,7 @@ impl BoundaryCondition for PlaneWall {
     }
 }
 
-/// Registers `gravity`, `lateral-walls`, `plane-wall` and `frozen-layers`.
+/// Registers `gravity`, `lateral-walls`, `plane-wall`, `frozen-layers` and `pour`.
 pub struct BoundariesPlugin;
 
 impl Plugin for BoundariesPlugin {
@@ -349,6 +354,20 @@ impl Plugin for BoundariesPlugin {
             "bottom: multiples of the mean radius above the box floor (1.5)\n\
              top: multiples of the largest diameter below the ice wall (4; 0 = none)\n\
              wall: name of the wall the top layer follows (\"ice\")",
+        ))?;
+        registry.register(TypedFactory::<PourParams>::new(
+            "pour",
+            ModuleKind::Boundary,
+            "grains poured into the running scene in a box at a rate, without overlap (LAMMPS fix pour)",
+            "region: (lo: m, hi: m), the box every poured grain lies inside\n\
+             rate: grains/s (mean; batches of about rate · interval)\n\
+             count: grains to pour in all\n\
+             radius: (min, max) m, uniform\n\
+             density: kg/m³ (2600)\n\
+             velocity: m/s, of every new grain ((0, 0, 0))\n\
+             interval: s between batches (0.01)\n\
+             attempts: centres tried per grain before it is not placed (100)\n\
+             seed: Some(u64), or None for the scenario's seed",
         ))
     }
 }

@@ -290,9 +290,23 @@ impl DemScene {
         let mut limit = self.stable_time_step();
         for b in self.boundaries.iter().filter(|b| b.active) {
             if let Some(extra) = b.module.grains_to_come() {
-                let mut all = extra;
-                all.radius.extend_from_slice(&self.world.grains.radius);
-                all.mass.extend_from_slice(&self.world.grains.mass);
+                // The scene's grains and the ones to come, every array complete (a
+                // contact law from a plugin library may read more than radii).
+                let mut all = self.world.grains.clone();
+                all.id.extend_from_slice(&extra.id);
+                all.radius.extend_from_slice(&extra.radius);
+                all.mass.extend_from_slice(&extra.mass);
+                all.inertia.extend_from_slice(&extra.inertia);
+                all.position.extend_from_slice(&extra.position);
+                all.velocity.extend_from_slice(&extra.velocity);
+                all.acceleration.extend_from_slice(&extra.acceleration);
+                all.angular_velocity.extend_from_slice(&extra.angular_velocity);
+                all.angular_acceleration.extend_from_slice(&extra.angular_acceleration);
+                all.force.extend_from_slice(&extra.force);
+                all.torque.extend_from_slice(&extra.torque);
+                all.displacement.extend_from_slice(&extra.displacement);
+                all.normal_force_sum.extend_from_slice(&extra.normal_force_sum);
+                all.flags.extend_from_slice(&extra.flags);
                 limit = limit.min(self.stable_time_step_of(&all));
             }
         }

@@ -1,7 +1,8 @@
 //! The grain scene's checkpoint: what a restart file holds ([`Checkpoint`]) and the
 //! container every esker checkpoint shares, `magic | kind-len | kind | hash | payload`
 //! ([`encode_checkpoint`], [`decode_checkpoint`]), whose FNV-1a hash finds truncated and
-//! corrupt files before postcard reads them.
+//! corrupt files before postcard reads them. A scene whose grains come and go appends a
+//! [`CheckpointExtension`] (its counters) to the payload.
 
 use serde::{Deserialize, Serialize};
 
@@ -27,7 +28,8 @@ pub(super) struct Checkpoint {
 }
 
 /// A named section after the [`Checkpoint`] in a restart payload: state that only some
-/// scenes have (the springs of contacts on walls with friction, `wall-springs`), so that
+/// scenes have (the springs of contacts on walls with friction, `wall-springs`; the
+/// counters of a scene whose grains come and go, `grain-counters`), so that
 /// a scene without it writes the bytes it wrote before the section existed and older
 /// restart files (no sections) still load. Each section's bytes are postcard.
 #[derive(Serialize, Deserialize)]
@@ -40,6 +42,8 @@ pub(super) struct Extra {
 
 /// The names of the sections this version reads.
 pub(super) const EXTRA_WALL_SPRINGS: &str = "wall-springs";
+/// The section of [`CheckpointExtension`].
+pub(super) const EXTRA_GRAIN_COUNTERS: &str = "grain-counters";
 
 /// Splits a payload into the checkpoint and its sections (none in files from before
 /// sections existed); a section this version does not know is refused.
@@ -47,13 +51,24 @@ pub(super) fn read_payload(payload: &[u8]) -> Result<(Checkpoint, Vec<Extra>), M
     let bad = |e: postcard::Error| ModelError::Checkpoint(e.to_string());
     let (ck, rest): (Checkpoint, &[u8]) = postcard::take_from_bytes(payload).map_err(bad)?;
     let extras: Vec<Extra> = if rest.is_empty() { Vec::new() } else { postcard::from_bytes(rest).map_err(bad)? };
-    if let Some(e) = extras.iter().find(|e| e.name != EXTRA_WALL_SPRINGS) {
+    if let Some(e) = extras.iter().find(|e| e.name != EXTRA_WALL_SPRINGS && e.name != EXTRA_GRAIN_COUNTERS) {
         return Err(ModelError::Checkpoint(format!(
             "the restart file has a section `{}` this version of esker does not know: it was written by a newer one",
             e.name
         )));
     }
     Ok((ck, extras))
+}
+
+/// The `grain-counters` section ([`Extra`]) of a scene whose grains come and go (open
+/// faces, an inserting module). Scenes without either write no such section, so their
+/// restart files keep their bytes.
+#[derive(Serialize, Deserialize)]
+pub(super) struct CheckpointExtension {
+    /// Grains removed through open faces so far.
+    pub(super) grains_lost: u64,
+    /// The id the next inserted grain gets.
+    pub(super) next_id: u32,
 }
 
 /// Magic number and format version of checkpoints. postcard is not self-describing:

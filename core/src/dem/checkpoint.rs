@@ -6,7 +6,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::walls::WallCandidates;
+use super::DemScene;
 use crate::error::ModelError;
+use crate::kernel::{HotPairs, Vec3s};
 use crate::neighbors::NeighborList;
 use crate::plugin::World;
 
@@ -118,4 +121,86 @@ pub fn decode_checkpoint<'a>(kind: &str, bytes: &'a [u8]) -> Result<&'a [u8], Mo
 /// The world stored in a DEM checkpoint payload.
 pub fn world_from_checkpoint(payload: &[u8]) -> Result<World, ModelError> {
     Ok(read_payload(payload)?.0.world)
+}
+
+impl DemScene {
+    /// The restart file's bytes ([`crate::model::Model::checkpoint`]).
+    pub(super) fn write_restart(&self) -> Result<Vec<u8>, ModelError> {
+        let ck = Checkpoint {
+            world: self.world.clone(),
+            neighbors: self.neighbor_list(),
+            has_prev_acceleration: self.has_prev_acceleration,
+            stage_index: self.stage_index,
+            boundary_states: self.boundaries.iter().map(|b| b.module.save_state()).collect(),
+            fluid_states: self.fluids.iter().map(|f| f.module.save_state()).collect(),
+        };
+        let bad = |e: postcard::Error| ModelError::Checkpoint(e.to_string());
+        let mut payload = postcard::to_allocvec(&ck).map_err(bad)?;
+        let mut extras = Vec::new();
+        if !self.wall_friction.springs.is_empty() {
+            let bytes = postcard::to_allocvec(&self.wall_friction.springs).map_err(bad)?;
+            extras.push(Extra { name: EXTRA_WALL_SPRINGS.into(), bytes });
+        }
+        if self.grains_vary() {
+            let ext = CheckpointExtension { grains_lost: self.grains_lost, next_id: self.next_id };
+            let bytes = postcard::to_allocvec(&ext).map_err(bad)?;
+            extras.push(Extra { name: EXTRA_GRAIN_COUNTERS.into(), bytes });
+        }
+        if !extras.is_empty() {
+            payload.extend(postcard::to_allocvec(&extras).map_err(bad)?);
+        }
+        Ok(encode_checkpoint("dem", &payload))
+    }
+
+    /// Loads a restart file ([`crate::model::Model::restore`]).
+    pub(super) fn read_restart(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
+        let payload = decode_checkpoint("dem", bytes)?;
+        let (ck, extras) = read_payload(payload)?;
+        let mut wall_springs = Vec::new();
+        let mut ext: Option<CheckpointExtension> = None;
+        for e in &extras {
+            if e.name == EXTRA_WALL_SPRINGS {
+                wall_springs = postcard::from_bytes(&e.bytes).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
+            } else if e.name == EXTRA_GRAIN_COUNTERS {
+                ext = Some(
+                    postcard::from_bytes(&e.bytes)
+                        .map_err(|e| ModelError::Checkpoint(format!("the grain counters after the state: {e}")))?,
+                );
+            }
+        }
+        if ck.boundary_states.len() != self.boundaries.len() || ck.fluid_states.len() != self.fluids.len() {
+            return Err(ModelError::Checkpoint("the checkpoint was written by a scene with other modules".into()));
+        }
+        for (b, s) in self.boundaries.iter_mut().zip(&ck.boundary_states) {
+            b.module.load_state(s)?;
+        }
+        for (f, s) in self.fluids.iter_mut().zip(&ck.fluid_states) {
+            f.module.load_state(s)?;
+        }
+        self.world = ck.world;
+        let n = self.world.grains.len();
+        self.grains_lost = ext.as_ref().map_or(0, |e| e.grains_lost);
+        self.next_id = ext.map_or(0, |e| e.next_id).max(super::next_free_id(&self.world.grains));
+        match HotPairs::from_neighbor_list(&ck.neighbors, n) {
+            Some((pairs, reference)) => {
+                self.pairs = pairs;
+                self.load_view();
+                self.grains.reference = reference;
+            }
+            None => {
+                // A list that does not fit the grains: build it anew on the next step.
+                self.pairs = HotPairs { skin: ck.neighbors.skin, builds: ck.neighbors.builds, ..Default::default() };
+                self.load_view();
+                self.grains.reference = Vec3s::default();
+            }
+        }
+        self.has_prev_acceleration = ck.has_prev_acceleration;
+        self.stage_index = ck.stage_index;
+        self.drift = None;
+        // Made from the old positions under the same build count: make it again.
+        self.wall_candidates = WallCandidates::default();
+        self.wall_friction.clear();
+        self.wall_friction.springs = wall_springs;
+        Ok(())
+    }
 }

@@ -57,7 +57,7 @@ use rayon::prelude::*;
 
 use crate::error::ModelError;
 use crate::geometry::Domain;
-use crate::kernel::{HotGrains, HotPairs, Vec3s};
+use crate::kernel::{HotGrains, HotPairs};
 use crate::model::{AdvanceReport, GrainView, Model, ObservableInfo};
 use crate::neighbors::NeighborList;
 use crate::kernel::step::StepMode;
@@ -69,9 +69,9 @@ pub use crate::kernel::{GRAIN_CHUNK, PAIR_CHUNK};
 mod checkpoint;
 mod friction;
 mod step;
+mod time_step;
 mod walls;
 
-use checkpoint::{Checkpoint, CheckpointExtension};
 pub use checkpoint::{decode_checkpoint, encode_checkpoint, fnv1a, world_from_checkpoint};
 use friction::WallFrictionState;
 use walls::WallCandidates;
@@ -278,75 +278,6 @@ impl DemScene {
     pub fn stable_time_step(&self) -> f64 {
         self.stable_time_step_of(&self.world.grains)
     }
-
-    /// The Eq 13 time step for the grains `g`, s.
-    fn stable_time_step_of(&self, g: &crate::grains::GrainSet) -> f64 {
-        let k = self.contact.max_stiffness(g);
-        let m = g.mass.iter().cloned().fold(f64::INFINITY, f64::min);
-        if k > 0.0 && m.is_finite() {
-            1.0 / (k / m).sqrt()
-        } else {
-            f64::INFINITY
-        }
-    }
-
-    /// The Eq 13 time step for the current grains and those the active modules may add
-    /// ([`BoundaryCondition::grains_to_come`]), s.
-    fn stable_time_step_with_arrivals(&self) -> f64 {
-        let mut limit = self.stable_time_step();
-        for b in self.boundaries.iter().filter(|b| b.active) {
-            if let Some(extra) = b.module.grains_to_come() {
-                // The scene's grains and the ones to come, every array complete (a
-                // contact law from a plugin library may read more than radii).
-                let mut all = self.world.grains.clone();
-                all.id.extend_from_slice(&extra.id);
-                all.radius.extend_from_slice(&extra.radius);
-                all.mass.extend_from_slice(&extra.mass);
-                all.inertia.extend_from_slice(&extra.inertia);
-                all.position.extend_from_slice(&extra.position);
-                all.velocity.extend_from_slice(&extra.velocity);
-                all.acceleration.extend_from_slice(&extra.acceleration);
-                all.angular_velocity.extend_from_slice(&extra.angular_velocity);
-                all.angular_acceleration.extend_from_slice(&extra.angular_acceleration);
-                all.force.extend_from_slice(&extra.force);
-                all.torque.extend_from_slice(&extra.torque);
-                all.displacement.extend_from_slice(&extra.displacement);
-                all.normal_force_sum.extend_from_slice(&extra.normal_force_sum);
-                all.flags.extend_from_slice(&extra.flags);
-                limit = limit.min(self.stable_time_step_of(&all));
-            }
-        }
-        limit
-    }
-
-    fn choose_time_step(&self) -> Result<f64, ModelError> {
-        let limit = self.stable_time_step_with_arrivals();
-        self.contact_failure()?;
-        let mut dt = match self.params.time_step {
-            Some(dt) => {
-                if dt > limit {
-                    return Err(ModelError::Setup(format!(
-                        "time_step {dt:.3e} s exceeds the elastic limit sqrt(min m / max k) = {limit:.3e} s (Eq 13 with ε = 1); use a smaller time_step or a softer youngs_modulus"
-                    )));
-                }
-                dt
-            }
-            None => self.params.safety_factor * limit,
-        };
-        for f in self.fluids.iter().filter(|f| f.active) {
-            if let Some(fdt) = f.module.max_time_step(&self.world) {
-                if fdt < dt {
-                    crate::log::message(&format!("warning: fluid `{}` limits the time step to {fdt:.3e} s (grain limit {dt:.3e} s)", f.module.name()));
-                    dt = fdt;
-                }
-            }
-        }
-        if !dt.is_finite() {
-            return Err(ModelError::Setup("no finite time step: the scene has no grains with stiffness".into()));
-        }
-        Ok(dt)
-    }
-
 
     /// Heap bytes held by the kernel's grain and pair arrays, the view and the per-step
     /// buffers.
@@ -618,86 +549,16 @@ impl Model for DemScene {
     }
 
     fn checkpoint(&self) -> Result<Vec<u8>, ModelError> {
-        let ck = Checkpoint {
-            world: self.world.clone(),
-            neighbors: self.neighbor_list(),
-            has_prev_acceleration: self.has_prev_acceleration,
-            stage_index: self.stage_index,
-            boundary_states: self.boundaries.iter().map(|b| b.module.save_state()).collect(),
-            fluid_states: self.fluids.iter().map(|f| f.module.save_state()).collect(),
-        };
-        let bad = |e: postcard::Error| ModelError::Checkpoint(e.to_string());
-        let mut payload = postcard::to_allocvec(&ck).map_err(bad)?;
-        let mut extras = Vec::new();
-        if !self.wall_friction.springs.is_empty() {
-            let bytes = postcard::to_allocvec(&self.wall_friction.springs).map_err(bad)?;
-            extras.push(checkpoint::Extra { name: checkpoint::EXTRA_WALL_SPRINGS.into(), bytes });
-        }
-        if self.grains_vary() {
-            let ext = CheckpointExtension { grains_lost: self.grains_lost, next_id: self.next_id };
-            let bytes = postcard::to_allocvec(&ext).map_err(bad)?;
-            extras.push(checkpoint::Extra { name: checkpoint::EXTRA_GRAIN_COUNTERS.into(), bytes });
-        }
-        if !extras.is_empty() {
-            payload.extend(postcard::to_allocvec(&extras).map_err(bad)?);
-        }
-        Ok(encode_checkpoint("dem", &payload))
+        self.write_restart()
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<(), ModelError> {
-        let payload = decode_checkpoint("dem", bytes)?;
-        let (ck, extras) = checkpoint::read_payload(payload)?;
-        let mut wall_springs = Vec::new();
-        let mut ext: Option<CheckpointExtension> = None;
-        for e in &extras {
-            if e.name == checkpoint::EXTRA_WALL_SPRINGS {
-                wall_springs = postcard::from_bytes(&e.bytes).map_err(|e| ModelError::Checkpoint(e.to_string()))?;
-            } else if e.name == checkpoint::EXTRA_GRAIN_COUNTERS {
-                ext = Some(
-                    postcard::from_bytes(&e.bytes)
-                        .map_err(|e| ModelError::Checkpoint(format!("the grain counters after the state: {e}")))?,
-                );
-            }
-        }
-        if ck.boundary_states.len() != self.boundaries.len() || ck.fluid_states.len() != self.fluids.len() {
-            return Err(ModelError::Checkpoint("the checkpoint was written by a scene with other modules".into()));
-        }
-        for (b, s) in self.boundaries.iter_mut().zip(&ck.boundary_states) {
-            b.module.load_state(s)?;
-        }
-        for (f, s) in self.fluids.iter_mut().zip(&ck.fluid_states) {
-            f.module.load_state(s)?;
-        }
-        self.world = ck.world;
-        let n = self.world.grains.len();
-        self.grains_lost = ext.as_ref().map_or(0, |e| e.grains_lost);
-        self.next_id = ext.map_or(0, |e| e.next_id).max(next_free_id(&self.world.grains));
-        match HotPairs::from_neighbor_list(&ck.neighbors, n) {
-            Some((pairs, reference)) => {
-                self.pairs = pairs;
-                self.load_view();
-                self.grains.reference = reference;
-            }
-            None => {
-                // A list that does not fit the grains: build it anew on the next step.
-                self.pairs = HotPairs { skin: ck.neighbors.skin, builds: ck.neighbors.builds, ..Default::default() };
-                self.load_view();
-                self.grains.reference = Vec3s::default();
-            }
-        }
-        self.has_prev_acceleration = ck.has_prev_acceleration;
-        self.stage_index = ck.stage_index;
-        self.drift = None;
-        // Made from the old positions under the same build count: make it again.
-        self.wall_candidates = WallCandidates::default();
-        self.wall_friction.clear();
-        self.wall_friction.springs = wall_springs;
-        Ok(())
+        self.read_restart(bytes)
     }
 }
 
 /// One above the largest id of `g` (0 without grains).
-fn next_free_id(g: &crate::grains::GrainSet) -> u32 {
+pub(super) fn next_free_id(g: &crate::grains::GrainSet) -> u32 {
     g.id.iter().max().map_or(0, |&m| m.saturating_add(1))
 }
 

@@ -113,11 +113,123 @@ fn path_line() {
     }
 }
 
-/// Times `steps` steps of a scenario's grain scene (its first stage's modules), built
-/// afresh for each repetition; returns the median particle-steps/s per thread count.
-fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &[usize], vpath: Option<VectorPath>, mode: StepMode) -> CmdResult {
+/// How a scenario's bed is resized before it is timed (the cost per grain-step against
+/// the size of the same bed).
+#[derive(Debug, Clone, Copy)]
+pub struct Resize {
+    /// Copies of the bed along its periodic axis (1: as it is).
+    pub replicate: usize,
+    /// Keep the grains wholly within this length (m) of the low x face; the box and a
+    /// wall at x+ come in to it.
+    pub crop_x: Option<f64>,
+}
+
+impl Default for Resize {
+    fn default() -> Self {
+        Self { replicate: 1, crop_x: None }
+    }
+}
+
+impl Resize {
+    fn is_identity(&self) -> bool {
+        self.replicate == 1 && self.crop_x.is_none()
+    }
+
+    /// Resizes the bed of `w` (grains and box) before its first stage; an error when the
+    /// bed has no periodic axis to repeat along or the crop leaves nothing.
+    fn apply(&self, w: &mut World, path: &std::path::Path) -> Result<()> {
+        if self.replicate == 0 {
+            return Err(anyhow!("--replicate must be at least 1"));
+        }
+        if let Some(len) = self.crop_x {
+            if !(len.is_finite() && len > 0.0) {
+                return Err(anyhow!("--crop-x must be a positive length in m, not {len}"));
+            }
+            let cut = w.domain.lo.x + len;
+            if cut < w.domain.hi.x {
+                let keep: Vec<usize> = (0..w.grains.len()).filter(|&i| w.grains.position[i].x + w.grains.radius[i] <= cut).collect();
+                if keep.is_empty() {
+                    return Err(anyhow!("--crop-x {len}: no grain of {} lies wholly within {len} m of x = {}", path.display(), w.domain.lo.x));
+                }
+                w.grains = select(&w.grains, &keep, DVec3::ZERO, 0);
+                w.domain.hi.x = cut;
+            }
+        }
+        if self.replicate > 1 {
+            let axis = (0..3).rev().find(|&a| w.domain.periodic[a]).ok_or_else(|| {
+                anyhow!("--replicate: {} has no periodic axis to repeat its bed along (domain.periodic)", path.display())
+            })?;
+            let mut shift = DVec3::ZERO;
+            shift[axis] = w.domain.size()[axis];
+            let all: Vec<usize> = (0..w.grains.len()).collect();
+            let base = w.grains.clone();
+            for k in 1..self.replicate {
+                let copy = select(&base, &all, shift * k as f64, k * base.len());
+                append(&mut w.grains, copy);
+            }
+            w.domain.hi[axis] = w.domain.lo[axis] + shift[axis] * self.replicate as f64;
+        }
+        Ok(())
+    }
+}
+
+/// Grains `keep` of `g`, moved by `shift`, with ids counted from `first_id`.
+fn select(g: &esker_core::grains::GrainSet, keep: &[usize], shift: DVec3, first_id: usize) -> esker_core::grains::GrainSet {
+    fn pick<T: Copy>(v: &[T], keep: &[usize]) -> Vec<T> {
+        keep.iter().map(|&i| v[i]).collect()
+    }
+    let mut out = g.clone();
+    out.id = (0..keep.len()).map(|k| (first_id + k) as u32).collect();
+    out.radius = pick(&g.radius, keep);
+    out.mass = pick(&g.mass, keep);
+    out.inertia = pick(&g.inertia, keep);
+    out.position = keep.iter().map(|&i| g.position[i] + shift).collect();
+    out.velocity = pick(&g.velocity, keep);
+    out.acceleration = pick(&g.acceleration, keep);
+    out.angular_velocity = pick(&g.angular_velocity, keep);
+    out.angular_acceleration = pick(&g.angular_acceleration, keep);
+    out.force = pick(&g.force, keep);
+    out.torque = pick(&g.torque, keep);
+    out.displacement = pick(&g.displacement, keep);
+    out.normal_force_sum = pick(&g.normal_force_sum, keep);
+    out.flags = pick(&g.flags, keep);
+    out
+}
+
+/// Appends the grains of `b` to `a`.
+fn append(a: &mut esker_core::grains::GrainSet, b: esker_core::grains::GrainSet) {
+    a.id.extend(b.id);
+    a.radius.extend(b.radius);
+    a.mass.extend(b.mass);
+    a.inertia.extend(b.inertia);
+    a.position.extend(b.position);
+    a.velocity.extend(b.velocity);
+    a.acceleration.extend(b.acceleration);
+    a.angular_velocity.extend(b.angular_velocity);
+    a.angular_acceleration.extend(b.angular_acceleration);
+    a.force.extend(b.force);
+    a.torque.extend(b.torque);
+    a.displacement.extend(b.displacement);
+    a.normal_force_sum.extend(b.normal_force_sum);
+    a.flags.extend(b.flags);
+}
+
+/// Times `steps` steps of a scenario's grain scene (its first stage's modules, its bed
+/// resized by `resize`), built afresh for each repetition; returns the median
+/// particle-steps/s per thread count.
+#[allow(clippy::too_many_arguments)]
+fn bench_scenario(
+    path: &std::path::Path,
+    steps: u64,
+    repeats: usize,
+    threads: &[usize],
+    vpath: Option<VectorPath>,
+    mode: StepMode,
+    resize: Resize,
+) -> CmdResult {
     let loaded = crate::headless::load(path, &[])?;
-    header(&format!("scenario {} (its first stage's modules)", path.display()), steps, repeats, vpath, mode);
+    let what = if resize.is_identity() { String::new() } else { format!(", resized ({resize:?})") };
+    header(&format!("scenario {} (its first stage's modules){what}", path.display()), steps, repeats, vpath, mode);
     let stage = loaded.scenario.stages[0].clone();
     let mut base = None;
     for &t in threads {
@@ -127,6 +239,10 @@ fn bench_scenario(path: &std::path::Path, steps: u64, repeats: usize, threads: &
         for _ in 0..repeats.max(1) {
             let mut model = pool.install(|| esker_core::assemble::build_model(&loaded)).map_err(|e| anyhow!("{e}"))?;
             let rate = pool.install(|| -> Result<Sample> {
+                if !resize.is_identity() {
+                    let scene = dem_mut(model.as_mut()).ok_or_else(|| anyhow!("{} is not a grain scene", path.display()))?;
+                    resize.apply(&mut scene.world, path)?;
+                }
                 model.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;
                 let scene = dem_mut(model.as_mut()).ok_or_else(|| anyhow!("{} is not a grain scene", path.display()))?;
                 scene.step_mode = mode;
@@ -211,14 +327,19 @@ pub struct BenchOptions<'a> {
     pub vector_path: Option<VectorPath>,
     /// Fused or two-pass step.
     pub mode: StepMode,
+    /// How a scenario's bed is resized (ignored for the synthetic scene).
+    pub resize: Resize,
 }
 
 /// Runs the benchmark and prints a table.
 pub fn bench(o: BenchOptions<'_>) -> CmdResult {
-    let BenchOptions { grains, steps, repeats, threads, scenario, vector_path, mode } = o;
+    let BenchOptions { grains, steps, repeats, threads, scenario, vector_path, mode, resize } = o;
     let vpath = vector_path.map(set_vector_path);
     if let Some(path) = scenario {
-        return bench_scenario(&path, steps, repeats, threads, vpath, mode);
+        return bench_scenario(&path, steps, repeats, threads, vpath, mode, resize);
+    }
+    if !resize.is_identity() {
+        return Err(anyhow!("--replicate and --crop-x resize a scenario's bed: give --scenario").into());
     }
     header(
         &format!("{grains} grains in a closed box, Hookean-Coulomb (Table 1: E = 7e8 Pa, μ = 0.5), ε = 0.07"),

@@ -209,6 +209,16 @@ pub enum Command {
         /// fused one.
         #[arg(long)]
         two_pass: bool,
+        /// With --scenario: repeat the scene's grains this many times along its periodic
+        /// axis (the box grows with them), to time a bigger box of the same bed: the
+        /// paper's 57,618-grain bed ×9 is 518,562 grains, ×35 2,016,630.
+        #[arg(long, default_value_t = 1)]
+        replicate: usize,
+        /// With --scenario: keep only the grains wholly within this length (m) of the
+        /// box's low x face and move the x+ wall (and the box) in to it, to time a smaller
+        /// box of the same bed.
+        #[arg(long)]
+        crop_x: Option<f64>,
     },
 }
 

@@ -224,7 +224,7 @@ fn bench_scenario(
     repeats: usize,
     threads: &[usize],
     vpath: Option<VectorPath>,
-    mode: StepMode,
+    (mode, all_pairs): (StepMode, bool),
     resize: Resize,
 ) -> CmdResult {
     let loaded = crate::headless::load(path, &[])?;
@@ -246,6 +246,7 @@ fn bench_scenario(
                 model.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;
                 let scene = dem_mut(model.as_mut()).ok_or_else(|| anyhow!("{} is not a grain scene", path.display()))?;
                 scene.step_mode = mode;
+                scene.active_pairs = !all_pairs;
                 let sample = time_scene(scene, steps)?;
                 facts = Facts::of(scene);
                 Ok(sample)
@@ -268,13 +269,14 @@ fn dem_mut(model: &mut dyn Model) -> Option<&mut DemScene> {
 struct Facts {
     grains: usize,
     pairs: usize,
+    active: usize,
     bytes: usize,
     kernel_bytes: usize,
 }
 
 impl Facts {
     fn of(s: &DemScene) -> Self {
-        Facts { grains: s.world.grains.len(), pairs: s.pair_count(), bytes: s.memory_bytes(), kernel_bytes: s.kernel_bytes() }
+        Facts { grains: s.world.grains.len(), pairs: s.pair_count(), active: s.active_pair_count(), bytes: s.memory_bytes(), kernel_bytes: s.kernel_bytes() }
     }
 }
 
@@ -288,12 +290,13 @@ fn report(t: usize, samples: &mut [Sample], base: &mut Option<f64>, f: &Facts) {
     }
     let n = f.grains.max(1) as f64;
     println!(
-        "threads {t}: median {median:.3e} particle-steps/s (min {:.3e}, max {:.3e}), {:.1} ns per grain-step, speed-up {speedup:.2}×; {} grains, {:.2} pairs/grain in the half list; {:.0} bytes/grain in all, {:.0} in the kernel",
+        "threads {t}: median {median:.3e} particle-steps/s (min {:.3e}, max {:.3e}), {:.1} ns per grain-step, speed-up {speedup:.2}×; {} grains, {:.2} pairs/grain in the half list ({:.2} through the law between looks); {:.0} bytes/grain in all, {:.0} in the kernel",
         samples[0].rate,
         samples[samples.len() - 1].rate,
         1e9 / median,
         f.grains,
         f.pairs as f64 / n,
+        f.active as f64 / n,
         f.bytes as f64 / n,
         f.kernel_bytes as f64 / n,
     );
@@ -327,16 +330,18 @@ pub struct BenchOptions<'a> {
     pub vector_path: Option<VectorPath>,
     /// Fused or two-pass step.
     pub mode: StepMode,
+    /// Every step on the whole Verlet list (the reference).
+    pub all_pairs: bool,
     /// How a scenario's bed is resized (ignored for the synthetic scene).
     pub resize: Resize,
 }
 
 /// Runs the benchmark and prints a table.
 pub fn bench(o: BenchOptions<'_>) -> CmdResult {
-    let BenchOptions { grains, steps, repeats, threads, scenario, vector_path, mode, resize } = o;
+    let BenchOptions { grains, steps, repeats, threads, scenario, vector_path, mode, all_pairs, resize } = o;
     let vpath = vector_path.map(set_vector_path);
     if let Some(path) = scenario {
-        return bench_scenario(&path, steps, repeats, threads, vpath, mode, resize);
+        return bench_scenario(&path, steps, repeats, threads, vpath, (mode, all_pairs), resize);
     }
     if !resize.is_identity() {
         return Err(anyhow!("--replicate and --crop-x resize a scenario's bed: give --scenario").into());
@@ -356,6 +361,7 @@ pub fn bench(o: BenchOptions<'_>) -> CmdResult {
         for _ in 0..repeats.max(1) {
             let mut s = scene(grains)?;
             s.step_mode = mode;
+            s.active_pairs = !all_pairs;
             let stage = StageSpec { name: "bench".into(), duration: 1.0, steady: None };
             let sample = pool.install(|| -> Result<Sample> {
                 s.begin_stage(&stage, 0).map_err(|e| anyhow!("{e}"))?;

@@ -209,6 +209,10 @@ pub enum Command {
         /// fused one.
         #[arg(long)]
         two_pass: bool,
+        /// Run every step on the whole Verlet list (the reference) instead of the pairs
+        /// that may touch (the same bits).
+        #[arg(long)]
+        all_pairs: bool,
         /// With --scenario: repeat the scene's grains this many times along its periodic
         /// axis (the box grows with them), to time a bigger box of the same bed: the
         /// paper's 57,618-grain bed ×9 is 518,562 grains, ×35 2,016,630.

@@ -49,9 +49,9 @@ fn main() {
         Some(Command::Study { study: StudyCommand::Accuracy { study, out, jobs, merge } }) => {
             cmd::study::accuracy(&study, out, jobs, merge)
         }
-        Some(Command::Bench { grains, steps, repeats, threads, scenario, vector_path, two_pass, replicate, crop_x }) => {
+        Some(Command::Bench { grains, steps, repeats, threads, scenario, vector_path, two_pass, all_pairs, replicate, crop_x }) => {
             let mode = if two_pass { esker_core::kernel::step::StepMode::TwoPass } else { esker_core::kernel::step::StepMode::Fused };
-            bench::bench(bench::BenchOptions { grains, steps, repeats, threads: &threads, scenario, vector_path, mode, resize: bench::Resize { replicate, crop_x } })
+            bench::bench(bench::BenchOptions { grains, steps, repeats, threads: &threads, scenario, vector_path, mode, all_pairs, resize: bench::Resize { replicate, crop_x } })
         }
         Some(Command::Tui { scenario, out, threads, overrides }) => {
             tui::run(tui::TuiOptions { target: scenario, out, threads, overrides })

@@ -181,6 +181,8 @@ impl DemScene {
         let n = self.world.grains.len();
         self.grains_lost = ext.as_ref().map_or(0, |e| e.grains_lost);
         self.next_id = ext.map_or(0, |e| e.next_id).max(super::next_free_id(&self.world.grains));
+        // The active pairs belong to the list being replaced.
+        self.active = super::active::Active::Full;
         match HotPairs::from_neighbor_list(&ck.neighbors, n) {
             Some((pairs, reference)) => {
                 self.pairs = pairs;

@@ -66,6 +66,7 @@ use crate::scenario::{IntegrationParameters, StageSpec};
 
 pub use crate::kernel::{GRAIN_CHUNK, PAIR_CHUNK};
 
+mod active;
 mod checkpoint;
 mod friction;
 mod step;
@@ -139,6 +140,10 @@ pub struct DemScene {
     /// How the pair and grain passes are scheduled (fused by default; the two-pass
     /// reference gives the same bits).
     pub step_mode: StepMode,
+    /// Run the steps between two looks on the pairs that may touch only, when the law
+    /// allows it ([`ContactLaw::zero_when_apart`]); the same bits as the full list (on by
+    /// default; off gives the reference).
+    pub active_pairs: bool,
     grains: HotGrains,
     pairs: HotPairs,
     wall_contacts: Vec<WallContact>,
@@ -170,6 +175,11 @@ pub struct DemScene {
     /// The step count at which the view's positions and velocities were last brought up
     /// to date (None: not since the last change).
     view_motion_at: Option<u64>,
+    /// The pairs of the list that may touch, which the steps between two looks run on
+    /// (None: the full list; see [`active`]).
+    active: active::Active,
+    /// Pairs in the active set of the last filter (0: none yet).
+    last_active_count: usize,
 }
 
 
@@ -220,6 +230,9 @@ impl DemScene {
             grains_lost: 0,
             inserts,
             next_id,
+            active: active::Active::Full,
+            active_pairs: true,
+            last_active_count: 0,
         }
     }
 
@@ -261,9 +274,30 @@ impl DemScene {
         self.pairs.skin
     }
 
-    /// The neighbour list in its file form (as checkpoints store it).
+    /// The neighbour list in its file form (as checkpoints store it), with the live
+    /// springs of the active pairs.
     pub fn neighbor_list(&self) -> NeighborList {
-        self.pairs.to_neighbor_list(&self.grains.reference)
+        match &self.active {
+            active::Active::On(a) => {
+                let mut nl = self.pairs.to_neighbor_list(&self.grains.reference);
+                let h = a.merged_history(&self.pairs);
+                for (k, s) in nl.history.iter_mut().enumerate() {
+                    *s = h.get(k);
+                }
+                nl
+            }
+            _ => self.pairs.to_neighbor_list(&self.grains.reference),
+        }
+    }
+
+    /// Pairs the steps between two looks ran the contact law on at the last filter
+    /// (those that may touch; the full list's count when no filter has run).
+    pub fn active_pair_count(&self) -> usize {
+        match &self.active {
+            active::Active::On(a) => a.len(),
+            _ if self.last_active_count > 0 => self.last_active_count,
+            _ => self.pairs.len(),
+        }
     }
 
     /// Rebuilds the neighbour list now (reordering the grains when the scene does),

@@ -61,6 +61,7 @@ impl DemScene {
     /// them over), counts them in `grains_lost` and logs one line. Called before each
     /// neighbour build; does nothing without open faces.
     pub(super) fn remove_lost(&mut self) {
+        self.use_full_list();
         if !self.open_faces.iter().any(|&o| o) {
             return;
         }
@@ -231,6 +232,7 @@ impl DemScene {
 
     /// Rebuilds the neighbour list in the kernel.
     pub(super) fn rebuild(&mut self) {
+        self.use_full_list();
         let perm = crate::kernel::build::rebuild(
             &mut self.grains,
             &mut self.pairs,
@@ -258,6 +260,7 @@ impl DemScene {
     /// Loads `world.grains` into the kernel (after modules changed it at a stage start,
     /// or after a restore).
     pub(super) fn load_view(&mut self) {
+        self.use_full_list();
         let n_before = self.grains.len();
         self.grains.load(&self.world.grains);
         let g = &self.world.grains;
@@ -496,6 +499,7 @@ impl DemScene {
     /// kernel. Returns the largest pair overlap (fraction of the smaller radius), the
     /// largest move of a grain in radii, and the pair pass's seconds when it ran apart.
     fn passes(&mut self, dt: f64, first: bool, touching: bool, sampled: bool) -> Result<(f64, f64, Option<f64>), ModelError> {
+        self.choose_pairs(sampled);
         let sp = SweepParams {
             dt,
             gravity: self.world.gravity,
@@ -516,12 +520,16 @@ impl DemScene {
             torque: &mut self.sampled_torque,
             normal_force_sum: &mut self.sampled_normal_force_sum,
         });
+        let pairs = match &mut self.active {
+            super::active::Active::On(a) => &mut a.pairs,
+            _ => &mut self.pairs,
+        };
         let (pair_overlap, maxima, pair_secs) = crate::kernel::step::run(
             self.step_mode,
             &*self.contact,
             &self.world.domain,
             &mut self.grains,
-            &mut self.pairs,
+            pairs,
             &sp,
             start,
             out,
@@ -529,6 +537,7 @@ impl DemScene {
         self.contact_failure()?;
         self.view_motion_at = None;
         self.drift = Some((self.pairs.builds, maxima.drift_sq));
+        self.spend_budget(maxima.move_sq.sqrt());
         Ok((pair_overlap, maxima.move_sq.sqrt(), pair_secs))
     }
 

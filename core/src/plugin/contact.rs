@@ -53,6 +53,14 @@ pub trait ContactLaw: Send + Sync {
     fn failure(&self) -> Option<String> {
         None
     }
+    /// Whether a pair of grains that do not touch (|d| ≥ r_i + r_j) always gets exact
+    /// `+0.0` results (force and torques) and a `+0.0` spring, so that leaving it out of
+    /// a step changes no bit. The scene then runs the steps between two looks on the
+    /// pairs that may touch only ([`crate::dem`]'s active pairs). Default `false`, as a
+    /// law with forces across a gap (cohesion, liquid bridges) must keep.
+    fn zero_when_apart(&self) -> bool {
+        false
+    }
 }
 
 /// A contact law written one pair at a time. The blanket implementation of
@@ -84,6 +92,12 @@ pub trait PairLaw: Send + Sync + 'static {
     /// [`ContactLaw::wall_forces`] wrote), the spring update and the friction force.
     /// Called only when some wall has friction. Default: nothing (frictionless).
     fn wall_friction_forces(&self, _ctx: &WallContext<'_>, _contacts: &[WallContact], _friction: &mut [WallFriction]) {}
+    /// [`ContactLaw::zero_when_apart`]: whether [`PairLaw::pair`] gives exact `+0.0`
+    /// results and sets the spring to `+0.0` for every pair that does not touch. Default
+    /// `false`.
+    fn zero_when_apart(&self) -> bool {
+        false
+    }
     /// The block loop itself; returns the block's largest
     /// [`overlap_fraction_bits`](crate::kernel::pairs::overlap_fraction_bits) as a
     /// double. The default calls [`PairLaw::pair`] pair by pair
@@ -124,5 +138,8 @@ impl<L: PairLaw> ContactLaw for L {
     }
     fn wall_friction_forces(&self, ctx: &WallContext<'_>, contacts: &[WallContact], friction: &mut [WallFriction]) {
         PairLaw::wall_friction_forces(self, ctx, contacts, friction)
+    }
+    fn zero_when_apart(&self) -> bool {
+        PairLaw::zero_when_apart(self)
     }
 }

@@ -421,6 +421,12 @@ impl PairLaw for HookeanCoulomb {
         self.params.wall_friction_by_name.get(wall).copied().unwrap_or(self.params.wall_friction)
     }
 
+    /// No force across a gap: a pair that does not touch gets `+0.0` results and a
+    /// `+0.0` spring (the selects of its friction phase).
+    fn zero_when_apart(&self) -> bool {
+        true
+    }
+
     fn wall_friction_forces(&self, ctx: &WallContext<'_>, contacts: &[WallContact], friction: &mut [WallFriction]) {
         let (r, m) = (ctx.grains.radius, ctx.grains.mass);
         for (c, e) in contacts.iter().zip(friction.iter_mut()) {

@@ -5,6 +5,7 @@
 //!
 //! - [`frames`]: the grains' field frames (`snapshots/grains_NNNNN.vtu`) and their times
 //!   (`series.pvd`).
+//! - [`fluid_grid`]: the darcy module's cell grids (`snapshots/fluid_NNNNN.vti`).
 //! - [`units`]: the units of the observables and frame fields, for axis labels.
 //! - [`table`]: CSV tables (`observables.csv`, `profiles.csv`) read with the `csv` crate.
 //! - [`run_folder`]: a run's output folder (`esker run --out DIR`): its summary, its
@@ -17,6 +18,7 @@
 //! Running the scenarios, drawing figures and printing belong to the binary.
 
 pub mod fit;
+pub mod fluid_grid;
 pub mod frames;
 pub mod run_folder;
 pub mod study;

@@ -101,6 +101,20 @@ pub const FIELD_UNITS: &[(&str, &str)] = &[
     ("fluid_force_z", "N"),
 ];
 
+/// SI units of the columns of the continuum model's `profiles.csv` (docs/continuum.md §9).
+pub const PROFILE_UNITS: &[(&str, &str)] = &[
+    ("time", "s"),
+    ("s", "m"),
+    ("Q", "m3/s"),
+    ("P_c", "Pa"),
+    ("P_i", "Pa"),
+    ("P_w", "Pa"),
+    ("Q_s", "m3/s"),
+    ("S", "m2"),
+    ("S_max", "m2"),
+    ("dS_dt", "m2/s"),
+];
+
 fn find(table: &[(&str, &'static str)], name: &str) -> Option<&'static str> {
     table.iter().find(|(n, _)| *n == name).map(|(_, u)| *u)
 }
@@ -113,6 +127,11 @@ pub fn observable_unit(name: &str) -> Option<&'static str> {
 /// The unit of frame field `name` (None: not a known field).
 pub fn field_unit(name: &str) -> Option<&'static str> {
     find(FIELD_UNITS, name)
+}
+
+/// The unit of profiles.csv column `name` (None: not a known column).
+pub fn profile_unit(name: &str) -> Option<&'static str> {
+    find(PROFILE_UNITS, name)
 }
 
 /// An axis label: `name [unit]`, with `m2` written `m²` and so on, `[–]` for a
@@ -137,6 +156,7 @@ mod tests {
         assert_eq!(axis_label("contacts", observable_unit("contacts")), "contacts [–]");
         assert_eq!(axis_label("my_plugin_value", observable_unit("my_plugin_value")), "my_plugin_value");
         assert_eq!(axis_label("vertical_displacement", field_unit("vertical_displacement")), "vertical_displacement [m]");
+        assert_eq!(axis_label("dS_dt", profile_unit("dS_dt")), "dS_dt [m²/s]");
         // No name twice with different units.
         for (k, (n, u)) in OBSERVABLE_UNITS.iter().enumerate() {
             assert!(OBSERVABLE_UNITS[k + 1..].iter().all(|(m, v)| m != n || v == u), "{n} twice");

@@ -71,40 +71,15 @@ pub enum Command {
         overrides: Vec<String>,
     },
     /// Draw observables of a run against time (RUN_DIR/observables.csv) as PNG figures,
-    /// one per observable: OUT/NAME.png (OUT: the run folder).
-    Plot {
-        /// The run's output folder (`esker run --out`).
-        run: PathBuf,
-        /// Observables to draw, e.g. channel_width mean_displacement.
-        #[arg(required = true)]
-        observables: Vec<String>,
-        /// Folder for the figures (default: the run folder).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
-    /// Draw a run's channel cross-section as a PNG (Fig 6): grains as discs of their
-    /// radius seen along y (back to front), coloured by a frame field, with a colour bar
-    /// and the ice wall. A sweep folder gives one panel per run.
-    Render {
-        /// A run folder (`esker run --out`) or a sweep folder (`esker sweep --out`).
-        dir: PathBuf,
-        /// Frame number K (`snapshots/grains_K.vtu`; default: the last).
-        #[arg(long)]
-        frame: Option<usize>,
-        /// Point field of the frame that colours the grains (a vector field: its length).
-        #[arg(long, default_value = "vertical_displacement")]
-        field: String,
-        /// The PNG file (default: DIR/section_FIELD.png).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Image width in pixels (the height follows from the scene, equal scales).
-        #[arg(long, default_value_t = 1400)]
-        width: u32,
-        /// Field values at the ends of the colour map, `LO,HI` (default: the smallest
-        /// and largest over all panels).
-        #[arg(long, value_parser = crate::cmd::render::parse_range, allow_hyphen_values = true)]
-        range: Option<(f64, f64)>,
-    },
+    /// one per observable: OUT/NAME.png (OUT: the run folder). With --compare, other
+    /// runs' curves on the same axes; with --profile, profiles.csv columns along the
+    /// channel (the continuum model, Fig 12).
+    Plot(PlotArgs),
+    /// Draw a run's channel cross-section as a PNG (Figs 6, 9, 10, 11): grains as discs
+    /// of their radius seen along y (back to front), coloured by a frame field, with a
+    /// colour bar and the ice wall; optionally a vector field as arrows over a fluid cell
+    /// field. A sweep folder gives one panel per run; several frames, a row per frame.
+    Render(RenderArgs),
     /// Prepare a preparation scenario (or read it from the cache) and, with --ship,
     /// write its final grains as a shipped packing (PREP_DIR/packings/NAME-KEY.packing)
     /// that a fresh clone reads instead of preparing again.
@@ -210,6 +185,127 @@ pub enum Command {
         #[arg(long)]
         two_pass: bool,
     },
+}
+
+/// `esker plot`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct PlotArgs {
+    /// The run's output folder (`esker run --out`).
+    pub run: PathBuf,
+    /// Observables to draw, e.g. channel_width mean_displacement (with --profile:
+    /// profiles.csv columns, e.g. P_c S S_max Q_s).
+    #[arg(required = true)]
+    pub observables: Vec<String>,
+    /// Folder for the figures (default: the run folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Another run folder whose curves are drawn on the same axes (repeatable), e.g. the
+    /// continuum run with the sweep's own closure beside the one with the paper's a, b.
+    #[arg(long = "compare", value_name = "RUN_DIR")]
+    pub compare: Vec<PathBuf>,
+    /// Legend label of each run, in order (RUN, then each --compare; repeatable;
+    /// default: the scenario's name, or the folder's when two runs share it).
+    #[arg(long = "label")]
+    pub labels: Vec<String>,
+    /// Draw profiles.csv columns against the distance along the channel s [m] (the
+    /// continuum model's profiles) instead of observables against time.
+    #[arg(long)]
+    pub profile: bool,
+    /// With --profile: the profile time, s (the written profile nearest to it; default:
+    /// the last).
+    #[arg(long, requires = "profile")]
+    pub time: Option<f64>,
+    /// All the observables in one figure (OUT/NAME1+NAME2.png) instead of one figure each.
+    #[arg(long)]
+    pub together: bool,
+}
+
+impl PlotArgs {
+    /// The options of `cmd::plot::plot`.
+    pub fn options(&self) -> crate::cmd::plot::PlotOptions<'_> {
+        crate::cmd::plot::PlotOptions {
+            run: &self.run,
+            observables: &self.observables,
+            out: self.out.as_deref(),
+            compare: &self.compare,
+            labels: &self.labels,
+            profile: self.profile,
+            time: self.time,
+            together: self.together,
+        }
+    }
+}
+
+/// `esker render`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// Run folders (`esker run --out`) or sweep folders (`esker sweep --out`, one panel
+    /// per run), their panels side by side in the order given (e.g. two wet runs, Fig 10).
+    #[arg(required = true, value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+    /// Frame numbers K (`snapshots/grains_K.vtu`), comma-separated, one row of panels
+    /// each (default: each run's last frame).
+    #[arg(long, value_delimiter = ',', conflicts_with = "time")]
+    pub frame: Vec<usize>,
+    /// Times in s, comma-separated: each run's frame nearest to each time (from
+    /// series.pvd), one row of panels each, e.g. `--time 0.5,1,1.5` (Fig 11).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub time: Vec<f64>,
+    /// Point field of the frame that colours the grains (a vector field: its length),
+    /// e.g. vertical_displacement [m] (Fig 6), contact_pressure [Pa] (Fig 9),
+    /// displacement [m] (Fig 11).
+    #[arg(long, default_value = "vertical_displacement")]
+    pub field: String,
+    /// A vector field of the frame drawn as arrows from the grains' centres (its x and z
+    /// components; a 3-component field or the scalars NAME_x and NAME_z), e.g.
+    /// fluid_force [N] (Eq 12, Fig 10). Only the grains one sees get one (not those
+    /// behind nearer grains), and none where the x-z vector is zero.
+    #[arg(long)]
+    pub arrows: Option<String>,
+    /// Arrow length in metres of the figure per unit of the arrows' field (m/N for
+    /// fluid_force; default: the 95th percentile of the lengths is drawn one mean grain
+    /// diameter long). The same scale on every panel; the legend arrow shows it.
+    #[arg(long, requires = "arrows")]
+    pub arrow_scale: Option<f64>,
+    /// A cell field of the run's fluid grid (`snapshots/fluid_K.vti`, averaged along y)
+    /// drawn under the grains, e.g. fluid_pressure [Pa] (Fig 10); the grains are then
+    /// outlines and the colour bar is this field's (--field is not drawn).
+    #[arg(long)]
+    pub background: Option<String>,
+    /// Panels per row (default: one per run when several frames or times are asked,
+    /// else 1, panels stacked).
+    #[arg(long)]
+    pub columns: Option<usize>,
+    /// The PNG file (default: DIR/section_FIELD.png in the first DIR;
+    /// DIR/section_BACKGROUND_ARROWS.png with --background and --arrows).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Image width in pixels (the height follows from the scene, equal scales).
+    #[arg(long, default_value_t = 1400)]
+    pub width: u32,
+    /// Colour-bar values at the ends of the colour map, `LO,HI`, in the field's unit
+    /// (default: the smallest and largest over all panels).
+    #[arg(long, value_parser = crate::cmd::render::parse_range, allow_hyphen_values = true)]
+    pub range: Option<(f64, f64)>,
+}
+
+impl RenderArgs {
+    /// The options of `cmd::render::render`.
+    pub fn options(&self) -> crate::cmd::render::RenderOptions<'_> {
+        crate::cmd::render::RenderOptions {
+            dirs: &self.dirs,
+            frames: &self.frame,
+            times: &self.time,
+            field: &self.field,
+            arrows: self.arrows.as_deref(),
+            arrow_scale: self.arrow_scale,
+            background: self.background.as_deref(),
+            columns: self.columns,
+            out: self.out.as_deref(),
+            width: self.width,
+            range: self.range,
+        }
+    }
 }
 
 pub fn parse_vector_path(s: &str) -> Result<esker_core::kernel::pairs::VectorPath, String> {

@@ -250,8 +250,10 @@ fn fit_line(out: &Path, spec: &SweepSpec, pts: &[(f64, f64)], obs_unit: &str) ->
     }
     let (lo, hi) = parameter_span(&open);
     let a_unit = slope_unit(spec, obs_unit);
-    Ok(Series {
-        label: format!(
+    // With two runs the deviations are not defined (NaN): the legend says so rather
+    // than printing `± NaN`.
+    let label = if fit.a_std.is_finite() && fit.b_std.is_finite() {
+        format!(
             "fit over {} > 0: a = {:.3e} ± {:.1e}{a_unit}, b = {:.3} ± {:.2}{}",
             spec.observable,
             fit.a,
@@ -259,10 +261,11 @@ fn fit_line(out: &Path, spec: &SweepSpec, pts: &[(f64, f64)], obs_unit: &str) ->
             fit.b,
             fit.b_std,
             unit_suffix(obs_unit)
-        ),
-        points: vec![(lo, fit.a * lo + fit.b), (hi, fit.a * hi + fit.b)],
-        style: Style::Line,
-    })
+        )
+    } else {
+        format!("fit over {} > 0: a = {:.3e}{a_unit}, b = {:.3}{} ({} runs: no std)", spec.observable, fit.a, fit.b, unit_suffix(obs_unit), open.len())
+    };
+    Ok(Series { label, points: vec![(lo, fit.a * lo + fit.b), (hi, fit.a * hi + fit.b)], style: Style::Line })
 }
 
 /// The sweep file's reference line observable = a · parameter + b, printed; returns it

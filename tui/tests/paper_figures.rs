@@ -382,3 +382,56 @@ fn observables_of_two_runs_are_compared() {
     assert!(e.contains("observables.csv: no observable `width`; available: channel_width"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Fig 10 on a real wet run (the darcy module's own binary `.vti` and the grains'
+/// `fluid_force_*`): every grain with a non-zero x-z force is counted once, drawn or
+/// hidden; the field under the grains is the grid's, column for column; and the forces
+/// point down the drawn pressure gradient (Eq 12: f = −V ∇p + buoyancy), so the field
+/// is not drawn mirrored.
+#[test]
+fn a_real_wet_run_draws_its_fluid_forces_over_its_pressure() {
+    let run = tmp("tiny-wet");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny-wet.ron");
+    ok(&[os("run"), os("--quiet"), os("--threads"), os("1"), os("--out"), run.as_os_str(), scene.as_os_str()]);
+    let png = run.join("fig10.png");
+    let out = ok(&[os("render"), run.as_os_str(), os("--arrows"), os("fluid_force"), os("--background"), os("fluid_pressure"), os("--out"), png.as_os_str()]);
+    let frame = esker_analysis::frames::read_frame(&run.join("snapshots/grains_00002.vtu"), esker_analysis::frames::Fields::All).unwrap();
+    let (fx, fz) = (frame.scalar("fluid_force_x").unwrap(), frame.scalar("fluid_force_z").unwrap());
+    let nonzero = fx.iter().zip(fz).filter(|(x, z)| **x != 0.0 || **z != 0.0).count();
+    assert!(nonzero > 0);
+    let line = out.lines().find(|l| l.contains(" arrows (the seen grains")).expect("an arrow count");
+    // "... 96 grains, ..., N arrows (the seen grains ...; M more behind nearer grains)"
+    let drawn: usize = line.split(" arrows (the seen grains").next().unwrap().rsplit(", ").next().unwrap().parse().unwrap();
+    let hidden: usize = line.rsplit("; ").next().unwrap().split(' ').next().unwrap().parse().unwrap();
+    assert_eq!(drawn + hidden, nonzero, "{line}");
+    assert!(drawn > 0 && hidden > 0, "{line}");
+    // The grid, as the figure should show it: columns of cells along x.
+    let grid = esker_analysis::fluid_grid::read_fluid_grid(&run.join("snapshots/fluid_00002.vti")).unwrap();
+    let cells = grid.xz_mean("fluid_pressure").unwrap();
+    let nx = grid.cells[0];
+    let (lo, hi) = cells.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| (l.min(c.value), h.max(c.value)));
+    assert!(hi > lo, "a pressure gradient");
+    let img = image::open(&png).unwrap().to_rgb8();
+    let lay = layouts(&out)[0];
+    // The pixel just under the ice wall at each column's centre, if no grain outline or
+    // arrow is there: the column's top cell colour.
+    let top = cells.len() - nx;
+    let mut checked = 0;
+    for c in &cells[top..] {
+        let x = 0.5 * (c.x.0 + c.x.1);
+        let z = c.z.0 + 0.2 * (c.z.1 - c.z.0);
+        let want = viridis((c.value - lo) / (hi - lo));
+        let got = pixel_at(&img, lay, x, z);
+        if got == want {
+            checked += 1;
+        } else {
+            assert!(got == [70, 70, 70] || got == [0, 0, 0] || got == [255, 255, 255], "cell at x = {x}: {got:?}, want {want:?}");
+        }
+    }
+    assert!(checked > 0, "no cell's colour seen");
+    // Eq 12: the mean horizontal force points from the high-pressure side to the low one.
+    let dp = cells[top + nx - 1].value - cells[top].value;
+    let mean_fx = fx.iter().sum::<f64>() / fx.len() as f64;
+    assert!(dp * mean_fx < 0.0, "dp = {dp} Pa across the grid, mean f_x = {mean_fx} N");
+    let _ = std::fs::remove_dir_all(&run);
+}

@@ -165,11 +165,12 @@ pub fn plot(o: &PlotOptions<'_>) -> CmdResult {
         }
         let stem = names.iter().map(|n| n.as_str()).collect::<Vec<_>>().join("+");
         let file = dir.join(if o.profile { format!("profile_{stem}.png") } else { format!("{stem}.png") });
+        let shown = names.iter().map(|n| n.as_str()).collect::<Vec<_>>().join(", ");
         let title = match (runs.len(), &curves[0].note) {
-            (1, n) if n.is_empty() => format!("{}: {stem}", labels[0]),
-            (1, n) => format!("{}: {stem}, {n}", labels[0]),
-            (_, n) if n.is_empty() => stem.clone(),
-            (_, n) => format!("{stem}, {n}"),
+            (1, n) if n.is_empty() => format!("{}: {shown}", labels[0]),
+            (1, n) => format!("{}: {shown}, {n}", labels[0]),
+            (_, n) if n.is_empty() => shown,
+            (_, n) => format!("{shown}, {n}"),
         };
         chart(&file, &title, &x_label, &joint_label(&names, unit), &series, false)?;
         let points: usize = series.iter().map(|s| s.points.len()).sum();

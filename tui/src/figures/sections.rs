@@ -227,12 +227,14 @@ impl Sections {
     }
 
     /// Where the colour bar lies: left, top, right, bottom, px (right and bottom
-    /// exclusive), beside the first row's plots.
+    /// exclusive), right of the plots, from the first row's top.
     pub fn colour_bar(&self) -> (i32, i32, i32, i32) {
         let ((_, height), layouts) = self.layout();
         let first = layouts.first().copied().unwrap_or(PanelLayout { pixels: (SEC_LEFT as i32, SEC_TOP as i32, SEC_LEFT as i32 + 100, SEC_TOP as i32 + 60), x: (0.0, 1.0), z: (0.0, 1.0) });
         let right = layouts.iter().map(|l| l.pixels.2).max().unwrap_or(first.pixels.2);
-        let (t, b) = (first.pixels.1, first.pixels.3);
+        // As tall as the plots from the first row's top to the last row's bottom, at
+        // most 400 px (and at least 60, within the image).
+        let (t, b) = (first.pixels.1, layouts.iter().map(|l| l.pixels.3).max().unwrap_or(first.pixels.3));
         let bar_h = (b - t).clamp(60, 400).min(height as i32 - t - 10);
         let x0 = right + SEC_RIGHT as i32 + 10;
         (x0, t, x0 + 22, t + bar_h)
@@ -494,7 +496,7 @@ where
         let zf = move |v: &f64| tick_label(*v, zr.0, zr.1);
         c.configure_mesh()
             .disable_mesh()
-            .x_labels(((r - l) / 80).clamp(3, 10) as usize)
+            .x_labels(((r - l) / 60).clamp(3, 10) as usize)
             .x_desc("x [m]")
             .y_desc("z [m]")
             .x_label_formatter(&xf)
@@ -573,8 +575,8 @@ where
             }
         }
     }
-    // The colour bar: right of the plots, as tall as the first row's plots (at most
-    // 400 px), ticks on its right and the quantity along it.
+    // The colour bar: right of the plots (`Sections::colour_bar`), ticks on its right
+    // and the quantity along it.
     if !layouts.is_empty() {
         let (x0, bar_top, x1, bar_bottom) = fig.colour_bar();
         let bar_h = bar_bottom - bar_top;

@@ -341,8 +341,11 @@ mod tests {
     use super::*;
     use esker_core::DVec3;
 
+    /// Points, named scalars and a vector per point.
+    type Grains = (Vec<DVec3>, Vec<(String, Vec<f64>)>, Vec<DVec3>);
+
     /// The grains of the test frames: points, two scalars and a vector with a NaN.
-    fn grains(n: usize) -> (Vec<DVec3>, Vec<(String, Vec<f64>)>, Vec<DVec3>) {
+    fn grains(n: usize) -> Grains {
         let points: Vec<DVec3> = (0..n).map(|i| DVec3::new(i as f64 * 0.1, 0.5, -0.25 * i as f64)).collect();
         let radius: Vec<f64> = (0..n).map(|i| 0.01 + 1e-3 * i as f64).collect();
         let dz: Vec<f64> = (0..n).map(|i| -(i as f64) * 1e-7).collect();

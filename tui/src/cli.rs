@@ -218,6 +218,9 @@ pub struct PlotArgs {
     /// All the observables in one figure (OUT/NAME1+NAME2.png) instead of one figure each.
     #[arg(long)]
     pub together: bool,
+    /// A logarithmic y axis, e.g. for S and S_max [m²] (Fig 12); values ≤ 0 are left out.
+    #[arg(long)]
+    pub log_y: bool,
 }
 
 impl PlotArgs {
@@ -232,6 +235,7 @@ impl PlotArgs {
             profile: self.profile,
             time: self.time,
             together: self.together,
+            log_y: self.log_y,
         }
     }
 }

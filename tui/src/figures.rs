@@ -123,6 +123,39 @@ fn legend_layout(labels: &[&str], width: u32) -> (Vec<(u32, u32)>, u32) {
 /// Draws an x-y chart to `path` (PNG, 900 px wide, 600 px high plus a legend strip below
 /// the plot when there are several series). The axis labels should carry the units.
 pub fn chart(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series], y_from_zero: bool) -> Result<()> {
+    chart_scaled(path, title, x_label, y_label, series, y_from_zero, false)
+}
+
+/// Two significant digits, as short as they read (`0.032`, `3.2`, `4.5e-7`).
+fn two_digits(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let e = v.abs().log10().floor();
+    round_number((v / 10f64.powf(e) * 10.0).round() / 10.0 * 10f64.powf(e))
+}
+
+/// [`chart`], with a logarithmic y axis when `log_y` is set: each series keeps its
+/// points with y > 0, the ticks are labelled with the values (two significant digits)
+/// and the y label says `(log scale)`.
+pub fn chart_scaled(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series], y_from_zero: bool, log_y: bool) -> Result<()> {
+    if log_y {
+        let logs: Vec<Series> = series
+            .iter()
+            .map(|s| Series {
+                label: s.label.clone(),
+                points: s.points.iter().filter(|p| p.1 > 0.0 && p.1.is_finite()).map(|p| (p.0, p.1.log10())).collect(),
+                style: s.style,
+            })
+            .collect();
+        return draw_chart(path, title, x_label, &format!("{y_label} (log scale)"), &logs, false, Some(&|v| two_digits(10f64.powf(v))));
+    }
+    draw_chart(path, title, x_label, y_label, series, y_from_zero, None)
+}
+
+/// Draws the chart; `y_ticks`, when given, labels the y ticks (a logarithmic axis: the
+/// points' y are log10 of the values).
+fn draw_chart(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series], y_from_zero: bool, y_ticks: Option<&dyn Fn(f64) -> String>) -> Result<()> {
     register_font()?;
     let err = draw_err(path);
     let labels: Vec<&str> = if series.len() > 1 { series.iter().map(|s| s.label.as_str()).collect() } else { Vec::new() };
@@ -142,7 +175,10 @@ pub fn chart(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[S
         .build_cartesian_2d(xlo..xhi, ylo..yhi)
         .map_err(&err)?;
     let xf = move |v: &f64| tick_label(*v, xlo, xhi);
-    let yf = move |v: &f64| tick_label(*v, ylo, yhi);
+    let yf = move |v: &f64| match y_ticks {
+        Some(f) => f(*v),
+        None => tick_label(*v, ylo, yhi),
+    };
     c.configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
@@ -234,6 +270,11 @@ mod tests {
         assert_eq!(tick_label(2.5e-6, 0.0, 1e-5), "2.50e-6");
         assert_eq!(tick_label(12000.0, 0.0, 40000.0), "12000");
         assert_eq!((viridis(0.0), viridis(1.0), viridis(f64::NAN)), (RGBColor(68, 1, 84), RGBColor(253, 231, 37), RGBColor(160, 160, 160)));
+    }
+
+    #[test]
+    fn log_ticks_have_two_significant_digits() {
+        assert_eq!([0.0316227766, 3.16227766, 1e-2, 4.47e-7, 100.0].map(two_digits), ["0.032", "3.2", "0.01", "4.5e-7", "100"]);
     }
 
     #[test]

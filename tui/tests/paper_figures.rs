@@ -355,6 +355,9 @@ fn profiles_of_two_runs_are_drawn_on_one_figure() {
     ]);
     assert!(out.contains("profile_S.png (2 curves, 22 points)") && out.contains("profile_P_c.png (2 curves"), "{out}");
     assert!(out.contains("esker's fit: profile at t = 0 s"), "{out}");
+    // A log scale leaves out the zeros (S = 0 at s = 0 in both frames of both runs).
+    let out = ok(&[os("plot"), paper.as_os_str(), os("S"), os("--compare"), own.as_os_str(), os("--profile"), os("--log-y"), os("--out"), figs.as_os_str()]);
+    assert!(out.contains("profile_S.png (2 curves, 22 points; 2 values ≤ 0 left out of the log scale)"), "{out}");
     let e = fails(&[os("plot"), paper.as_os_str(), os("W"), os("--profile")]);
     assert!(e.contains("profiles.csv: no profile column `W`; available: Q, P_c, P_i, P_w, Q_s, S, S_max, dS_dt"), "{e}");
     let e = fails(&[os("plot"), paper.as_os_str(), os("S"), os("--profile"), os("--compare"), own.as_os_str(), os("--label"), os("one")]);

@@ -8,7 +8,7 @@
 //! `profiles.csv` columns against the distance along the channel s, at the written
 //! profile nearest `--time` (default: the last): with `--compare`, the paper's Fig 12 with
 //! esker's own closure beside the paper's a, b. `--together` puts every name on one
-//! figure.
+//! figure; `--log-y` draws the y axis logarithmic (the channel cross-section S).
 
 use std::path::{Path, PathBuf};
 
@@ -17,7 +17,7 @@ use esker_analysis::run_folder::read_summary;
 use esker_analysis::table::{parse_lenient, read_observable_columns};
 use esker_analysis::units::{axis_label, observable_unit, profile_unit};
 
-use crate::figures::{chart, Series, Style};
+use crate::figures::{chart_scaled, Series, Style};
 use crate::CmdResult;
 
 /// What `esker plot` is asked for.
@@ -38,6 +38,8 @@ pub struct PlotOptions<'a> {
     pub time: Option<f64>,
     /// One figure for all the names.
     pub together: bool,
+    /// A logarithmic y axis (values ≤ 0 left out).
+    pub log_y: bool,
 }
 
 /// A run's curves: name → (x, y) points, and what the x axis is.
@@ -172,9 +174,11 @@ pub fn plot(o: &PlotOptions<'_>) -> CmdResult {
             (_, n) if n.is_empty() => shown,
             (_, n) => format!("{shown}, {n}"),
         };
-        chart(&file, &title, &x_label, &joint_label(&names, unit), &series, false)?;
+        chart_scaled(&file, &title, &x_label, &joint_label(&names, unit), &series, false, o.log_y)?;
         let points: usize = series.iter().map(|s| s.points.len()).sum();
-        println!("{} ({} curve{}, {points} points)", file.display(), series.len(), if series.len() == 1 { "" } else { "s" });
+        let left_out = if o.log_y { series.iter().flat_map(|s| &s.points).filter(|p| !(p.1 > 0.0 && p.1.is_finite())).count() } else { 0 };
+        let note = if left_out > 0 { format!("; {left_out} values ≤ 0 left out of the log scale") } else { String::new() };
+        println!("{} ({} curve{}, {points} points{note})", file.display(), series.len(), if series.len() == 1 { "" } else { "s" });
     }
     for (c, label) in curves.iter().zip(&labels) {
         if !c.note.is_empty() {

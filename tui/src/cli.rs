@@ -287,8 +287,9 @@ pub struct RenderArgs {
     /// Image width in pixels (the height follows from the scene, equal scales).
     #[arg(long, default_value_t = 1400)]
     pub width: u32,
-    /// Colour-bar values at the ends of the colour map, `LO,HI`, in the field's unit
-    /// (default: the smallest and largest over all panels).
+    /// Values at the ends of the colour map, `LO,HI`, in the field's unit (Pa for a
+    /// pressure, also when the bar is labelled in kPa, as it is from 10 kPa up; default:
+    /// the smallest and largest over all panels).
     #[arg(long, value_parser = crate::cmd::render::parse_range, allow_hyphen_values = true)]
     pub range: Option<(f64, f64)>,
 }

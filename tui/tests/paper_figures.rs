@@ -398,6 +398,8 @@ fn a_real_wet_run_draws_its_fluid_forces_over_its_pressure() {
     ok(&[os("run"), os("--quiet"), os("--threads"), os("1"), os("--out"), run.as_os_str(), scene.as_os_str()]);
     let png = run.join("fig10.png");
     let out = ok(&[os("render"), run.as_os_str(), os("--arrows"), os("fluid_force"), os("--background"), os("fluid_pressure"), os("--out"), png.as_os_str()]);
+    // Its pressures, 14-20 kPa, are labelled in kPa.
+    assert!(out.contains("fluid_pressure [kPa] from 1"), "{out}");
     let frame = esker_analysis::frames::read_frame(&run.join("snapshots/grains_00002.vtu"), esker_analysis::frames::Fields::All).unwrap();
     let (fx, fz) = (frame.scalar("fluid_force_x").unwrap(), frame.scalar("fluid_force_z").unwrap());
     let nonzero = fx.iter().zip(fz).filter(|(x, z)| **x != 0.0 || **z != 0.0).count();

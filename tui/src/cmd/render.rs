@@ -280,12 +280,9 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
     let cells: Vec<(Pick, &Run)> = picks.iter().flat_map(|&p| runs.iter().map(move |r| (p, r))).collect();
     let drawn: Vec<Drawn> = cells.par_iter().map(|(p, r)| panel(r, *p, o)).collect::<Result<_>>()?;
     let read_s = started.elapsed().as_secs_f64();
-    let quantity = match o.background {
-        Some(bg) => axis_label(bg, field_unit(bg)),
-        None => {
-            let name = if drawn.iter().any(|d| d.components == 3) { format!("|{}|", o.field) } else { o.field.to_string() };
-            axis_label(&name, field_unit(o.field))
-        }
+    let (name, unit) = match o.background {
+        Some(bg) => (bg.to_string(), field_unit(bg)),
+        None => (if drawn.iter().any(|d| d.components == 3) { format!("|{}|", o.field) } else { o.field.to_string() }, field_unit(o.field)),
     };
     let (panels, notes): (Vec<GrainPanel>, Vec<String>) = drawn.into_iter().map(|d| (d.panel, d.note)).unzip();
     let columns = o.columns.unwrap_or(if picks.len() > 1 && runs.len() > 1 { runs.len() } else { 1 });
@@ -293,7 +290,13 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
         bail!("--columns must be at least 1");
     }
     let arrows = o.arrows.map(|name| arrow_scale(&panels, name, o.arrow_scale));
-    let fig = Sections { quantity, range: o.range, width: o.width, columns, arrows, panels };
+    let mut fig = Sections { quantity: axis_label(&name, unit), range: o.range, width: o.width, columns, arrows, panels, bar_factor: 1.0 };
+    // Pressures of 10 kPa and more read better in kPa (Fig 9: up to ~1e5 Pa).
+    let (lo, hi) = fig.value_range();
+    if unit == Some("Pa") && lo.abs().max(hi.abs()) >= 1e4 {
+        fig.bar_factor = 1e-3;
+        fig.quantity = axis_label(&name, Some("kPa"));
+    }
     let stem = match (o.background, o.arrows) {
         (Some(bg), Some(a)) => format!("{bg}_{a}"),
         (Some(bg), None) => bg.to_string(),
@@ -306,7 +309,6 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
     }
     let draw = Instant::now();
     let ((w, h), layouts) = sections_png(&out, &fig)?;
-    let (lo, hi) = fig.value_range();
     // Where each panel's plot lies in the image, for whoever annotates the figure.
     for ((n, lay), p) in notes.iter().zip(&layouts).zip(&fig.panels) {
         let (l, t, r, b) = lay.pixels;
@@ -330,6 +332,8 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
         );
     }
     let (bx0, bt, bx1, bb) = fig.colour_bar();
+    // Values in the colour bar's unit from here on.
+    let (lo, hi) = (lo * fig.bar_factor, hi * fig.bar_factor);
     println!("colour bar pixels x {bx0}..{bx1}, y {bt}..{bb}: {lo:.4e} at the bottom to {hi:.4e} at the top");
     if let Some(a) = &fig.arrows {
         println!("arrows: {:.4e} m per {} ({}), legend arrow {}", a.metres_per_unit, if vector_unit(o.arrows.unwrap_or("")).is_empty() { "unit" } else { vector_unit(o.arrows.unwrap_or("")) }, o.arrows.unwrap_or(""), a.legend);

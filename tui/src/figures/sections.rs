@@ -106,6 +106,9 @@ pub struct Sections {
     pub columns: usize,
     /// The scale of the panels' arrows (needed when a panel has some).
     pub arrows: Option<ArrowScale>,
+    /// Factor from the values to the colour bar's tick labels (1; 1e-3 for a bar in kPa
+    /// of values in Pa, with `quantity` saying kPa).
+    pub bar_factor: f64,
 }
 
 /// Where a panel's plot lies in the image: its pixel rectangle and the data ranges it
@@ -586,11 +589,13 @@ where
         }
         root.draw(&Rectangle::new([(x0, bar_top), (x1, bar_top + bar_h)], BLACK.stroke_width(1))).map_err(err)?;
         let font = (FAMILY, 13).into_font().color(&BLACK);
-        for v in nice_ticks(vlo, vhi, 8) {
-            let y = bar_top + ((vhi - v) / (vhi - vlo) * bar_h as f64).round() as i32;
+        let f = if fig.bar_factor.is_finite() && fig.bar_factor > 0.0 { fig.bar_factor } else { 1.0 };
+        let (slo, shi) = (vlo * f, vhi * f);
+        for v in nice_ticks(slo, shi, 8) {
+            let y = bar_top + ((shi - v) / (shi - slo) * bar_h as f64).round() as i32;
             root.draw(&PathElement::new(vec![(x1, y), (x1 + 5, y)], BLACK)).map_err(err)?;
             let style = font.pos(text_anchor::Pos::new(HPos::Left, VPos::Center));
-            root.draw_text(&tick_label(v, vlo, vhi), &style, (x1 + 8, y)).map_err(err)?;
+            root.draw_text(&tick_label(v, slo, shi), &style, (x1 + 8, y)).map_err(err)?;
         }
         let label = (FAMILY, 15).into_font().color(&BLACK).transform(FontTransform::Rotate90);
         let lx = (width as i32 - 10).min(x1 + 85);
@@ -642,6 +647,7 @@ mod tests {
             width: 900,
             columns: 1,
             arrows: None,
+            bar_factor: 1.0,
         };
         let ((w, h), layouts) = fig.layout();
         let mut buf = vec![0u8; (w * h * 3) as usize];

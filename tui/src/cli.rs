@@ -244,7 +244,7 @@ impl PlotArgs {
 #[derive(clap::Args, Debug)]
 pub struct RenderArgs {
     /// Run folders (`esker run --out`) or sweep folders (`esker sweep --out`, one panel
-    /// per run), their panels side by side in the order given (e.g. two wet runs, Fig 10).
+    /// per run), their panels in the order given (e.g. two wet runs, Fig 10).
     #[arg(required = true, value_name = "DIR")]
     pub dirs: Vec<PathBuf>,
     /// Frame numbers K (`snapshots/grains_K.vtu`), comma-separated, one row of panels

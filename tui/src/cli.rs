@@ -269,7 +269,7 @@ pub struct RenderArgs {
     /// Arrow length in metres of the figure per unit of the arrows' field (m/N for
     /// fluid_force; default: the 95th percentile of the lengths is drawn one mean grain
     /// diameter long). The same scale on every panel; the legend arrow shows it.
-    #[arg(long, requires = "arrows")]
+    #[arg(long, requires = "arrows", allow_hyphen_values = true)]
     pub arrow_scale: Option<f64>,
     /// A cell field of the run's fluid grid (`snapshots/fluid_K.vti`, averaged along y)
     /// drawn under the grains, e.g. fluid_pressure [Pa] (Fig 10); the grains are then

@@ -285,6 +285,10 @@ fn render_errors_name_the_missing_field_frame_or_grid() {
     assert!(e.contains("snapshots: no frame 4 (frames: 0)"), "{e}");
     let e = fails(&[os("render"), run.as_os_str(), os("--arrow-scale"), os("1")]);
     assert!(e.contains("--arrows"), "{e}");
+    let e = fails(&[os("render"), run.as_os_str(), os("--arrows"), os("fluid_force"), os("--arrow-scale"), os("-1")]);
+    assert!(e.contains("--arrow-scale -1: the arrows' length per unit must be a positive number of metres"), "{e}");
+    let e = fails(&[os("render"), run.as_os_str(), os("--columns"), os("0")]);
+    assert!(e.contains("--columns 0"), "{e}");
     // A dry run has no fluid grid; a run without series.pvd has no frame times.
     std::fs::remove_file(run.join("snapshots/fluid_00000.vti")).unwrap();
     let e = fails(&[os("render"), run.as_os_str(), os("--background"), os("fluid_pressure")]);

@@ -269,6 +269,12 @@ fn arrow_scale(panels: &[GrainPanel], name: &str, given: Option<f64>) -> ArrowSc
 pub fn render(o: &RenderOptions<'_>) -> CmdResult {
     let started = Instant::now();
     let Some(first) = o.dirs.first() else { bail!("no run or sweep folder given") };
+    if o.columns == Some(0) {
+        bail!("--columns 0: at least one panel per row");
+    }
+    if let Some(m) = o.arrow_scale.filter(|m| !(m.is_finite() && *m > 0.0)) {
+        bail!("--arrow-scale {m}: the arrows' length per unit must be a positive number of metres");
+    }
     let runs: Vec<Run> = o.dirs.iter().map(|d| runs_of(d)).collect::<Result<Vec<_>>>()?.into_iter().flatten().collect();
     let picks: Vec<Pick> = if !o.frames.is_empty() {
         o.frames.iter().map(|&k| Pick::Frame(k)).collect()
@@ -286,9 +292,6 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
     };
     let (panels, notes): (Vec<GrainPanel>, Vec<String>) = drawn.into_iter().map(|d| (d.panel, d.note)).unzip();
     let columns = o.columns.unwrap_or(if picks.len() > 1 && runs.len() > 1 { runs.len() } else { 1 });
-    if columns == 0 {
-        bail!("--columns must be at least 1");
-    }
     let arrows = o.arrows.map(|name| arrow_scale(&panels, name, o.arrow_scale));
     let mut fig = Sections { quantity: axis_label(&name, unit), range: o.range, width: o.width, columns, arrows, panels, bar_factor: 1.0 };
     // Pressures of 10 kPa and more read better in kPa (Fig 9: up to ~1e5 Pa).
@@ -335,8 +338,12 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
     // Values in the colour bar's unit from here on.
     let (lo, hi) = (lo * fig.bar_factor, hi * fig.bar_factor);
     println!("colour bar pixels x {bx0}..{bx1}, y {bt}..{bb}: {lo:.4e} at the bottom to {hi:.4e} at the top");
-    if let Some(a) = &fig.arrows {
-        println!("arrows: {:.4e} m per {} ({}), legend arrow {}", a.metres_per_unit, if vector_unit(o.arrows.unwrap_or("")).is_empty() { "unit" } else { vector_unit(o.arrows.unwrap_or("")) }, o.arrows.unwrap_or(""), a.legend);
+    if let (Some(a), Some(name)) = (&fig.arrows, o.arrows) {
+        let unit = match vector_unit(name) {
+            "" | "1" => "unit",
+            u => u,
+        };
+        println!("arrows: {:.4e} m per {unit} ({name}), legend arrow {}", a.metres_per_unit, a.legend);
     }
     println!(
         "{} ({w} × {h} px, {} panel{}): {} from {lo:.4e} to {hi:.4e}; read in {read_s:.2} s, drawn in {:.2} s",

@@ -12,39 +12,53 @@ use esker_hookean_coulomb::HookeanCoulombParams;
 use esker_tests::*;
 use glam::DVec3;
 
-/// 2,000 grains dropped at random into an open box, run for `steps` steps in chunks of
-/// `chunk` (only the last step of each chunk is sampled); the checkpoint, and the
-/// smallest number of pairs the law ran on between looks against the list's size then.
+/// 2,000 grains dropped at random into an open box, damped, with the active pairs on
+/// or off.
+fn dropped_scene(active: bool) -> DemScene {
+    let spec = RandomSpec {
+        count: 2000,
+        lo: DVec3::ZERO,
+        hi: DVec3::new(0.4, 0.2, 0.5),
+        radius: (0.008, 0.012),
+        density: 2600.0,
+        allowed_overlap: 0.05,
+    };
+    let g = esker_core::packing::generate(&GrainSource::Random(spec), 11).unwrap();
+    let mut s = scene(
+        g,
+        open_box(DVec3::ZERO, DVec3::new(0.4, 0.2, 0.5)),
+        HookeanCoulombParams { normal_damping: 50.0, ..Default::default() },
+        vec![boundary(&GravityParams::default()), boundary(&LateralWallsParams::default())],
+        IntegrationParameters { safety_factor: 0.2, ..Default::default() },
+    );
+    s.active_pairs = active;
+    s
+}
+
+/// Runs `steps` steps in chunks of `chunk` (only the last step of each is sampled);
+/// returns the smallest number of pairs the law ran on between looks and the list's size
+/// then.
+fn run(s: &mut DemScene, steps: u64, chunk: u64) -> Option<(usize, usize)> {
+    let mut fewest: Option<(usize, usize)> = None;
+    let mut done = 0;
+    while done < steps {
+        let r = s.advance(f64::INFINITY, chunk.min(steps - done)).expect("stable");
+        done += r.steps;
+        let (a, p) = (s.active_pair_count(), s.pair_count());
+        if fewest.is_none_or(|(fa, _)| a < fa) {
+            fewest = Some((a, p));
+        }
+    }
+    fewest
+}
+
+/// [`dropped_scene`] run for `steps` steps on `threads` threads: the checkpoint, the
+/// fewest active pairs (and the list's size) and the neighbour builds.
 fn dropped(active: bool, threads: usize, steps: u64, chunk: u64) -> (Vec<u8>, Option<(usize, usize)>, u64) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
-        let spec = RandomSpec {
-            count: 2000,
-            lo: DVec3::ZERO,
-            hi: DVec3::new(0.4, 0.2, 0.5),
-            radius: (0.008, 0.012),
-            density: 2600.0,
-            allowed_overlap: 0.05,
-        };
-        let g = esker_core::packing::generate(&GrainSource::Random(spec), 11).unwrap();
-        let mut s = scene(
-            g,
-            open_box(DVec3::ZERO, DVec3::new(0.4, 0.2, 0.5)),
-            HookeanCoulombParams { normal_damping: 50.0, ..Default::default() },
-            vec![boundary(&GravityParams::default()), boundary(&LateralWallsParams::default())],
-            IntegrationParameters { safety_factor: 0.2, ..Default::default() },
-        );
-        s.active_pairs = active;
-        let mut fewest: Option<(usize, usize)> = None;
-        let mut done = 0;
-        while done < steps {
-            let r = s.advance(f64::INFINITY, chunk.min(steps - done)).expect("stable");
-            done += r.steps;
-            let (a, p) = (s.active_pair_count(), s.pair_count());
-            if fewest.is_none_or(|(fa, _)| a < fa) {
-                fewest = Some((a, p));
-            }
-        }
+        let mut s = dropped_scene(active);
+        let fewest = run(&mut s, steps, chunk);
         (s.checkpoint().unwrap(), fewest, s.neighbor_builds())
     })
 }
@@ -63,14 +77,23 @@ fn falling_and_settling_grains_give_the_bits_of_the_full_list() {
 }
 
 #[test]
-fn the_springs_survive_the_switch_between_the_active_and_the_full_list() {
-    // Short chunks: every few steps a sampled step hands the springs back to the full
-    // list and the next one filters again.
+fn sampled_steps_on_the_active_pairs_and_restarts_give_the_bits_of_the_full_list() {
+    // Short chunks: a sampled step (per-grain contact-force sums, contact count) every
+    // seven steps runs on the active pairs.
     let (full, _, _) = dropped(false, 1, 1500, 7);
     let (active, fewest, _) = dropped(true, 1, 1500, 7);
     let (a, p) = fewest.expect("measured");
     assert!(a < p, "the active pairs were never used ({a} of {p})");
-    assert!(full == active, "switching lists changed the bits");
+    assert!(full == active, "sampled steps on the active pairs changed the bits");
+    // A checkpoint while the active pairs hold the live springs, restored into a fresh
+    // scene: the springs must come back merged into the full list.
+    let mut first = dropped_scene(true);
+    run(&mut first, 800, 7);
+    let bytes = first.checkpoint().unwrap();
+    let mut restored = dropped_scene(true);
+    restored.restore(&bytes).expect("restore");
+    run(&mut restored, 700, 7);
+    assert!(restored.checkpoint().unwrap() == full, "a restored run left the straight one");
 }
 
 /// The coupled wet scene of tests/scenarios/hard/wet-gradient.ron (grains, ice wall,

@@ -45,20 +45,21 @@ impl super::DemScene {
         }
     }
 
-    /// Chooses the list for this step's passes: the full one on sampled steps (their
-    /// per-pair diagnostics index it), when the law has forces across a gap or the
-    /// active pairs are off; otherwise the active pairs, filtered anew after a build or
-    /// when their budget ran out.
-    pub(super) fn choose_pairs(&mut self, sampled: bool) {
+    /// Chooses the list for this step's passes: the full one when the law has forces
+    /// across a gap or the active pairs are off; otherwise the active pairs, filtered
+    /// anew after a build or when their budget ran out. A sampled step runs on them
+    /// too: its per-grain contact-force sums and its count of touching pairs are the
+    /// same without the pairs that are apart.
+    pub(super) fn choose_pairs(&mut self) {
         let stale = match &self.active {
             Active::On(a) => a.builds != self.pairs.builds || !(a.budget >= 0.0),
             Active::Declined(b) => *b != self.pairs.builds,
             Active::Full => false,
         };
-        if sampled || stale || !self.active_pairs {
+        if stale || !self.active_pairs {
             self.use_full_list();
         }
-        if !sampled && self.active_pairs && matches!(self.active, Active::Full) && self.contact.zero_when_apart() {
+        if self.active_pairs && matches!(self.active, Active::Full) && self.contact.zero_when_apart() {
             self.active = match ActivePairs::filter(&mut self.pairs, &self.grains, &self.world.domain) {
                 Some(a) => {
                     self.last_active_count = a.len();
@@ -159,7 +160,8 @@ impl ActivePairs {
     }
 
     /// Writes the active pairs' springs back into `full` (the list they were filtered
-    /// from) and gives back the per-grain sums.
+    /// from), and their last sampled normal forces and overlaps (0 for the pairs left
+    /// out, which are apart), and gives back the per-grain sums.
     pub fn restore(self, full: &mut HotPairs) {
         debug_assert_eq!(self.builds, full.builds, "active pairs of another build");
         let h = &self.pairs.history;
@@ -168,6 +170,17 @@ impl ActivePairs {
             full.history.x[k] = h.x[q];
             full.history.y[k] = h.y[q];
             full.history.z[k] = h.z[q];
+        }
+        let sampled = self.pairs.overlap.len() == self.len() && self.pairs.normal_force.len() == self.len();
+        full.normal_force.clear();
+        full.overlap.clear();
+        if sampled {
+            full.normal_force.resize(full.len(), 0.0);
+            full.overlap.resize(full.len(), 0.0);
+            for (q, &k) in self.index.iter().enumerate() {
+                full.normal_force[k as usize] = self.pairs.normal_force[q];
+                full.overlap[k as usize] = self.pairs.overlap[q];
+            }
         }
         if full.sums.is_empty() {
             full.sums = self.pairs.sums;
@@ -187,5 +200,11 @@ impl ActivePairs {
     /// Number of active pairs.
     pub fn len(&self) -> usize {
         self.pairs.len()
+    }
+
+    /// The overlaps of the last sampled step that ran on these pairs, m (empty when the
+    /// last step was not sampled).
+    pub fn overlaps(&self) -> &[f64] {
+        &self.pairs.overlap
     }
 }

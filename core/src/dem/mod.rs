@@ -491,7 +491,13 @@ impl Model for DemScene {
         let n = g.len().max(1) as f64;
         let mean_disp = det_sum(&g.displacement, |d| d.length()) / n;
         let max_disp = g.displacement.par_iter().map(|d| d.length()).reduce(|| 0.0, f64::max);
-        let contacts = self.pairs.overlap.iter().filter(|&&o| o > 0.0).count();
+        // From the list the last step ran on (the pairs left out of the active ones are
+        // apart).
+        let overlaps = match &self.active {
+            active::Active::On(a) => a.overlaps(),
+            _ => &self.pairs.overlap[..],
+        };
+        let contacts = overlaps.iter().filter(|&&o| o > 0.0).count();
         out.extend_from_slice(&[
             self.world.step as f64,
             self.world.dt,

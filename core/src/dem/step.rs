@@ -499,7 +499,7 @@ impl DemScene {
     /// kernel. Returns the largest pair overlap (fraction of the smaller radius), the
     /// largest move of a grain in radii, and the pair pass's seconds when it ran apart.
     fn passes(&mut self, dt: f64, first: bool, touching: bool, sampled: bool) -> Result<(f64, f64, Option<f64>), ModelError> {
-        self.choose_pairs(sampled);
+        self.choose_pairs();
         let sp = SweepParams {
             dt,
             gravity: self.world.gravity,

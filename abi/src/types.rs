@@ -1,5 +1,9 @@
 //! The types that cross the boundary between esker and a plugin library.
 //!
+//! The types of ABI version 1, and those every version shares (the text, the box, the
+//! wall contacts, the message sink, the parameter functions, the entry symbol and the
+//! status codes); version 2's own are in `v2types`.
+//!
 //! Only `#[repr(C)]` plain data and `extern "C"` function pointers: borrowed text
 //! ([`StrRef`]), pointers and lengths into the host's arrays ([`GrainArrays`], the pairs,
 //! the tangential springs, the results), the box ([`DomainC`]), the records of one batch
@@ -24,8 +28,11 @@ pub const ENTRY_SYMBOL: &str = "esker_plugin_entry";
 /// [`ENTRY_SYMBOL`] with its terminating NUL, for `dlsym`.
 pub const ENTRY_SYMBOL_NUL: &[u8] = b"esker_plugin_entry\0";
 
-/// Signature of the entry symbol.
-pub type EntryFn = unsafe extern "C" fn() -> *const PluginDeclaration;
+/// Signature of the entry symbol. The pointer it returns starts with the frozen
+/// [`AbiPrefix`](crate::AbiPrefix); its ABI version says what follows: a
+/// [`PluginDeclaration`] (version 1) or a
+/// [`PluginDeclarationV2`](crate::PluginDeclarationV2) (version 2).
+pub type EntryFn = unsafe extern "C" fn() -> *const crate::version::AbiPrefix;
 
 /// Success.
 pub const STATUS_OK: i32 = 0;
@@ -36,7 +43,7 @@ pub const STATUS_PANIC: i32 = 2;
 /// The parameters could not be parsed (syntax, unknown field, wrong type).
 pub const STATUS_PARSE_ERROR: i32 = 3;
 
-/// [`FactoryDecl::kind`] of a contact law (the only kind ABI 1 defines).
+/// [`FactoryDecl::kind`] of a contact law (the only kind ABI versions 1 and 2 define).
 pub const KIND_CONTACT: u32 = 1;
 
 /// Borrowed UTF-8 text: pointer and length (no terminating NUL).

@@ -5,7 +5,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-pub use esker_plugin_abi::ABI_VERSION;
+pub use esker_plugin_abi::{ABI_VERSION, ABI_VERSION_V1, SUPPORTED_ABI_VERSIONS};
 
 use crate::plugin::{PluginFactory, Registry};
 
@@ -38,6 +38,8 @@ pub struct PluginLibrary {
     pub name: String,
     /// Version the library declares.
     pub version: String,
+    /// The esker plugin ABI version it speaks.
+    pub abi_version: u32,
     /// Its factories.
     pub factories: Vec<Arc<dyn PluginFactory>>,
 }

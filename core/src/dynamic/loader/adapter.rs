@@ -1,4 +1,8 @@
-//! The core's grain and contact arrays against the records of the ABI.
+//! The core's grain and contact arrays against the structs of the ABI.
+//!
+//! ABI version 2 passes the kernel's per-component arrays as they are: [`columns`] is
+//! the pointer view of the core's [`GrainArrays`]; `max_stiffness`, called outside a step
+//! on the grain set's records, gets a column copy ([`OwnedColumns`]).
 //!
 //! ABI version 1 passes one record per grain and per pair (`DVec3` positions, `PairC`,
 //! `PairForceC`). The core's kernel keeps one array per component ([`crate::kernel`]), so
@@ -58,6 +62,51 @@ pub(super) fn grain_arrays(g: &GrainSet) -> abi::GrainArrays {
 pub(super) fn domain_c(d: &Domain) -> abi::DomainC {
     let p = d.periodic;
     abi::DomainC { lo: d.lo, hi: d.hi, periodic: p[0] as u32 | (p[1] as u32) << 1 | (p[2] as u32) << 2 }
+}
+
+/// ABI version 2's view of the kernel's grain columns.
+pub(super) fn columns(g: &GrainArrays<'_>) -> abi::GrainColumnsC {
+    let c = |s: [&[f64]; 3]| abi::ColumnsC { x: s[0].as_ptr(), y: s[1].as_ptr(), z: s[2].as_ptr() };
+    abi::GrainColumnsC {
+        count: g.len(),
+        position: c(g.position),
+        velocity: c(g.velocity),
+        angular_velocity: c(g.angular_velocity),
+        radius: g.radius.as_ptr(),
+        mass: g.mass.as_ptr(),
+    }
+}
+
+/// A grain set's state copied into columns (for ABI version 2's `max_stiffness`).
+pub(super) struct OwnedColumns {
+    vecs: [[Vec<f64>; 3]; 3],
+    radius: Vec<f64>,
+    mass: Vec<f64>,
+}
+
+impl OwnedColumns {
+    /// The columns of `g`.
+    pub(super) fn from_set(g: &GrainSet) -> Self {
+        let split = |v: &[DVec3]| [0, 1, 2].map(|a| v.iter().map(|x| x[a]).collect::<Vec<f64>>());
+        OwnedColumns {
+            vecs: [split(&g.position), split(&g.velocity), split(&g.angular_velocity)],
+            radius: g.radius.clone(),
+            mass: g.mass.clone(),
+        }
+    }
+
+    /// The ABI's view of the columns (valid while `self` lives).
+    pub(super) fn columns(&self) -> abi::GrainColumnsC {
+        let c = |s: &[Vec<f64>; 3]| abi::ColumnsC { x: s[0].as_ptr(), y: s[1].as_ptr(), z: s[2].as_ptr() };
+        abi::GrainColumnsC {
+            count: self.radius.len(),
+            position: c(&self.vecs[0]),
+            velocity: c(&self.vecs[1]),
+            angular_velocity: c(&self.vecs[2]),
+            radius: self.radius.as_ptr(),
+            mass: self.mass.as_ptr(),
+        }
+    }
 }
 
 /// The grain state in the records of ABI version 1, copied from the kernel's

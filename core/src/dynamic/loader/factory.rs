@@ -6,7 +6,9 @@
 //! `--set` overrides work as for built-in modules) and as the RON text the plugin parses
 //! (see `ron_text`); parsing asks the plugin to validate the text at once, so that a
 //! syntax error is reported where the scenario is read, and `build` asks it for a law
-//! instance, wrapped as a [`DynamicContactLaw`].
+//! instance, wrapped as a [`DynamicContactLaw`]. The factory keeps its function table
+//! in the ABI version its library declared (`Decl`: version 1 or 2); the parameter
+//! functions are the same in both.
 
 use std::ffi::c_void;
 use std::fmt;
@@ -25,25 +27,70 @@ use super::law::DynamicContactLaw;
 use super::messages::{join_messages, with_sink, Messages};
 use super::ron_text::to_ron;
 
+/// A factory's function table, of the ABI version its library declared.
+#[derive(Clone, Copy)]
+pub(super) enum Decl {
+    /// Version 1: one record per grain and per pair, through the adapter.
+    V1(abi::FactoryDecl),
+    /// Version 2: the kernel's blocks, passed as they are.
+    V2(abi::FactoryDeclV2),
+}
+
+impl Decl {
+    fn validate(&self) -> abi::ValidateFn {
+        match self {
+            Decl::V1(d) => d.validate,
+            Decl::V2(d) => d.validate,
+        }
+    }
+    fn default_params(&self) -> abi::DefaultParamsFn {
+        match self {
+            Decl::V1(d) => d.default_params,
+            Decl::V2(d) => d.default_params,
+        }
+    }
+    fn create(&self) -> abi::CreateFn {
+        match self {
+            Decl::V1(d) => d.create,
+            Decl::V2(d) => d.create,
+        }
+    }
+    /// The function that frees an instance.
+    pub(super) fn destroy(&self) -> abi::DestroyFn {
+        match self {
+            Decl::V1(d) => d.destroy,
+            Decl::V2(d) => d.destroy,
+        }
+    }
+}
+
 /// What a dynamic factory and its configurations share.
 pub struct FactoryCore {
     pub(super) name: String,
     pub(super) summary: String,
     pub(super) docs: String,
     pub(super) library: PathBuf,
-    pub(super) decl: abi::FactoryDecl,
+    pub(super) decl: Decl,
 }
 
 impl FactoryCore {
+    /// The ABI version of the library that declared the factory (1 or 2).
+    pub fn abi_version(&self) -> u32 {
+        match self.decl {
+            Decl::V1(_) => abi::ABI_VERSION_V1,
+            Decl::V2(_) => abi::ABI_VERSION,
+        }
+    }
+
     /// Asks the plugin to parse and validate RON parameters.
     fn validate_text(&self, ron_text: &str) -> (i32, Messages) {
         // SAFETY: a declared function of a checked library; the text outlives the call.
-        with_sink(|sink| unsafe { (self.decl.validate)(abi::StrRef::new(ron_text), sink) })
+        with_sink(|sink| unsafe { (self.decl.validate())(abi::StrRef::new(ron_text), sink) })
     }
 
     fn default_text(&self) -> Result<String, String> {
         // SAFETY: as above.
-        let (status, msgs) = with_sink(|sink| unsafe { (self.decl.default_params)(sink) });
+        let (status, msgs) = with_sink(|sink| unsafe { (self.decl.default_params())(sink) });
         match (status, msgs.first()) {
             (abi::STATUS_OK, Some((_, text))) => Ok(text.clone()),
             _ => Err(join_messages(status, &msgs)),
@@ -60,6 +107,11 @@ impl DynamicFactory {
     /// The library that declared it.
     pub fn library(&self) -> &Path {
         &self.core.library
+    }
+
+    /// The ABI version its library speaks (1: through the adapter; 2: direct).
+    pub fn abi_version(&self) -> u32 {
+        self.core.abi_version()
     }
 }
 
@@ -143,7 +195,7 @@ impl ModuleConfig for DynamicConfig {
         let mut instance: *mut c_void = std::ptr::null_mut();
         // SAFETY: a declared function of a checked library; `instance` is written on success.
         let (status, msgs) =
-            with_sink(|sink| unsafe { (self.factory.decl.create)(abi::StrRef::new(&self.text), &mut instance, sink) });
+            with_sink(|sink| unsafe { (self.factory.decl.create())(abi::StrRef::new(&self.text), &mut instance, sink) });
         if status != abi::STATUS_OK || instance.is_null() {
             return Err(ModelError::Module { module: self.factory.name.clone(), message: join_messages(status, &msgs) });
         }

@@ -29,6 +29,8 @@ pub struct PluginLibrary {
     pub name: String,
     /// The library's declared version.
     pub version: String,
+    /// The esker plugin ABI version it speaks (1: through the adapter; 2: direct).
+    pub abi_version: u32,
     /// Its factories, in declaration order.
     pub factories: Vec<Arc<DynamicFactory>>,
 }
@@ -39,6 +41,7 @@ impl fmt::Debug for PluginLibrary {
             .field("path", &self.path)
             .field("name", &self.name)
             .field("version", &self.version)
+            .field("abi_version", &self.abi_version)
             .field("factories", &self.factories.iter().map(|x| x.core.name.clone()).collect::<Vec<_>>())
             .finish()
     }

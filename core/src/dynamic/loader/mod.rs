@@ -24,12 +24,18 @@
 //! - The interface is batch-level: one call per block of [`crate::kernel::PAIR_CHUNK`] pairs.
 //!   esker's own threads make the calls; plugins start no thread pools.
 //!
-//! Layout: ABI version 1 passes one record per grain and per pair (`DVec3` positions,
-//! `PairC`, `PairForceC`). The core's kernel keeps one array per component
-//! ([`crate::kernel`]), so the adapter copies the grain state into records once per step
+//! Layout: a library speaks ABI version 2 or 1 ([`PluginLibrary::abi_version`]; any
+//! other version is refused with the file, the version found and those supported).
+//! Version 2 has the kernel's block shape ([`crate::kernel`], one array per component):
+//! each block's pair indices, springs and result slots and the grain columns are passed
+//! as pointers, and the plugin returns the block's largest overlap fraction, as a
+//! built-in law does; nothing is copied. Version 1 passes one record per grain and per
+//! pair (`DVec3` positions, `PairC`, `PairForceC`), so the adapter copies the grain
+//! state into records once per step
 //! ([`ContactLaw::begin_step`](crate::plugin::ContactLaw::begin_step)) and each block's
-//! pairs, springs and results in and out (slower than a built-in law; same results). The wall contacts are passed as they are
-//! when `WallContact` has the ABI's layout (checked in `adapter`) and converted otherwise.
+//! pairs, springs and results in and out (slower; same results). In both, the wall
+//! contacts are passed as they are when `WallContact` has the ABI's layout (checked in
+//! `adapter`) and converted otherwise.
 //!
 //! # Modules
 //! - `error`: [`DynamicError`], why a library could not be loaded or registered.
@@ -41,8 +47,8 @@
 //! - `factory`: a declared factory as a [`PluginFactory`](crate::plugin::PluginFactory)
 //!   ([`DynamicFactory`]) and its configurations ([`DynamicConfig`]).
 //! - `ron_text`: parameters as the RON text the plugin parses ([`to_ron`]).
-//! - `adapter`: the core's grain and contact arrays against the ABI's records (layout
-//!   checks, the per-step mirror of the grain state).
+//! - `adapter`: the core's grain and contact arrays against the ABI's structs (version
+//!   2's column views; version 1's layout checks and per-step mirror of the grain state).
 //! - `law`: the plugin's law as a core [`ContactLaw`](crate::plugin::ContactLaw)
 //!   ([`DynamicContactLaw`]).
 
@@ -55,7 +61,7 @@ mod library;
 mod messages;
 mod ron_text;
 
-pub use esker_plugin_abi::ABI_VERSION;
+pub use esker_plugin_abi::{ABI_VERSION, ABI_VERSION_V1, SUPPORTED_ABI_VERSIONS};
 
 pub use adapter::{PAIR_FORCE_LAYOUT_MATCHES, PAIR_LAYOUT_MATCHES, WALL_LAYOUT_MATCHES};
 pub use error::DynamicError;

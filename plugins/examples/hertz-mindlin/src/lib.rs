@@ -14,11 +14,15 @@
 //! The law is nonlinear, so the stiffness that sets esker's time step (Eq 13) is the
 //! tangent stiffness 2 E* √(R* δ) at a reference overlap, `reference_overlap` × r_max.
 //!
+//! It speaks plugin ABI version 2 and writes one function per pair
+//! ([`ContactLaw::pair`]); the block loop over esker's per-component arrays is the
+//! default one of `esker-plugin-abi`.
+//!
 //! Build with `cargo build --release --manifest-path plugins/examples/Cargo.toml`, list
 //! with `esker plugins --load plugins/examples/target/release/libesker_hertz_mindlin.so`,
 //! run `esker run plugins/examples/hertz-mindlin/hertz-collision.ron`.
 
-use esker_plugin_abi::{declare_plugin, ContactLaw, ContactPlugin, Context, DVec3, Grains, PairC, PairForceC, WallContactC};
+use esker_plugin_abi::{declare_plugin, ContactLaw, ContactPlugin, Context, DVec3, GrainColumns, PairForce, PairInput, WallContactC};
 use serde::{Deserialize, Serialize};
 
 /// Parameters (a module's `params`).
@@ -75,12 +79,12 @@ impl HertzMindlin {
     /// One pair: `d` from i to j (minimum image), `history` its tangential spring.
     #[inline]
     #[allow(clippy::too_many_arguments)]
-    pub fn pair(&self, dt: f64, d: DVec3, ri: f64, rj: f64, vi: DVec3, vj: DVec3, wi: DVec3, wj: DVec3, history: &mut DVec3) -> PairForceC {
+    pub fn contact(&self, dt: f64, d: DVec3, ri: f64, rj: f64, vi: DVec3, vj: DVec3, wi: DVec3, wj: DVec3, history: &mut DVec3) -> PairForce {
         let dist2 = d.length_squared();
         let reach = ri + rj;
         if dist2 >= reach * reach {
             *history = DVec3::ZERO;
-            return PairForceC { overlap: reach - dist2.sqrt(), ..Default::default() };
+            return PairForce { overlap: reach - dist2.sqrt(), ..Default::default() };
         }
         let dist = dist2.sqrt();
         let n = d / dist;
@@ -109,7 +113,7 @@ impl HertzMindlin {
             s = -ft / kt;
         }
         *history = s;
-        PairForceC {
+        PairForce {
             force: -n * fn_mag + ft,
             torque_i: (n * ri).cross(ft),
             torque_j: (n * rj).cross(ft),
@@ -120,7 +124,7 @@ impl HertzMindlin {
 }
 
 impl ContactLaw for HertzMindlin {
-    fn max_stiffness(&self, grains: &Grains<'_>) -> f64 {
+    fn max_stiffness(&self, grains: &GrainColumns<'_>) -> f64 {
         let r = grains.radius.iter().cloned().fold(0.0, f64::max);
         let delta = self.reference_overlap * r;
         let pair_n = 2.0 * self.e_star * (0.5 * r * delta).sqrt();
@@ -129,23 +133,9 @@ impl ContactLaw for HertzMindlin {
         pair_n.max(pair_t).max(wall)
     }
 
-    fn pair_forces(&self, ctx: &Context<'_>, pairs: &[PairC], history: &mut [DVec3], out: &mut [PairForceC]) {
-        let g = &ctx.grains;
-        for ((p, h), o) in pairs.iter().zip(history.iter_mut()).zip(out.iter_mut()) {
-            let (i, j) = (p.i as usize, p.j as usize);
-            let d = ctx.domain.min_image(g.position[j] - g.position[i]);
-            *o = self.pair(
-                ctx.dt,
-                d,
-                g.radius[i],
-                g.radius[j],
-                g.velocity[i],
-                g.velocity[j],
-                g.angular_velocity[i],
-                g.angular_velocity[j],
-                h,
-            );
-        }
+    #[inline]
+    fn pair(&self, dt: f64, p: &PairInput, history: &mut DVec3) -> PairForce {
+        self.contact(dt, p.d, p.ri, p.rj, p.vi, p.vj, p.wi, p.wj, history)
     }
 
     fn wall_forces(&self, ctx: &Context<'_>, contacts: &mut [WallContactC]) {
@@ -207,13 +197,13 @@ mod tests {
         let r = 0.01;
         let delta = 1e-5;
         let mut h = DVec3::ZERO;
-        let f = law.pair(1e-6, DVec3::new(2.0 * r - delta, 0.0, 0.0), r, r, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, &mut h);
+        let f = law.contact(1e-6, DVec3::new(2.0 * r - delta, 0.0, 0.0), r, r, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, &mut h);
         let expected = 4.0 / 3.0 * law.e_star * (0.5 * r).sqrt() * delta.powf(1.5);
         assert!((f.normal_force - expected).abs() < 1e-9 * expected);
         assert!((f.force.x + expected).abs() < 1e-9 * expected, "pushes i away from j");
         // Sliding far beyond the Coulomb limit caps the tangential force at μ f_n.
         let mut h = DVec3::ZERO;
-        let f = law.pair(1e-3, DVec3::new(2.0 * r - delta, 0.0, 0.0), r, r, DVec3::new(0.0, 1.0, 0.0), DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, &mut h);
+        let f = law.contact(1e-3, DVec3::new(2.0 * r - delta, 0.0, 0.0), r, r, DVec3::new(0.0, 1.0, 0.0), DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, &mut h);
         assert!((f.force.y.abs() - 0.5 * f.normal_force).abs() < 1e-9 * f.normal_force);
     }
 
@@ -233,8 +223,8 @@ mod tests {
         hj -= hi;
         for dt in [1e-6, 1e-3] {
             let (mut a, mut b) = (hi, hj);
-            let fi = law.pair(dt, d, ri, rj, vi, vj, wi, wj, &mut a);
-            let fj = law.pair(dt, -d, rj, ri, vj, vi, wj, wi, &mut b);
+            let fi = law.contact(dt, d, ri, rj, vi, vj, wi, wj, &mut a);
+            let fj = law.contact(dt, -d, rj, ri, vj, vi, wj, wi, &mut b);
             let scale = fi.force.length();
             assert!(fi.normal_force > 0.0 && fi.force.dot(d) < 0.0, "pushes i away from j: {fi:?}");
             assert!((fi.force + fj.force).length() <= 1e-12 * scale, "dt {dt}: {:?} on i, {:?} on j", fi.force, fj.force);

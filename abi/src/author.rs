@@ -332,7 +332,8 @@ pub fn overlap_fraction_bits(overlap: f64, ri: f64, rj: f64) -> u64 {
 
 /// The default [`ContactLaw::pair_block`]: [`ContactLaw::pair`] on each pair in turn, in
 /// a loop over the per-component arrays (AVX2 where the CPU has it, else the baseline;
-/// the same bits either way). Returns the block's largest overlap fraction.
+/// `ESKER_VECTOR_PATH=scalar|avx2|avx512` forces one; the same bits on each). Returns the
+/// block's largest overlap fraction.
 ///
 /// # Panics
 /// When the block's slices differ in length or an index lies outside the grain arrays
@@ -353,27 +354,74 @@ pub fn pair_block_each<L: ContactLaw + ?Sized>(law: &L, ctx: &Context<'_>, b: &m
     let top = b.i.iter().zip(b.j.iter()).fold(0u32, |m, (&i, &j)| m.max(i).max(j));
     assert!((top as usize) < ng, "pair block: grain index {top} beyond {ng} grains");
     let diag = !b.normal_force.is_empty();
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: lengths and indices checked above; the CPU has AVX2.
-            return unsafe {
-                if diag {
-                    loop_avx2::<L, true>(law, ctx, b)
-                } else {
-                    loop_avx2::<L, false>(law, ctx, b)
-                }
-            };
-        }
+    // SAFETY (all three): lengths and indices checked above; each target-feature
+    // version runs only where the CPU has the feature.
+    match loop_path() {
+        #[cfg(target_arch = "x86_64")]
+        LoopPath::Avx512 => unsafe {
+            if diag {
+                loop_avx512::<L, true>(law, ctx, b)
+            } else {
+                loop_avx512::<L, false>(law, ctx, b)
+            }
+        },
+        #[cfg(target_arch = "x86_64")]
+        LoopPath::Avx2 => unsafe {
+            if diag {
+                loop_avx2::<L, true>(law, ctx, b)
+            } else {
+                loop_avx2::<L, false>(law, ctx, b)
+            }
+        },
+        _ => unsafe {
+            if diag {
+                block_loop::<L, true>(law, ctx, b)
+            } else {
+                block_loop::<L, false>(law, ctx, b)
+            }
+        },
     }
-    // SAFETY: lengths and indices checked above.
-    unsafe {
-        if diag {
-            block_loop::<L, true>(law, ctx, b)
-        } else {
-            block_loop::<L, false>(law, ctx, b)
+}
+
+/// Which compiled version of the default block loop runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LoopPath {
+    Scalar,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx2,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx512,
+}
+
+/// The path of the default loop: the one `ESKER_VECTOR_PATH` (`scalar`, `avx2`,
+/// `avx512`, as for esker's own kernel) names when the CPU has it, else AVX2 where the
+/// CPU has it, else the baseline. Every path gives the same bits.
+fn loop_path() -> LoopPath {
+    static PATH: std::sync::OnceLock<LoopPath> = std::sync::OnceLock::new();
+    *PATH.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx2 = std::arch::is_x86_feature_detected!("avx2");
+            let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+            match std::env::var("ESKER_VECTOR_PATH").ok().map(|v| v.trim().to_ascii_lowercase()).as_deref() {
+                Some("scalar") => LoopPath::Scalar,
+                Some("avx512") if avx512 => LoopPath::Avx512,
+                _ if avx2 => LoopPath::Avx2,
+                _ => LoopPath::Scalar,
+            }
         }
-    }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            LoopPath::Scalar
+        }
+    })
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,avx")]
+unsafe fn loop_avx512<L: ContactLaw + ?Sized, const DIAG: bool>(law: &L, ctx: &Context<'_>, b: &mut PairBlock<'_>) -> f64 {
+    // SAFETY: the caller's contract.
+    unsafe { block_loop::<L, DIAG>(law, ctx, b) }
 }
 
 #[cfg(target_arch = "x86_64")]

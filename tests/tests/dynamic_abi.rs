@@ -223,15 +223,33 @@ fn law(registry: &esker_core::plugin::Registry, name: &str) -> Box<dyn ContactLa
     }
 }
 
-/// Wall-clock particle-steps/s of `steps` steps after a 20-step warm-up.
-fn rate(world: &World, law: Box<dyn ContactLaw>, steps: u64) -> f64 {
+/// CPU time of the whole process (all threads), s, from /proc/self/stat (Linux; None
+/// elsewhere): less sensitive than wall time to other jobs on a shared machine.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // Fields 14 and 15 of stat(5) (utime, stime), counted after the command name.
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// (wall-clock, CPU-time) particle-steps/s of `steps` steps after a 20-step warm-up.
+fn rate(world: &World, law: Box<dyn ContactLaw>, steps: u64) -> (f64, f64) {
     let params = IntegrationParameters { max_overlap: 1.0, ..Default::default() };
     let mut s = DemScene::new(world.clone(), law, Vec::new(), Vec::new(), params);
     s.begin_stage(&StageSpec { name: "bench".into(), duration: 1.0, steady: None }, 0).expect("stage");
     s.advance(f64::INFINITY, 20).expect("warm-up");
+    let c0 = cpu_seconds();
     let t0 = Instant::now();
     let r = s.advance(f64::INFINITY, steps).expect("steps");
-    r.particle_steps as f64 / t0.elapsed().as_secs_f64()
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = match (c0, cpu_seconds()) {
+        (Some(a), Some(b)) if b > a => b - a,
+        _ => f64::NAN,
+    };
+    let ps = r.particle_steps as f64;
+    (ps / wall, ps / cpu)
 }
 
 #[test]
@@ -248,7 +266,10 @@ fn abi_1_adapter_vs_abi_2_blocks() {
     let names = ["hookean-coulomb", "hookean-coulomb-dynamic-v1", "hookean-coulomb-dynamic-pairs", "hookean-coulomb-dynamic"];
     let labels = ["built-in", "ABI 1 (adapter)", "ABI 2 (default loop over pair)", "ABI 2 (built-in loop in pair_block)"];
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
-    println!("{grains} grains, {steps} steps × {repeats} interleaved repeats, {threads} thread(s)");
+    println!(
+        "{grains} grains, {steps} steps × {repeats} interleaved repeats, {threads} thread(s), ESKER_VECTOR_PATH={:?}",
+        std::env::var("ESKER_VECTOR_PATH").ok()
+    );
     let mut rates = vec![Vec::new(); names.len()];
     for k in 0..repeats {
         // Rotate the order, so that none always runs first.
@@ -263,9 +284,18 @@ fn abi_1_adapter_vs_abi_2_blocks() {
         s.sort_by(f64::total_cmp);
         s[s.len() / 2]
     };
-    let base = median(&rates[0]);
-    for (label, r) in labels.iter().zip(&rates) {
-        let m = median(r);
-        println!("{label:40} median {m:.3e} particle-steps/s ({:.3} of built-in); runs {:?}", m / base, r.iter().map(|x| format!("{x:.3e}")).collect::<Vec<_>>());
+    println!("the host kernel's path: {:?}", esker_core::kernel::pairs::calibration());
+    for (metric, pick) in [("wall", 0usize), ("cpu", 1)] {
+        let get = |v: &[(f64, f64)]| -> Vec<f64> { v.iter().map(|r| if pick == 0 { r.0 } else { r.1 }).collect() };
+        let base = median(&get(&rates[0]));
+        for (label, r) in labels.iter().zip(&rates) {
+            let r = get(r);
+            let m = median(&r);
+            println!(
+                "{metric:4} {label:38} median {m:.3e} particle-steps/s ({:.3} of built-in); runs {:?}",
+                m / base,
+                r.iter().map(|x| format!("{x:.3e}")).collect::<Vec<_>>()
+            );
+        }
     }
 }

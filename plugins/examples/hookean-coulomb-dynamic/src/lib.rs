@@ -11,15 +11,18 @@
 //!   the built-in law's own vector loop (`esker_core`'s `ContactLaw::pair_block` of the
 //!   `PairLaw`, with its phases and its per-CPU paths), so only the boundary differs
 //!   from the built-in law;
-//! - `hookean-coulomb-dynamic-pairs` writes only `pair` (the built-in law's `PairLaw::pair`)
-//!   and gets the block loop of `esker-plugin-abi` for free.
+//! - `hookean-coulomb-dynamic-pairs` writes only `pair` and gets the block loop of
+//!   `esker-plugin-abi` for free. Its `pair` is the per-pair function the version-1
+//!   example called (`esker_hookean_coulomb::hookean_coulomb_pair`, which skips the work
+//!   of a pair that does not touch), with the built-in law's stiffnesses and damping, so
+//!   that against `fixtures/hookean-coulomb-v1` only the boundary differs.
 //!
 //! The version-1 build of this law, kept so that the host's adapter stays tested, is
 //! `fixtures/hookean-coulomb-v1`.
 
 use esker_core::geometry::Domain as CoreDomain;
 use esker_core::plugin::{GrainArrays, PairContext, PairLaw, PairResults, PluginConfig};
-use esker_hookean_coulomb::{HookeanCoulomb, HookeanCoulombParams};
+use esker_hookean_coulomb::{hookean_coulomb_pair, HookeanCoulomb, HookeanCoulombParams};
 use esker_plugin_abi::{
     declare_plugin, ContactLaw, ContactPlugin, Context, DVec3, GrainColumns, PairBlock, PairForce, PairInput, WallContactC,
 };
@@ -103,8 +106,26 @@ impl ContactLaw for PairsLaw {
     }
 
     #[inline(always)]
-    fn pair(&self, dt: f64, input: &PairInput, history: &mut DVec3) -> PairForce {
-        pair(&self.0, dt, input, history)
+    fn pair(&self, dt: f64, p: &PairInput, history: &mut DVec3) -> PairForce {
+        let law = &self.0;
+        let k = law.pair_stiffness(p.ri, p.rj);
+        let f = hookean_coulomb_pair(
+            k,
+            law.pair_tangential_stiffness(p.ri, p.rj),
+            law.params.friction,
+            law.pair_normal_damping(k, p.mi, p.mj),
+            law.pair_tangential_damping(p.mi, p.mj),
+            dt,
+            p.d,
+            p.ri,
+            p.rj,
+            p.vi,
+            p.vj,
+            p.wi,
+            p.wj,
+            history,
+        );
+        PairForce { force: f.force, torque_i: f.torque_i, torque_j: f.torque_j, normal_force: f.normal_force, overlap: f.overlap }
     }
 
     fn wall_forces(&self, ctx: &Context<'_>, contacts: &mut [WallContactC]) {

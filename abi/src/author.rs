@@ -12,11 +12,14 @@
 //! loop for free: the default [`ContactLaw::pair_block`] ([`pair_block_each`]) gathers the
 //! per-component grain arrays, evaluates `pair` and scatters the result, with the same
 //! arithmetic as esker-core's block loop (the select-based minimum image, the overlap
-//! fraction δ_n · (1 / min(r_i, r_j))), compiled for AVX2 and for the baseline CPU and
-//! picked at run time; with a branch-free `pair` the compiler vectorises it. A law that
+//! fraction δ_n · (1 / min(r_i, r_j))), compiled for AVX-512, AVX2 and the baseline CPU,
+//! the fastest timed and picked at the first large block; with a branch-free `pair` the
+//! compiler vectorises it. A law that
 //! has a vector loop of its own overrides `pair_block`. No fused multiply-add: the bits
 //! then do not depend on the CPU. Parameters arrive as RON text and are parsed as esker
 //! parses its own ([`parse_params`], implicit `Some`).
+
+use std::sync::atomic::{AtomicU8, Ordering};
 
 use glam::DVec3;
 use serde::de::DeserializeOwned;
@@ -331,8 +334,10 @@ pub fn overlap_fraction_bits(overlap: f64, ri: f64, rj: f64) -> u64 {
 }
 
 /// The default [`ContactLaw::pair_block`]: [`ContactLaw::pair`] on each pair in turn, in
-/// a loop over the per-component arrays (AVX2 where the CPU has it, else the baseline;
-/// `ESKER_VECTOR_PATH=scalar|avx2|avx512` forces one; the same bits on each). Returns the
+/// a loop over the per-component arrays, compiled for the baseline CPU, AVX2 and
+/// AVX-512; the first block of 64 pairs or more times the paths the CPU has on copies of
+/// itself and the fastest is kept for the library (`ESKER_VECTOR_PATH=scalar|avx2|avx512`
+/// forces one, as for esker's own kernel; every path gives the same bits). Returns the
 /// block's largest overlap fraction.
 ///
 /// # Panics
@@ -353,68 +358,137 @@ pub fn pair_block_each<L: ContactLaw + ?Sized>(law: &L, ctx: &Context<'_>, b: &m
     }
     let top = b.i.iter().zip(b.j.iter()).fold(0u32, |m, (&i, &j)| m.max(i).max(j));
     assert!((top as usize) < ng, "pair block: grain index {top} beyond {ng} grains");
-    let diag = !b.normal_force.is_empty();
-    // SAFETY (all three): lengths and indices checked above; each target-feature
-    // version runs only where the CPU has the feature.
-    match loop_path() {
-        #[cfg(target_arch = "x86_64")]
-        LoopPath::Avx512 => unsafe {
-            if diag {
-                loop_avx512::<L, true>(law, ctx, b)
-            } else {
-                loop_avx512::<L, false>(law, ctx, b)
-            }
-        },
-        #[cfg(target_arch = "x86_64")]
-        LoopPath::Avx2 => unsafe {
-            if diag {
-                loop_avx2::<L, true>(law, ctx, b)
-            } else {
-                loop_avx2::<L, false>(law, ctx, b)
-            }
-        },
-        _ => unsafe {
-            if diag {
-                block_loop::<L, true>(law, ctx, b)
-            } else {
-                block_loop::<L, false>(law, ctx, b)
-            }
-        },
+    if n >= CALIBRATION_PAIRS
+        && PATH.load(Ordering::Relaxed) == UNSET
+        && PATH.compare_exchange(UNSET, CALIBRATING, Ordering::Relaxed, Ordering::Relaxed).is_ok()
+    {
+        let chosen = calibrate(law, ctx, b);
+        PATH.store(chosen as u8, Ordering::Relaxed);
+    }
+    // SAFETY: lengths and indices checked above.
+    unsafe { run_on(current_path(), law, ctx, b) }
+}
+
+/// Which compiled version of the default block loop runs (the discriminant is the code
+/// kept in `PATH`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LoopPath {
+    Scalar = 1,
+    Avx2 = 2,
+    Avx512 = 3,
+}
+
+impl LoopPath {
+    const ALL: [LoopPath; 3] = [LoopPath::Scalar, LoopPath::Avx2, LoopPath::Avx512];
+
+    fn supported(self) -> bool {
+        match self {
+            LoopPath::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            LoopPath::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            LoopPath::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
     }
 }
 
-/// Which compiled version of the default block loop runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum LoopPath {
-    Scalar,
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Avx2,
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    Avx512,
+const UNSET: u8 = 0;
+const CALIBRATING: u8 = 4;
+
+/// The path chosen for this library (`UNSET` until the first block of
+/// [`CALIBRATION_PAIRS`] pairs; `CALIBRATING` while one thread times the paths).
+static PATH: AtomicU8 = AtomicU8::new(UNSET);
+
+/// Blocks smaller than this do not calibrate the default loop.
+const CALIBRATION_PAIRS: usize = 64;
+
+/// The path in use: the chosen one, or while none is, AVX2 where the CPU has it.
+fn current_path() -> LoopPath {
+    match PATH.load(Ordering::Relaxed) {
+        1 => LoopPath::Scalar,
+        2 => LoopPath::Avx2,
+        3 => LoopPath::Avx512,
+        _ if LoopPath::Avx2.supported() => LoopPath::Avx2,
+        _ => LoopPath::Scalar,
+    }
 }
 
-/// The path of the default loop: the one `ESKER_VECTOR_PATH` (`scalar`, `avx2`,
-/// `avx512`, as for esker's own kernel) names when the CPU has it, else AVX2 where the
-/// CPU has it, else the baseline. Every path gives the same bits.
-fn loop_path() -> LoopPath {
-    static PATH: std::sync::OnceLock<LoopPath> = std::sync::OnceLock::new();
-    *PATH.get_or_init(|| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let avx2 = std::arch::is_x86_feature_detected!("avx2");
-            let avx512 = std::arch::is_x86_feature_detected!("avx512f");
-            match std::env::var("ESKER_VECTOR_PATH").ok().map(|v| v.trim().to_ascii_lowercase()).as_deref() {
-                Some("scalar") => LoopPath::Scalar,
-                Some("avx512") if avx512 => LoopPath::Avx512,
-                _ if avx2 => LoopPath::Avx2,
-                _ => LoopPath::Scalar,
+/// The path of the default loop, as esker's own kernel picks its own: the one
+/// `ESKER_VECTOR_PATH` (`scalar`, `avx2`, `avx512`) names when the CPU has it, else the
+/// fastest on copies of the first large block (three rounds of about 20,000 pairs per
+/// path; the widest is not always the fastest, and a law with branches may run faster
+/// on the baseline path). Every path gives the same bits.
+fn calibrate<L: ContactLaw + ?Sized>(law: &L, ctx: &Context<'_>, b: &PairBlock<'_>) -> LoopPath {
+    let forced = std::env::var("ESKER_VECTOR_PATH").ok().and_then(|v| {
+        let v = v.trim().to_ascii_lowercase();
+        LoopPath::ALL.into_iter().find(|p| p.supported() && format!("{p:?}").to_ascii_lowercase() == v)
+    });
+    if let Some(p) = forced {
+        return p;
+    }
+    let n = b.len();
+    let mut history: [Vec<f64>; 3] = [b.history[0].to_vec(), b.history[1].to_vec(), b.history[2].to_vec()];
+    let mut res: [Vec<f64>; 9] = std::array::from_fn(|_| vec![0.0; n]);
+    let repeat = (20_000 / n).max(1);
+    let mut best = [f64::INFINITY; 3];
+    for _round in 0..3 {
+        for (k, path) in LoopPath::ALL.into_iter().enumerate() {
+            if !path.supported() {
+                continue;
             }
+            let t0 = std::time::Instant::now();
+            for _ in 0..repeat {
+                for (h, src) in history.iter_mut().zip(b.history.iter()) {
+                    h.copy_from_slice(src);
+                }
+                let [h0, h1, h2] = &mut history;
+                let [f0, f1, f2, a0, a1, a2, c0, c1, c2] = &mut res;
+                let mut copy = PairBlock {
+                    i: b.i,
+                    j: b.j,
+                    history: [h0, h1, h2],
+                    force: [f0, f1, f2],
+                    torque_i: [a0, a1, a2],
+                    torque_j: [c0, c1, c2],
+                    normal_force: &mut [],
+                    overlap: &mut [],
+                };
+                // SAFETY: the copy has the checked block's lengths and indices.
+                std::hint::black_box(unsafe { run_on(path, law, ctx, &mut copy) });
+            }
+            best[k] = best[k].min(t0.elapsed().as_secs_f64());
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            LoopPath::Scalar
+    }
+    let k = (0..3).min_by(|&x, &y| best[x].total_cmp(&best[y])).unwrap_or(0);
+    LoopPath::ALL[k]
+}
+
+/// The loop on `path` (the baseline where the CPU lacks it).
+///
+/// # Safety
+/// `b`'s slices all have `b.i.len()` entries (the diagnostics too, or none), every index
+/// is below the grain count, and the grain slices share one length.
+unsafe fn run_on<L: ContactLaw + ?Sized>(path: LoopPath, law: &L, ctx: &Context<'_>, b: &mut PairBlock<'_>) -> f64 {
+    let diag = !b.normal_force.is_empty();
+    let path = if path.supported() { path } else { LoopPath::Scalar };
+    // SAFETY (all): the caller's contract; each target-feature version runs only where
+    // the CPU has the feature.
+    unsafe {
+        match (path, diag) {
+            #[cfg(target_arch = "x86_64")]
+            (LoopPath::Avx512, true) => loop_avx512::<L, true>(law, ctx, b),
+            #[cfg(target_arch = "x86_64")]
+            (LoopPath::Avx512, false) => loop_avx512::<L, false>(law, ctx, b),
+            #[cfg(target_arch = "x86_64")]
+            (LoopPath::Avx2, true) => loop_avx2::<L, true>(law, ctx, b),
+            #[cfg(target_arch = "x86_64")]
+            (LoopPath::Avx2, false) => loop_avx2::<L, false>(law, ctx, b),
+            (_, true) => block_loop::<L, true>(law, ctx, b),
+            (_, false) => block_loop::<L, false>(law, ctx, b),
         }
-    })
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -615,6 +689,51 @@ mod tests {
         assert_eq!(top, b.overlap[0] * (1.0 / 0.01));
         assert!(b.force[0][0] < 0.0 && b.force[0][1] == 0.0 && b.history[0] == [1.0; 3]);
         assert!((b.overlap[0] - 0.001).abs() < 1e-15 && b.overlap[1] < 0.0);
+    }
+
+    #[test]
+    fn every_loop_path_gives_the_same_bits() {
+        let n = 200;
+        let mut rng = 1u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let cols: Vec<Vec<f64>> = (0..11).map(|_| (0..n).map(|_| next()).collect()).collect();
+        let pos: Vec<Vec<f64>> = cols[..3].iter().map(|c| c.iter().map(|x| 0.1 * x).collect()).collect();
+        let r: Vec<f64> = cols[9].iter().map(|x| 0.01 + 0.01 * x).collect();
+        let grains = GrainColumns {
+            position: [&pos[0], &pos[1], &pos[2]],
+            velocity: [&cols[3], &cols[4], &cols[5]],
+            angular_velocity: [&cols[6], &cols[7], &cols[8]],
+            radius: &r,
+            mass: &cols[10],
+        };
+        let ctx = Context { grains, domain: Domain { lo: DVec3::ZERO, hi: DVec3::splat(0.1), periodic: [true, false, true] }, dt: 1e-6 };
+        let (i, j): (Vec<u32>, Vec<u32>) = (0..n as u32).flat_map(|a| (a + 1..(a + 4).min(n as u32)).map(move |c| (a, c))).unzip();
+        let m = i.len();
+        let mut results = Vec::new();
+        for path in LoopPath::ALL.into_iter().filter(|p| p.supported()) {
+            let mut v: Vec<Vec<f64>> = vec![vec![0.5e-4; m]; 14];
+            let [h0, h1, h2, f0, f1, f2, a0, a1, a2, b0, b1, b2, nf, ov] = &mut v[..] else { unreachable!() };
+            let mut b = PairBlock {
+                i: &i,
+                j: &j,
+                history: [h0, h1, h2],
+                force: [f0, f1, f2],
+                torque_i: [a0, a1, a2],
+                torque_j: [b0, b1, b2],
+                normal_force: nf,
+                overlap: ov,
+            };
+            // SAFETY: the block's slices have one length and the indices are below n.
+            let top = unsafe { run_on(path, &Linear, &ctx, &mut b) };
+            let bits: Vec<u64> = v.iter().flatten().map(|x| x.to_bits()).chain([top.to_bits()]).collect();
+            results.push((path, bits));
+        }
+        for (path, bits) in &results[1..] {
+            assert!(*bits == results[0].1, "{path:?} differs from {:?}", results[0].0);
+        }
     }
 
     #[test]

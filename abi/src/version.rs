@@ -346,6 +346,7 @@ impl<const N: usize> AbiBlockOf<N> {
                 self.struct_count, cur.struct_count
             ));
         }
+        #[allow(clippy::needless_range_loop)]
         for k in 0..N {
             if self.struct_sizes[k] != cur.struct_sizes[k] || self.struct_aligns[k] != cur.struct_aligns[k] {
                 return Err(format!(

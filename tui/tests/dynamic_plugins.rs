@@ -196,7 +196,7 @@ fn plugins_load_lists_what_a_library_provides() {
     let o = esker(&["plugins", "--load", path.to_str().unwrap()]);
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    assert!(t.contains("library `esker-hertz-mindlin`") && t.contains("esker plugin ABI 1"), "{t}");
+    assert!(t.contains("library `esker-hertz-mindlin`") && t.contains("esker plugin ABI 2"), "{t}");
     assert!(t.contains("hertz-mindlin (contact law)") && t.contains("poisson_ratio: 0.3"), "{t}");
     assert!(!t.contains("ice-wall"), "lists only the library's plugins: {t}");
 }
@@ -261,7 +261,7 @@ fn a_library_without_the_entry_symbol_is_refused() {
 fn a_different_abi_version_is_refused_before_anything_is_called() {
     let path = lib("esker_fixture_wrong_abi");
     let (o, _) = run_with("wrong-abi", path.to_str().unwrap(), "(plugin: \"hertz-mindlin\")", 1e-3);
-    assert_fails_with(&o, &["incompatible plugin", "built for esker plugin ABI version 999, this esker speaks version 1"]);
+    assert_fails_with(&o, &["incompatible plugin", "built for esker plugin ABI version 999, this esker speaks version 1 (through an adapter, slower) and version 2"]);
 }
 
 #[test]

@@ -30,7 +30,7 @@ pub fn plugins(load: &[PathBuf]) -> CmdResult {
                 lib.path.display(),
                 lib.name,
                 lib.version,
-                esker_core::dynamic::ABI_VERSION,
+                lib.abi_version,
                 lib.factories.len()
             );
             for f in &lib.factories {

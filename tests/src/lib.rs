@@ -59,6 +59,13 @@ pub fn index_of(g: &GrainSet, id: u32) -> usize {
 /// that tests compare whole states bit for bit (the kernel's vector paths, the path
 /// calibration).
 pub fn falling_box_checkpoint(steps: u64) -> Vec<u8> {
+    let mut s = falling_box();
+    s.advance(f64::INFINITY, steps).expect("stable");
+    s.checkpoint().expect("checkpoint")
+}
+
+/// The scene of [`falling_box_checkpoint`], its stage begun.
+pub fn falling_box() -> DemScene {
     use esker_boundaries::{GravityParams, LateralWallsParams};
     use esker_core::scenario::{GrainSource, RandomSpec};
     let spec = RandomSpec {
@@ -70,13 +77,11 @@ pub fn falling_box_checkpoint(steps: u64) -> Vec<u8> {
         allowed_overlap: 0.05,
     };
     let g = esker_core::packing::generate(&GrainSource::Random(spec), 9).expect("the grains fit");
-    let mut s = scene(
+    scene(
         g,
         open_box(DVec3::ZERO, DVec3::new(0.4, 0.2, 0.5)),
         HookeanCoulombParams::default(),
         vec![boundary(&GravityParams::default()), boundary(&LateralWallsParams::default())],
         IntegrationParameters { safety_factor: 0.2, ..Default::default() },
-    );
-    s.advance(f64::INFINITY, steps).expect("stable");
-    s.checkpoint().expect("checkpoint")
+    )
 }

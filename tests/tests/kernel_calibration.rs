@@ -4,10 +4,17 @@
 //! made once per process.
 
 use esker_core::kernel::pairs::{calibration, set_vector_path, vector_path, VectorPath, CALIBRATION_PAIRS};
+use esker_core::model::Model;
 use esker_tests::*;
 
+/// The falling box on the full pair list: its active pairs (the pairs that may touch)
+/// come in blocks under [`CALIBRATION_PAIRS`] while the grains fall apart, which would
+/// put the calibration later than these 300 steps.
 fn run() -> Vec<u8> {
-    falling_box_checkpoint(300)
+    let mut s = falling_box();
+    s.active_pairs = false;
+    s.advance(f64::INFINITY, 300).expect("stable");
+    s.checkpoint().expect("checkpoint")
 }
 
 #[test]

@@ -333,15 +333,24 @@ impl DemScene {
             + self.wall_contacts.capacity() * size_of::<WallContact>()
             + (self.sampled_force.capacity() + self.sampled_torque.capacity()) * 24
             + self.sampled_normal_force_sum.capacity() * 8;
-        view + kernel + pairs
+        view + kernel + pairs + self.active_bytes()
     }
 
-    /// Heap bytes of the kernel alone (hot grain state, pairs and results), without the
-    /// view and the sampled-step buffers.
+    /// Heap bytes of the active pairs (their pairs, springs, full-list indices, rows and
+    /// as-`j` lists; 0 while the full list is in use).
+    fn active_bytes(&self) -> usize {
+        match &self.active {
+            active::Active::On(a) => a.len() * (HotPairs::bytes_per_pair() + 4) + (self.grains.len() + 1) * 12,
+            _ => 0,
+        }
+    }
+
+    /// Heap bytes of the kernel alone (hot grain state, pairs and results, the active
+    /// pairs), without the view and the sampled-step buffers.
     pub fn kernel_bytes(&self) -> usize {
         let n = self.grains.len();
         let p = &self.pairs;
-        n * (HotGrains::bytes_per_grain() + HotPairs::bytes_per_grain()) + p.len() * HotPairs::bytes_per_pair()
+        n * (HotGrains::bytes_per_grain() + HotPairs::bytes_per_grain()) + p.len() * HotPairs::bytes_per_pair() + self.active_bytes()
     }
 
     fn core_observables(&self) -> Vec<ObservableInfo> {

@@ -333,7 +333,14 @@ impl DemScene {
             + self.wall_contacts.capacity() * size_of::<WallContact>()
             + (self.sampled_force.capacity() + self.sampled_torque.capacity()) * 24
             + self.sampled_normal_force_sum.capacity() * 8;
-        view + kernel + pairs + self.active_bytes()
+        let active = match &self.active {
+            active::Active::On(a) => {
+                a.pairs.sums.capacity() * std::mem::size_of::<crate::kernel::sweep::GrainSum>()
+                    + (a.pairs.normal_force.capacity() + a.pairs.overlap.capacity()) * 8
+            }
+            _ => 0,
+        };
+        view + kernel + pairs + self.active_bytes() + active
     }
 
     /// Heap bytes of the active pairs (their pairs, springs, full-list indices, rows and

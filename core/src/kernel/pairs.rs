@@ -226,9 +226,9 @@ pub fn run_block_on<L: PairLaw>(path: VectorPath, law: &L, ctx: &PairContext<'_>
     if n == 0 {
         return 0.0;
     }
-    let top = b.i.iter().zip(b.j).fold(0u32, |m, (&i, &j)| m.max(i).max(j));
-    assert!((top as usize) < ng, "pair block: grain index {top} beyond {ng} grains");
     let path = if path.supported() { path } else { VectorPath::Scalar };
+    let top = max_index(path, b.i, b.j);
+    assert!((top as usize) < ng, "pair block: grain index {top} beyond {ng} grains");
     // SAFETY: lengths and indices checked above; the target-feature versions run only
     // where the CPU has the feature.
     unsafe {
@@ -244,6 +244,30 @@ pub fn run_block_on<L: PairLaw>(path: VectorPath, law: &L, ctx: &PairContext<'_>
             (_, false) => block_body::<L, false>(law, ctx, b),
             (_, true) => block_body::<L, true>(law, ctx, b),
         }
+    }
+}
+
+/// The largest grain index of a block, on the vector path (the baseline x86-64 has no
+/// unsigned 32-bit maximum in vector registers, and this check reads every index of the
+/// block once more).
+fn max_index(path: VectorPath, i: &[u32], j: &[u32]) -> u32 {
+    #[inline(always)]
+    fn body(i: &[u32], j: &[u32]) -> u32 {
+        // Two folds, not one over zipped pairs: each vectorises on its own.
+        let a = i.iter().fold(0u32, |m, &x| m.max(x));
+        let b = j.iter().fold(0u32, |m, &x| m.max(x));
+        a.max(b)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx")]
+    unsafe fn body_avx2(i: &[u32], j: &[u32]) -> u32 {
+        body(i, j)
+    }
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `path` is supported (the caller's check), and AVX-512 implies AVX2.
+        VectorPath::Avx2 | VectorPath::Avx512 => unsafe { body_avx2(i, j) },
+        _ => body(i, j),
     }
 }
 

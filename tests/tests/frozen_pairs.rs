@@ -263,6 +263,7 @@ impl Kernel {
         }
         self.law.begin_step(&self.grains.arrays());
         let sp = SweepParams {
+            drift: true,
             dt: self.dt,
             gravity: GRAVITY,
             rotation: self.params.rotation,

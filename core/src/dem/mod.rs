@@ -10,7 +10,8 @@
 //!
 //! One step (all sweeps are parallel and deterministic):
 //! 1. rebuild the neighbour list if some grain moved half the skin since the last build
-//!    (the drift comes out of the previous step's sweep);
+//!    (measured only when the sum of the steps' largest moves, a bound on the drift,
+//!    passes half the skin: `step::DriftBound`);
 //! 2. pair forces of every candidate pair, block by block, through the [`ContactLaw`]
 //!    into the per-pair result (force, torque on i, torque on j);
 //! 3. grain-wall contacts (their normal forces, the wall reactions summed in grain
@@ -22,7 +23,7 @@
 //!    order (no atomics), add gravity m g, the acceleration under the grain's constraints
 //!    and the explicit third-order Taylor update (Kruggel-Emden et al. 2008) with the jerk
 //!    from the backward difference of accelerations; it also returns the largest move
-//!    and drift;
+//!    (the drift bound adds it up);
 //! 6. the fluid advances over the step.
 //!
 //! The scene's parts: the step and the view's upkeep (`step`), the grain-wall contact
@@ -154,9 +155,13 @@ pub struct DemScene {
     last_max_overlap: f64,
     last_max_step_move: f64,
     stage_index: usize,
-    /// Largest squared drift since the neighbour build numbered `.0`, from the last
-    /// step's sweep (None: unknown, measure it).
-    drift: Option<(u64, f64)>,
+    /// How far any grain may have moved since the neighbour build numbered `.0`: an
+    /// upper bound, m, that each step's largest move adds to (None: unknown, measure it).
+    /// The drift itself is measured only when this bound passes half the skin.
+    drift: Option<step::DriftBound>,
+    /// Measure the drift at every step instead of only when the bound passes half the
+    /// skin (the reference the tests compare the bound with).
+    exact_drift_each_step: bool,
     /// Per-grain results of the last sampled step (force, torque, contact-force sum).
     sampled_force: Vec<DVec3>,
     sampled_torque: Vec<DVec3>,
@@ -221,6 +226,7 @@ impl DemScene {
             last_max_step_move: 0.0,
             stage_index: 0,
             drift: None,
+            exact_drift_each_step: false,
             sampled_force: Vec::new(),
             sampled_torque: Vec::new(),
             sampled_normal_force_sum: Vec::new(),
@@ -298,6 +304,13 @@ impl DemScene {
             _ if self.last_active_count > 0 => self.last_active_count,
             _ => self.pairs.len(),
         }
+    }
+
+    /// Measure the drift since the last neighbour build at every step (`true`) instead of
+    /// only when the bound on it passes half the skin (the default). Both rebuild at the
+    /// same steps; tests compare them.
+    pub fn set_exact_drift_each_step(&mut self, exact: bool) {
+        self.exact_drift_each_step = exact;
     }
 
     /// Rebuilds the neighbour list now (reordering the grains when the scene does),

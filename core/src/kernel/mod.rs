@@ -31,7 +31,8 @@
 //!    contacts (or the modules' forces), gather the pair results in a fixed order (its
 //!    pairs as `j`, then its row as `i`: the pair order), add gravity, take the
 //!    accelerations under the flags and make the third-order Taylor update (Kruggel-Emden
-//!    et al. 2008); the pass also returns the largest move and drift.
+//!    et al. 2008); the pass also returns the largest move and, when asked
+//!    ([`sweep::SweepParams::drift`]), the largest drift since the last build.
 //!
 //! Both passes write disjoint outputs and reduce only by maxima, so the bits do not
 //! depend on the thread count, and the arithmetic is that of the earlier one-record-per-
@@ -295,7 +296,11 @@ impl HotGrains {
         (0..n)
             .into_par_iter()
             .with_min_len(GRAIN_CHUNK)
-            .map(|i| domain.min_image(self.position.get(i) - self.reference.get(i)).length_squared())
+            .map(|i| {
+                let d = domain.min_image(self.position.get(i) - self.reference.get(i)).length_squared();
+                // A non-finite position counts as drifted (`f64::max` would skip a NaN).
+                if d.is_nan() { f64::INFINITY } else { d }
+            })
             .reduce(|| 0.0, f64::max)
     }
 

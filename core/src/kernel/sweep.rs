@@ -44,6 +44,9 @@ pub struct Sampled<'a> {
 
 /// Settings of one pass.
 pub struct SweepParams<'a> {
+    /// Measure each grain's drift from its reference position (the second of
+    /// [`SweepMaxima`]; ∞ when false or without reference positions).
+    pub drift: bool,
     /// Time step, s.
     pub dt: f64,
     /// Uniform gravity, m/s².
@@ -142,7 +145,7 @@ impl<'a> GrainPass<'a> {
         }
         assert!(p.row.len() == n + 1 && p.as_j_start.len() == n + 1, "pair incidence made for another grain count");
         let ptr3 = |v: &mut super::Vec3s| [SharedMut(v.x.as_mut_ptr()), SharedMut(v.y.as_mut_ptr()), SharedMut(v.z.as_mut_ptr())];
-        let has_ref = g.reference.len() == n;
+        let has_ref = s.drift && g.reference.len() == n;
         let reference = if has_ref {
             // SAFETY: the reference positions are not written during a step.
             Some(unsafe {

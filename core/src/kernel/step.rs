@@ -14,6 +14,13 @@
 //! pass after all rows are done, before they are integrated. With one thread nothing
 //! waits, and no pair result is ever written to memory beyond the scratch.
 //!
+//! The sums of the grains that do not wait live in a small ring per thread (a few
+//! hundred KB at most, in L2) rather than in an array of all grains: between the first
+//! row that reaches a grain and its update only the grains up to the rows' reach are
+//! alive, so the ring holds them all (`ring_len`), and the step no longer streams 64
+//! bytes per grain to L3 and back. A range whose rows reach further than `RING_MAX`
+//! grains ahead uses the whole array, as before.
+//!
 //! **Two-pass** (the reference): all pair rows, then all grains.
 //!
 //! Every pair and every grain is computed from the same inputs in both, so they give
@@ -21,7 +28,7 @@
 
 use rayon::prelude::*;
 
-use super::sweep::{ForceStart, GrainPass, GrainSum, Sampled, SweepMaxima, SweepParams};
+use super::sweep::{ForceStart, GrainPass, GrainSum, Sampled, Slots, SweepMaxima, SweepParams};
 use super::{result_slots, HotGrains, HotPairs, SharedMut, GRAIN_CHUNK, PAIR_CHUNK};
 use crate::geometry::Domain;
 use crate::plugin::{ContactLaw, GrainArrays, PairBlock, PairContext, PairResults};
@@ -112,6 +119,33 @@ impl Scratch {
     }
 }
 
+/// The largest ring of sums per thread, in entries (64 bytes each: 1 MB, the L2 of the
+/// machines at hand). A range whose rows reach further uses the whole array.
+const RING_MAX: usize = 16384;
+
+thread_local! {
+    /// Each worker thread's ring of sums, kept from step to step.
+    static RING: std::cell::RefCell<Vec<GrainSum>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// The ring length (a power of two, a multiple of the block) that holds the sums alive
+/// at once in the range `lo..hi` walked block by block from `lo`, for the grains from
+/// `wait` on: at a block `b..e` they are those of `b..need` (from `wait` at least),
+/// `need` the furthest grain its rows reach; the entries of the grains before `b` are
+/// free again, since those grains are integrated. None when that exceeds [`RING_MAX`].
+fn ring_len(reach: &[u32], lo: usize, wait: usize, hi: usize) -> Option<usize> {
+    let mut span = 0usize;
+    let mut b = lo;
+    while b < hi {
+        let e = (b + FUSED_BLOCK).min(hi);
+        let need = (reach[e] as usize).clamp(e, hi);
+        span = span.max(need.saturating_sub(b.max(wait)));
+        b = e;
+    }
+    let len = span.next_power_of_two().max(FUSED_BLOCK);
+    (len <= RING_MAX).then_some(len)
+}
+
 /// A pair result kept for a grain whose sums other ranges' rows also reach (the fused
 /// step's second pass adds these in pair order).
 #[derive(Clone, Copy)]
@@ -135,7 +169,7 @@ struct Deferred {
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 unsafe fn scatter<const DIAG: bool>(
-    sums: SharedMut<GrainSum>,
+    sums: Slots,
     ii: &[u32],
     jj: &[u32],
     res: &[[f64; SCRATCH_PAIRS]; 9],
@@ -155,7 +189,7 @@ unsafe fn scatter<const DIAG: bool>(
         let w = if DIAG { nf[k] } else { 0.0 };
         if a >= wait {
             // SAFETY: the function's contract (a < hi: the block is ours).
-            let s = unsafe { &mut *sums.0.add(a) };
+            let s = unsafe { &mut *sums.at(a) };
             s.f[0] += f[0];
             s.f[1] += f[1];
             s.f[2] += f[2];
@@ -170,7 +204,7 @@ unsafe fn scatter<const DIAG: bool>(
         }
         if c >= wait && c < hi {
             // SAFETY: the function's contract.
-            let s = unsafe { &mut *sums.0.add(c) };
+            let s = unsafe { &mut *sums.at(c) };
             s.f[0] -= f[0];
             s.f[1] -= f[1];
             s.f[2] -= f[2];
@@ -388,6 +422,19 @@ unsafe fn fused_range(
     let mut m = (0.0, 0.0);
     let mut deferred = Vec::new();
     let mut scratch = Scratch::new();
+    // The sums of this range's grains from `wait` on live in the thread's ring when the
+    // rows' reach fits it (see `RING_MAX`), the others in the whole array.
+    let mut ring = RING.with(|r| r.try_borrow_mut().ok().map(|mut v| std::mem::take(&mut *v))).unwrap_or_default();
+    let whole = Slots::whole(sums_ptr.ptr());
+    let own = match ring_len(reach, lo, wait, hi) {
+        Some(len) => {
+            if ring.len() < len {
+                ring.resize(len, GrainSum::default());
+            }
+            Slots::ring(ring.as_mut_ptr(), lo, len)
+        }
+        None => whole,
+    };
     let mut ready = lo;
     let mut b = lo;
     while b < hi {
@@ -396,7 +443,10 @@ unsafe fn fused_range(
         // SAFETY: the function's contract.
         unsafe {
             let need = (reach[e] as usize).clamp(e, hi);
-            grains.init_sums(ready, need);
+            // The waiting grains' sums go to the whole array (the second pass reads
+            // them there), the others to `own`.
+            grains.init_sums(whole, ready, need.min(wait));
+            grains.init_sums(own, ready.max(wait), need);
             ready = ready.max(need);
             let (mut plo, phi) = (row[b] as usize, row[e] as usize);
             while plo < phi {
@@ -405,16 +455,25 @@ unsafe fn fused_range(
                 let (ii, jj) = (&pairs.i[plo..pe], &pairs.j[plo..pe]);
                 let nf = nf_all(plo, pe);
                 if pairs.sampled {
-                    scatter::<true>(sums_ptr, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
+                    scatter::<true>(own, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
                 } else {
-                    scatter::<false>(sums_ptr, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
+                    scatter::<false>(own, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
                 }
                 plo = pe;
             }
-            let done = if pairs.sampled { grains.range(b.max(wait), e) } else { grains.update_block(b.max(wait), e) };
+            let done = if pairs.sampled {
+                grains.range_in(Some(own), b.max(wait), e)
+            } else {
+                grains.update_block(own, b.max(wait), e)
+            };
             m = max2(m, done);
         }
         b = e;
     }
+    RING.with(|r| {
+        if let Ok(mut r) = r.try_borrow_mut() {
+            *r = ring;
+        }
+    });
     (top, m, deferred)
 }

@@ -89,6 +89,38 @@ pub(crate) struct GrainSum {
     _pad: f64,
 }
 
+/// Where the fused step keeps each grain's [`GrainSum`]: the entry `(i - origin) & mask`
+/// from `base`. For the whole array (one entry per grain) `origin` is 0 and `mask` all
+/// ones; for a thread's ring (see [`super::step`]) `mask` is the ring's length (a power
+/// of two, a multiple of the fused step's block) minus one and `origin` the start of
+/// the thread's range, so that a block's grains have consecutive entries.
+#[derive(Clone, Copy)]
+pub(crate) struct Slots {
+    base: SharedMut<GrainSum>,
+    origin: usize,
+    mask: usize,
+}
+
+impl Slots {
+    /// One entry per grain, at `base[i]`.
+    pub(crate) fn whole(base: *mut GrainSum) -> Self {
+        Self { base: SharedMut(base), origin: 0, mask: usize::MAX }
+    }
+
+    /// A ring of `len` entries (a power of two) for the grains from `origin` on.
+    pub(crate) fn ring(base: *mut GrainSum, origin: usize, len: usize) -> Self {
+        debug_assert!(len.is_power_of_two());
+        Self { base: SharedMut(base), origin, mask: len - 1 }
+    }
+
+    /// The entry of grain `i`. Safety: the storage holds it (and `i >= origin`).
+    #[inline(always)]
+    pub(crate) unsafe fn at(&self, i: usize) -> *mut GrainSum {
+        // SAFETY: the caller's contract.
+        unsafe { self.base.0.add(i.wrapping_sub(self.origin) & self.mask) }
+    }
+}
+
 /// Raw access to the arrays of the grain pass, so that parallel tasks can integrate
 /// disjoint grain ranges while other tasks compute pair rows (see [`super::step`]).
 pub(crate) struct GrainPass<'a> {
@@ -231,18 +263,16 @@ impl<'a> GrainPass<'a> {
 
     /// Sets the sums of grains `lo..hi` to their start ([`GrainPass::start_of`]).
     /// Safety: [`GrainPass::use_sums`] was called, and no other task touches these sums.
-    pub(crate) unsafe fn init_sums(&self, lo: usize, hi: usize) {
-        let Some(sums) = self.sums else { return };
-        if lo >= hi {
+    pub(crate) unsafe fn init_sums(&self, slots: Slots, lo: usize, hi: usize) {
+        if self.sums.is_none() || lo >= hi {
             return;
         }
         let contacts = self.s.wall_contacts;
         let mut wc = contacts.partition_point(|c| (c.grain as usize) < lo);
-        // SAFETY: the caller's contract.
-        let out = unsafe { sums.slice(lo, hi) };
-        for (k, o) in out.iter_mut().enumerate() {
-            let (f, t, nsum) = self.start_of(lo + k, &mut wc);
-            *o = GrainSum { f: f.to_array(), nsum, t: t.to_array(), _pad: 0.0 };
+        for i in lo..hi {
+            let (f, t, nsum) = self.start_of(i, &mut wc);
+            // SAFETY: the caller's contract.
+            unsafe { *slots.at(i) = GrainSum { f: f.to_array(), nsum, t: t.to_array(), _pad: 0.0 } };
         }
     }
 
@@ -291,11 +321,11 @@ impl<'a> GrainPass<'a> {
     /// ([`super::update`]), which gives the bits of [`GrainPass::range`]; for steps that
     /// are not sampled. Safety: as [`GrainPass::range`], and [`GrainPass::use_sums`] was
     /// called and the sums of `lo..hi` hold their rows.
-    pub(crate) unsafe fn update_block(&self, lo: usize, hi: usize) -> (f64, f64) {
+    pub(crate) unsafe fn update_block(&self, slots: Slots, lo: usize, hi: usize) -> (f64, f64) {
         if lo >= hi {
             return (0.0, 0.0);
         }
-        let Some(sums) = self.sums else { unreachable!("update_block without sums") };
+        assert!(self.sums.is_some(), "update_block without sums");
         let s = self.s;
         let sl = |a: &[SharedMut<f64>; 3]| {
             // SAFETY: the caller's contract: `lo..hi` is ours alone.
@@ -310,7 +340,8 @@ impl<'a> GrainPass<'a> {
         };
         let a = super::update::UpdateArrays {
             // SAFETY: as above.
-            sums: unsafe { &*sums.slice(lo, hi) },
+            // (`lo..hi` lies in one block, so its entries are consecutive.)
+            sums: unsafe { std::slice::from_raw_parts(slots.at(lo), hi - lo) },
             radius: &self.radius[lo..hi],
             mass: &self.mass[lo..hi],
             inv_m: &self.inv_m[lo..hi],
@@ -363,6 +394,14 @@ impl<'a> GrainPass<'a> {
     /// takes its force, torque and normal-force sum from its (complete) sums instead of
     /// gathering its pairs.
     pub(crate) unsafe fn range(&self, lo: usize, hi: usize) -> (f64, f64) {
+        let slots = self.sums.map(|s| Slots::whole(s.0));
+        // SAFETY: the caller's contract.
+        unsafe { self.range_in(slots, lo, hi) }
+    }
+
+    /// [`GrainPass::range`] with the sums in `slots` (None: gather the pair results).
+    /// Safety: as [`GrainPass::range`], and `slots` holds the sums of `lo..hi`.
+    pub(crate) unsafe fn range_in(&self, slots: Option<Slots>, lo: usize, hi: usize) -> (f64, f64) {
         if lo >= hi {
             return (0.0, 0.0);
         }
@@ -384,14 +423,14 @@ impl<'a> GrainPass<'a> {
         let (dt2, dt3) = (dt * dt / 2.0, dt * dt * dt / 6.0);
         let (gravity, domain, first, rotation) = (s.gravity, s.domain, s.first, s.rotation);
         let contacts = s.wall_contacts;
-        let mut wc = if self.sums.is_some() { 0 } else { contacts.partition_point(|c| (c.grain as usize) < lo) };
+        let mut wc = if slots.is_some() { 0 } else { contacts.partition_point(|c| (c.grain as usize) < lo) };
         let (mut max_mv, mut max_dr) = (0.0f64, 0.0f64);
         for k in 0..hi - lo {
             let i = lo + k;
             let r = self.radius[i];
-            let (mut f, t, nsum) = if let Some(sums) = self.sums {
+            let (mut f, t, nsum) = if let Some(sums) = slots {
                 // SAFETY: the caller's contract: grain `i` is ours and its rows are done.
-                let q = unsafe { &*sums.0.add(i) };
+                let q = unsafe { &*sums.at(i) };
                 let (f, t, nsum) = (DVec3::from_array(q.f), DVec3::from_array(q.t), q.nsum);
                 (f, t, nsum)
             } else {

@@ -36,6 +36,17 @@ pub fn run_writers(dir: &Path) -> Vec<Box<dyn Observer>> {
     vec![Box::new(CsvWriter::new(dir)), Box::new(PvdWriter::new(dir))]
 }
 
+/// One CSV field as RFC 4180 writes it: as is, or, when it holds a comma, a double
+/// quote, CR or LF, in double quotes with its inner quotes doubled (a stage or observable
+/// name such as `main, "wet"` stays one cell).
+fn csv_field(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.contains([',', '"', '\r', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\"")).into()
+    } else {
+        s.into()
+    }
+}
+
 fn fmt_value(v: f64) -> String {
     if v.is_nan() {
         String::new()
@@ -60,11 +71,8 @@ impl CsvWriter {
 
 impl Observer for CsvWriter {
     fn on_start(&mut self, info: &RunInfo) -> io::Result<()> {
-        let mut header = String::from("time,stage");
-        for o in &info.observables {
-            header.push(',');
-            header.push_str(&o.name);
-        }
+        let names: Vec<&str> = ["time", "stage"].into_iter().chain(info.observables.iter().map(|o| o.name.as_str())).collect();
+        let header = names.iter().map(|n| csv_field(n)).collect::<Vec<_>>().join(",");
         // A resumed run keeps the rows up to its checkpoint and appends. When the columns
         // differ (a newer esker reports more observables), the kept rows are rewritten
         // into the new columns by name (empty where a column is new), and the old file is
@@ -76,7 +84,6 @@ impl Observer for CsvWriter {
                 let mut rows = csv::ReaderBuilder::new().flexible(true).from_reader(old.as_bytes());
                 let old_names = rows.headers().cloned().unwrap_or_default();
                 if !old_names.is_empty() {
-                    let names: Vec<&str> = header.split(',').collect();
                     let same = old_names.iter().eq(names.iter().copied());
                     let map: Vec<Option<usize>> = names.iter().map(|n| old_names.iter().position(|o| o == *n)).collect();
                     if !same {
@@ -111,7 +118,7 @@ impl Observer for CsvWriter {
     }
     fn on_sample(&mut self, s: &Sample) -> io::Result<()> {
         if let Some(f) = self.file.as_mut() {
-            write!(f, "{:e},{}", s.time, s.stage)?;
+            write!(f, "{:e},{}", s.time, csv_field(s.stage))?;
             for v in s.values.iter() {
                 write!(f, ",{}", fmt_value(*v))?;
             }
@@ -237,6 +244,47 @@ mod tests {
         w.on_start(&info(&["b"], Some(1.0))).unwrap();
         drop(w);
         assert_eq!(std::fs::read_to_string(dir.join("observables.csv")).unwrap(), "time,stage,b\n0e0,\"main, first\",\n1e0,main,4\n1e0,ma,\n");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn stage_and_observable_names_with_commas_and_quotes_round_trip() {
+        let dir = std::env::temp_dir().join(format!("esker-csv-quote-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut w = CsvWriter::new(&dir);
+        w.on_start(&info(&["a", "b,\"c\""], None)).unwrap();
+        let values = [1.5, f64::NAN];
+        let stages = ["main, \"wet\"", "two\nlines", "plain"];
+        for (k, stage) in stages.iter().enumerate() {
+            let sample = Sample {
+                time: k as f64,
+                stage,
+                stage_index: k,
+                values: &values,
+                wall_s: 0.0,
+                steps: 0,
+                particle_steps: 0,
+                progress: 0.0,
+                time_step: 1e-3,
+            };
+            w.on_sample(&sample).unwrap();
+        }
+        drop(w);
+        let text = std::fs::read_to_string(dir.join("observables.csv")).unwrap();
+        // Fields that need no quotes (numbers, plain names) are written as before.
+        assert!(text.starts_with("time,stage,a,\"b,\"\"c\"\"\"\n0e0,\"main, \"\"wet\"\"\",1.5e0,\n"), "{text}");
+        assert!(text.ends_with("2e0,plain,1.5e0,\n"), "{text}");
+        let mut r = csv::Reader::from_reader(text.as_bytes());
+        assert_eq!(r.headers().unwrap().iter().collect::<Vec<_>>(), ["time", "stage", "a", "b,\"c\""]);
+        let rows: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+        assert_eq!(rows.len(), stages.len());
+        for (row, stage) in rows.iter().zip(stages) {
+            assert_eq!(row.len(), 4);
+            assert_eq!(&row[1], stage);
+            assert_eq!(&row[2], "1.5e0");
+            assert_eq!(&row[3], "");
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

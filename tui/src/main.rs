@@ -25,6 +25,7 @@ mod headless {
 }
 
 fn main() {
+    restore_default_sigpipe();
     let cli = Cli::parse();
     signals::install_signal_handlers();
     let result = match cli.command {
@@ -57,6 +58,17 @@ fn main() {
             eprintln!("error: {e:#}");
             std::process::exit(2);
         }
+    }
+}
+
+/// Rust ignores SIGPIPE, so a write to a closed pipe (`esker plugins | head`) fails and
+/// `println!` panics ("failed printing to stdout: Broken pipe"). With the default
+/// disposition back the process ends quietly at that write, as a Unix filter does.
+fn restore_default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: setting SIGPIPE's disposition to the default, before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

@@ -77,7 +77,7 @@ pub(super) fn back_to_front(p: &GrainPanel) -> Vec<usize> {
 }
 
 /// Which grains of a panel can be seen in its layout: those whose centre pixel no
-/// nearer grain covers, with the discs drawn back to front as [`draw_sections`] draws
+/// nearer grain covers, with the discs drawn back to front as [`super::draw_sections`] draws
 /// them (a grain outside the plot cannot be seen). The arrows are drawn for these only,
 /// so that each arrow sits on the grain one sees.
 pub fn visible_grains(p: &GrainPanel, lay: &PanelLayout) -> Vec<bool> {

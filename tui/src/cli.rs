@@ -26,7 +26,9 @@ pub enum Command {
         #[arg(long)]
         threads: Option<usize>,
         /// Override a scenario value, e.g. `--set modules.ice-wall.normal_stress=5e3`
-        /// or `--set stages[1].duration=2.0` (repeatable).
+        /// or `--set stages[1].duration=2.0` (repeatable). The value is read as RON, as
+        /// in the scenario file (`Some("fit.json")`, `None`, `Viscous(viscosity: 2e10)`);
+        /// a plain word is a string.
         #[arg(long = "set", value_name = "PATH=VALUE")]
         overrides: Vec<String>,
         /// Do not draw the progress bar.

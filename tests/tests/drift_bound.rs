@@ -1,4 +1,4 @@
-//! The drift bound (`DriftBound` in core/src/dem/step.rs): the scene measures how far
+//! The drift bound (`DriftBound` in core/src/dem/drift.rs): the scene measures how far
 //! the grains drifted since the last neighbour build only when the sum of the steps'
 //! largest moves passes half the skin, not at every step. The rebuild test must then
 //! fire at the same steps as a measurement at every step, and so give the same bits:

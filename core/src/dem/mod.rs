@@ -11,7 +11,7 @@
 //! One step (all sweeps are parallel and deterministic):
 //! 1. rebuild the neighbour list if some grain moved half the skin since the last build
 //!    (measured only when the sum of the steps' largest moves, a bound on the drift,
-//!    passes half the skin: `step::DriftBound`);
+//!    passes half the skin: `drift::DriftBound`);
 //! 2. pair forces of every candidate pair, block by block, through the [`ContactLaw`]
 //!    into the per-pair result (force, torque on i, torque on j);
 //! 3. grain-wall contacts (their normal forces, the wall reactions summed in grain
@@ -70,6 +70,7 @@ pub use crate::kernel::{GRAIN_CHUNK, PAIR_CHUNK};
 mod active;
 mod checkpoint;
 mod friction;
+mod drift;
 mod step;
 mod time_step;
 mod walls;
@@ -158,7 +159,7 @@ pub struct DemScene {
     /// How far any grain may have moved since the neighbour build numbered `.0`: an
     /// upper bound, m, that each step's largest move adds to (None: unknown, measure it).
     /// The drift itself is measured only when this bound passes half the skin.
-    drift: Option<step::DriftBound>,
+    drift: Option<drift::DriftBound>,
     /// Measure the drift at every step instead of only when the bound passes half the
     /// skin (the reference the tests compare the bound with).
     exact_drift_each_step: bool,

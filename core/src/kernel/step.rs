@@ -14,8 +14,8 @@
 //! pass after all rows are done, before they are integrated. With one thread nothing
 //! waits, and no pair result is ever written to memory beyond the scratch.
 //!
-//! The sums of the grains that do not wait live in a small ring per thread (a few
-//! hundred KB at most, in L2) rather than in an array of all grains: between the first
+//! The sums of the grains that do not wait live in a small ring per thread (64 KB on
+//! the bench box, 1 MB at most, so in L2) rather than in an array of all grains: between the first
 //! row that reaches a grain and its update only the grains up to the rows' reach are
 //! alive, so the ring holds them all (`ring_len`), and the step no longer streams 64
 //! bytes per grain to L3 and back. A range whose rows reach further than `RING_MAX`
@@ -424,7 +424,7 @@ unsafe fn fused_range(
     let mut scratch = Scratch::new();
     // The sums of this range's grains from `wait` on live in the thread's ring when the
     // rows' reach fits it (see `RING_MAX`), the others in the whole array.
-    let mut ring = RING.with(|r| r.try_borrow_mut().ok().map(|mut v| std::mem::take(&mut *v))).unwrap_or_default();
+    let mut ring = RING.with(|r| r.take());
     let whole = Slots::whole(sums_ptr.ptr());
     let own = match ring_len(reach, lo, wait, hi) {
         Some(len) => {
@@ -470,10 +470,6 @@ unsafe fn fused_range(
         }
         b = e;
     }
-    RING.with(|r| {
-        if let Ok(mut r) = r.try_borrow_mut() {
-            *r = ring;
-        }
-    });
+    RING.with(|r| r.replace(ring));
     (top, m, deferred)
 }

@@ -13,6 +13,16 @@ use crate::grid::{self, Grid};
 use crate::solver;
 use crate::Darcy;
 
+/// One cell of a deposit buffer (solid volume and momentum, m³ and m⁴/s), aligned to its
+/// 32 bytes: the scatter's four-lane loads and stores of a cell then never straddle two
+/// cache lines, and the load of a cell that the grain before just stored is forwarded
+/// from the store (a straddling one waits for the store to reach the cache): 1.06× on
+/// the wet paper scene. (The same alignment for the gradient the Eq 12 force reads
+/// measured no gain.)
+#[repr(C, align(32))]
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Cell4(pub [f64; 4]);
+
 /// Grains per deposit task. Fixed (not tied to the thread count), so the per-cell sums
 /// are added in the same order whatever the number of threads.
 pub const DEPOSIT_CHUNK: usize = 8192;
@@ -32,7 +42,9 @@ impl Darcy {
         let avx2 = deposit_avx2_available();
         self.chunk_buffers.par_iter_mut().zip(self.state.stencils.par_chunks_mut(DEPOSIT_CHUNK)).enumerate().for_each(|(ci, (buf, sts))| {
             buf.clear();
-            buf.resize(ncell, [0.0; 4]);
+            buf.resize(ncell, Cell4::default());
+            // SAFETY: `Cell4` is a `repr(C)` `[f64; 4]` (the same size; a larger alignment).
+            let buf: &mut [[f64; 4]] = unsafe { std::slice::from_raw_parts_mut(buf.as_mut_ptr().cast(), buf.len()) };
             let start = ci * DEPOSIT_CHUNK;
             let (x, r, u) = (&g.position[start..], &g.radius[start..], &g.velocity[start..]);
             if avx2 {
@@ -57,7 +69,7 @@ impl Darcy {
             let mut acc = [0.0; 4];
             for b in bufs {
                 for k in 0..4 {
-                    acc[k] += b[c][k];
+                    acc[k] += b[c].0[k];
                 }
             }
             *s = acc[0];
@@ -164,10 +176,20 @@ fn deposit_chunk(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx")]
 unsafe fn deposit_chunk_avx2(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: &[DVec3], r: &[f64], u: &[DVec3]) {
-    deposit_chunk(grid, buf, sts, x, r, u)
+    // The stencils four grains at a time (the same bits as `Grid::stencil`), then the
+    // scatter grain by grain in the same order as the scalar loop.
+    // SAFETY: the caller's contract (AVX2).
+    unsafe { crate::stencil_avx2::stencils(grid, x, sts) };
+    for (o, st) in sts.iter().enumerate() {
+        let r = r[o];
+        let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+        let u = u[o];
+        st.scatter4(buf, v, [1.0, u.x, u.y, u.z]);
+    }
 }
 
 /// What [`fluid_force_chunk`] needs besides the grains.
+#[derive(Clone, Copy)]
 struct FluidForce<'a> {
     grid: &'a Grid,
     /// The pressure gradient per cell as four lanes (x, y, z, unused), Pa/m.
@@ -201,5 +223,13 @@ fn fluid_force_chunk(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stenci
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx")]
 unsafe fn fluid_force_chunk_avx2(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: &[DVec3], r: &[f64]) {
-    fluid_force_chunk(c, f, st, x, r)
+    if c.reuse {
+        fluid_force_chunk(c, f, st, x, r)
+    } else {
+        // New stencils four at a time (the same bits), then the force with them.
+        let n = f.len().min(st.len());
+        // SAFETY: the caller's contract (AVX2).
+        unsafe { crate::stencil_avx2::stencils(c.grid, x, &mut st[..n]) };
+        fluid_force_chunk(&FluidForce { reuse: true, ..*c }, f, st, x, r)
+    }
 }

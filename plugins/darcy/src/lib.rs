@@ -38,6 +38,8 @@ mod exchange;
 mod module;
 mod params;
 mod step;
+#[cfg(target_arch = "x86_64")]
+mod stencil_avx2;
 
 use esker_core::plugin::{ModuleKind, Plugin, Registry, RegistryError, TypedFactory};
 

@@ -46,7 +46,7 @@ pub struct Darcy {
     pub(crate) props: FluidProperties,
     pub(crate) state: State,
     pub(crate) solver: Solver,
-    pub(crate) chunk_buffers: Vec<Vec<[f64; 4]>>,
+    pub(crate) chunk_buffers: Vec<Vec<crate::exchange::Cell4>>,
     pub(crate) links: Vec<[u32; 6]>,
     pub(crate) solid: Vec<f64>,
     pub(crate) velocity: Vec<DVec3>,

@@ -267,10 +267,12 @@ pub fn run(
         radius: ro(&g.radius),
         mass: ro(&g.mass),
     };
-    let (pi, pj, row, reach): (&[u32], &[u32], Vec<u32>, Vec<u32>) = {
-        // SAFETY: the index arrays are not written during the step.
+    let (pi, pj, row, reach): (&[u32], &[u32], &[u32], &[u32]) = {
+        // SAFETY: the index arrays are not written during the step. (Views, not
+        // copies: cloning `row` and `reach` took 1 % of the step, most of it in the
+        // page faults of two fresh 230 KB buffers per step.)
         let u = |v: &Vec<u32>| unsafe { std::slice::from_raw_parts(v.as_ptr(), v.len()) };
-        (u(&p.i), u(&p.j), p.row.clone(), p.reach.clone())
+        (u(&p.i), u(&p.j), u(&p.row), u(&p.reach))
     };
     let pairs = PairPass {
         ctx: PairContext { grains: arrays, domain, dt: s.dt },
@@ -290,7 +292,7 @@ pub fn run(
             (top, m, Some(pair_secs))
         }
         StepMode::Fused => {
-            let (top, m) = fused(law, &pairs, grains, &mut sums, &row, &reach, n, npairs);
+            let (top, m) = fused(law, &pairs, grains, &mut sums, row, reach, n, npairs);
             p.sums = sums;
             (top, m, None)
         }

@@ -181,6 +181,9 @@ pub struct DemScene {
     /// The step count at which the view's positions and velocities were last brought up
     /// to date (None: not since the last change).
     view_motion_at: Option<u64>,
+    /// The view's angular velocities lag behind its positions and velocities (the last
+    /// motion copy left them out: no per-step module reads them).
+    view_spin_stale: bool,
     /// The pairs of the list that may touch, which the steps between two looks run on
     /// (None: the full list; see [`active`]).
     active: active::Active,
@@ -233,6 +236,7 @@ impl DemScene {
             sampled_normal_force_sum: Vec::new(),
             view_order_stale: false,
             view_motion_at: None,
+            view_spin_stale: false,
             open_faces: [false; 6],
             grains_lost: 0,
             inserts,

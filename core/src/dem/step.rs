@@ -271,6 +271,7 @@ impl DemScene {
             self.drift = None;
         }
         self.view_order_stale = false;
+        self.view_spin_stale = false;
         self.view_motion_at = Some(self.world.step);
     }
 
@@ -310,13 +311,24 @@ impl DemScene {
             g.normal_force_sum.resize(n, 0.0);
         }
         self.view_order_stale = false;
+        self.view_spin_stale = false;
         self.view_motion_at = Some(self.world.step);
     }
 
-    /// Brings the view's positions, velocities and angular velocities up to date (the
-    /// whole view when the grain order changed), for modules that read them each step.
+    /// Whether a module that runs each step reads the grains' angular velocities.
+    fn per_step_spin(&self) -> bool {
+        self.boundaries
+            .iter()
+            .any(|b| b.active && b.module.touches_grains_each_step() && b.module.reads_angular_velocity())
+            || self.fluids.iter().any(|f| f.active && f.module.reads_angular_velocity())
+    }
+
+    /// Brings the view's positions and velocities up to date, and its angular
+    /// velocities when a per-step module reads them (the whole view when the grain
+    /// order changed), for modules that read them each step.
     pub(super) fn sync_view_motion(&mut self) {
-        if self.view_motion_at == Some(self.world.step) && !self.view_order_stale {
+        let spin = self.per_step_spin();
+        if self.view_motion_at == Some(self.world.step) && !self.view_order_stale && !(spin && self.view_spin_stale) {
             return;
         }
         if self.view_order_stale || self.world.grains.len() != self.grains.len() {
@@ -327,7 +339,10 @@ impl DemScene {
         let g = &mut self.world.grains;
         h.position.write_into(&mut g.position);
         h.velocity.write_into(&mut g.velocity);
-        h.angular_velocity.write_into(&mut g.angular_velocity);
+        if spin {
+            h.angular_velocity.write_into(&mut g.angular_velocity);
+        }
+        self.view_spin_stale = !spin;
         self.view_motion_at = Some(self.world.step);
     }
 

@@ -40,6 +40,13 @@ pub trait BoundaryCondition: Send + Sync {
     fn touches_grains_each_step(&self) -> bool {
         true
     }
+    /// Whether [`BoundaryCondition::apply_forces`] reads `world.grains.angular_velocity`
+    /// (asked only of modules that touch the grains each step). The default `true` is
+    /// always correct; a module that answers `false` is handed stale spins and saves a
+    /// third of the per-step copy (see [`BoundaryCondition::touches_grains_each_step`]).
+    fn reads_angular_velocity(&self) -> bool {
+        true
+    }
     /// Observables this module adds.
     fn observables(&self) -> Vec<ObservableInfo> {
         Vec::new()

@@ -18,6 +18,16 @@ pub trait FluidCoupling: Send + Sync {
     fn step(&mut self, world: &World) -> Result<(), ModelError>;
     /// Adds the fluid forces on the grains (Eq 12) to `world.grains.force`.
     fn apply_forces(&mut self, world: &mut World);
+    /// Whether [`FluidCoupling::step`] or [`FluidCoupling::apply_forces`] read
+    /// `world.grains.angular_velocity`. The kernel brings positions and velocities into
+    /// `world.grains` before these per-step calls, and the spins only for a module that
+    /// answers `true` (the default, always correct): a solver that sees the grains as
+    /// volumes moving with their centres answers `false` and saves a third of that copy.
+    /// Whoever looks at the grains between steps (observers, frames, checkpoints) sees
+    /// every field up to date either way.
+    fn reads_angular_velocity(&self) -> bool {
+        true
+    }
     /// Largest grain time step the coupling allows, s (None: no limit).
     fn max_time_step(&self, _world: &World) -> Option<f64> {
         None

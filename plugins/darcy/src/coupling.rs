@@ -45,6 +45,12 @@ impl FluidCoupling for Darcy {
         self.apply_fluid_forces(world);
     }
 
+    /// The grains enter as volumes moving with their centres (porosity, mean velocity,
+    /// Eq 12 at the centre): no spin.
+    fn reads_angular_velocity(&self) -> bool {
+        false
+    }
+
     fn observables(&self) -> Vec<ObservableInfo> {
         vec![
             ObservableInfo::new("fluid_iterations", "1", "conjugate-gradient iterations of the last fluid step"),

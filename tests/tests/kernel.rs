@@ -95,7 +95,9 @@ fn run(threads: usize, mode: StepMode) -> (Vec<u8>, u64) {
         let mut s = scene(
             g,
             domain,
-            HookeanCoulombParams { normal_damping: 0.5, ..Default::default() },
+            // Wall friction (the side walls touch free grains; the floor's are frozen),
+            // so that the wall springs' forces and torques start the sums too.
+            HookeanCoulombParams { normal_damping: 0.5, wall_friction: 0.4, ..Default::default() },
             vec![
                 boundary(&GravityParams::default()),
                 boundary(&LateralWallsParams { faces: vec!["x-".into(), "x+".into(), "z-".into()] }),

@@ -267,12 +267,43 @@ impl<'a> GrainPass<'a> {
         if self.sums.is_none() || lo >= hi {
             return;
         }
-        let contacts = self.s.wall_contacts;
+        // Every grain's start without its wall contacts, then the contacts of the range
+        // in their order (by grain, then wall): per grain the operations of
+        // `start_of` in the same order, so the same bits, without its per-grain test
+        // of the contact list and of the kind of start.
+        match &self.start {
+            ForceStart::Walls => {
+                for i in lo..hi {
+                    // SAFETY: the caller's contract.
+                    unsafe { *slots.at(i) = GrainSum::default() };
+                }
+            }
+            ForceStart::Accumulators(f, t) => {
+                for i in lo..hi {
+                    // SAFETY: the caller's contract.
+                    unsafe { *slots.at(i) = GrainSum { f: f[i].to_array(), nsum: 0.0, t: t[i].to_array(), _pad: 0.0 } };
+                }
+            }
+        }
+        let (contacts, walls, friction) = (self.s.wall_contacts, self.s.walls, self.s.wall_friction);
+        let walls_start = matches!(self.start, ForceStart::Walls);
         let mut wc = contacts.partition_point(|c| (c.grain as usize) < lo);
-        for i in lo..hi {
-            let (f, t, nsum) = self.start_of(i, &mut wc);
-            // SAFETY: the caller's contract.
-            unsafe { *slots.at(i) = GrainSum { f: f.to_array(), nsum, t: t.to_array(), _pad: 0.0 } };
+        while wc < contacts.len() && (contacts[wc].grain as usize) < hi {
+            let c = &contacts[wc];
+            let i = c.grain as usize;
+            // SAFETY: the caller's contract (lo <= i < hi).
+            let s = unsafe { &mut *slots.at(i) };
+            if walls_start {
+                let mut f = DVec3::from_array(s.f);
+                f += walls[c.wall as usize].normal * c.force;
+                if let Some(e) = friction.get(wc).filter(|e| e.friction > 0.0) {
+                    f += e.force;
+                    s.t = (DVec3::from_array(s.t) + e.torque(self.radius[i])).to_array();
+                }
+                s.f = f.to_array();
+            }
+            s.nsum += c.force;
+            wc += 1;
         }
     }
 

@@ -40,6 +40,7 @@
 
 pub mod build;
 pub mod pairs;
+pub(crate) mod scatter;
 pub mod step;
 pub mod sweep;
 pub(crate) mod update;

@@ -28,6 +28,7 @@
 
 use rayon::prelude::*;
 
+use super::scatter::{scatter, Deferred};
 use super::sweep::{ForceStart, GrainPass, GrainSum, Sampled, Slots, SweepMaxima, SweepParams};
 use super::{result_slots, HotGrains, HotPairs, SharedMut, GRAIN_CHUNK, PAIR_CHUNK};
 use crate::geometry::Domain;
@@ -106,7 +107,7 @@ impl PairPass<'_> {
 const FUSED_BLOCK: usize = 128;
 
 /// Pairs per law call of the fused step (a block with more runs in several calls).
-const SCRATCH_PAIRS: usize = 768;
+pub(crate) const SCRATCH_PAIRS: usize = 768;
 
 /// A thread's scratch for the results of one law call: nine components of
 /// [`SCRATCH_PAIRS`] each, at fixed offsets from one pointer (so the scatter's loop
@@ -144,80 +145,6 @@ fn ring_len(reach: &[u32], lo: usize, wait: usize, hi: usize) -> Option<usize> {
     }
     let len = span.next_power_of_two().max(FUSED_BLOCK);
     (len <= RING_MAX).then_some(len)
-}
-
-/// A pair result kept for a grain whose sums other ranges' rows also reach (the fused
-/// step's second pass adds these in pair order).
-#[derive(Clone, Copy)]
-struct Deferred {
-    grain: u32,
-    f: [f64; 3],
-    t: [f64; 3],
-    nf: f64,
-}
-
-/// Adds a block's results onto the sums of both grains of each pair, in pair order.
-/// Grains below `wait` or at or above `hi` (whose sums other ranges' rows also reach)
-/// get theirs in `deferred`.
-///
-/// Per grain this is the sequence of the gather (start, the pairs it is `j` of, its
-/// row, each in pair order: a grain's pairs as `j` lie in lower rows), and `x - y` is
-/// `x + (-y)` in IEEE arithmetic, so the same bits.
-///
-/// Safety: every grain in `wait..hi` that the pairs name is this task's alone, and
-/// `sums` has an entry for each.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-unsafe fn scatter<const DIAG: bool>(
-    sums: Slots,
-    ii: &[u32],
-    jj: &[u32],
-    res: &[[f64; SCRATCH_PAIRS]; 9],
-    nf: &[f64],
-    wait: usize,
-    hi: usize,
-    deferred: &mut Vec<Deferred>,
-) {
-    let n = jj.len();
-    let [fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz] = res;
-    assert!(ii.len() == n && n <= SCRATCH_PAIRS && (!DIAG || nf.len() == n), "scatter: slices of other lengths");
-    for k in 0..n {
-        let (a, c) = (ii[k] as usize, jj[k] as usize);
-        let f = [fx[k], fy[k], fz[k]];
-        let ti = [tix[k], tiy[k], tiz[k]];
-        let tj = [tjx[k], tjy[k], tjz[k]];
-        let w = if DIAG { nf[k] } else { 0.0 };
-        if a >= wait {
-            // SAFETY: the function's contract (a < hi: the block is ours).
-            let s = unsafe { &mut *sums.at(a) };
-            s.f[0] += f[0];
-            s.f[1] += f[1];
-            s.f[2] += f[2];
-            s.t[0] += ti[0];
-            s.t[1] += ti[1];
-            s.t[2] += ti[2];
-            if DIAG {
-                s.nsum += w;
-            }
-        } else {
-            deferred.push(Deferred { grain: a as u32, f, t: ti, nf: w });
-        }
-        if c >= wait && c < hi {
-            // SAFETY: the function's contract.
-            let s = unsafe { &mut *sums.at(c) };
-            s.f[0] -= f[0];
-            s.f[1] -= f[1];
-            s.f[2] -= f[2];
-            s.t[0] += tj[0];
-            s.t[1] += tj[1];
-            s.t[2] += tj[2];
-            if DIAG {
-                s.nsum += w;
-            }
-        } else {
-            deferred.push(Deferred { grain: c as u32, f: [-f[0], -f[1], -f[2]], t: tj, nf: w });
-        }
-    }
 }
 
 /// Runs the pair and grain passes of one step; returns the largest relative pair
@@ -424,6 +351,7 @@ unsafe fn fused_range(
     let mut m = (0.0, 0.0);
     let mut deferred = Vec::new();
     let mut scratch = Scratch::new();
+    let vector = super::scatter::vector_scatter();
     // The sums of this range's grains from `wait` on live in the thread's ring when the
     // rows' reach fits it (see `RING_MAX`), the others in the whole array.
     let mut ring = RING.with(|r| r.take());
@@ -456,11 +384,7 @@ unsafe fn fused_range(
                 top = top.max(pairs.rows_into(law, plo, pe, Some(&mut scratch)));
                 let (ii, jj) = (&pairs.i[plo..pe], &pairs.j[plo..pe]);
                 let nf = nf_all(plo, pe);
-                if pairs.sampled {
-                    scatter::<true>(own, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
-                } else {
-                    scatter::<false>(own, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
-                }
+                scatter(vector, pairs.sampled, own, ii, jj, &scratch.0, nf, wait, hi, &mut deferred);
                 plo = pe;
             }
             let done = if pairs.sampled {

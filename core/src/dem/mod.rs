@@ -181,6 +181,10 @@ pub struct DemScene {
     /// The step count at which the view's positions and velocities were last brought up
     /// to date (None: not since the last change).
     view_motion_at: Option<u64>,
+    /// The fluid (index into `fluids`) whose force on the grains this step is a field of
+    /// its own ([`FluidCoupling::prepare_grain_forces`]), added by the kernel after the
+    /// wall contacts; None: the modules add their forces into the view's accumulators.
+    fluid_field: Option<usize>,
     /// The view's angular velocities lag behind its positions and velocities (the last
     /// motion copy left them out: no per-step module reads them).
     view_spin_stale: bool,
@@ -236,6 +240,7 @@ impl DemScene {
             sampled_normal_force_sum: Vec::new(),
             view_order_stale: false,
             view_motion_at: None,
+            fluid_field: None,
             view_spin_stale: false,
             open_faces: [false; 6],
             grains_lost: 0,

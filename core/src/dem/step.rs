@@ -315,6 +315,18 @@ impl DemScene {
         self.view_motion_at = Some(self.world.step);
     }
 
+    /// Brings the view up to date for per-step modules: its positions and velocities
+    /// ([`DemScene::sync_view_motion`]), or, for modules that read them from the kernel
+    /// (`kernel_motion`), only its ids, radii and masses, which change when the grains
+    /// are reordered or their number changes (then the whole view is copied).
+    fn sync_view_for(&mut self, kernel_motion: bool) {
+        if !kernel_motion {
+            self.sync_view_motion();
+        } else if self.view_order_stale || self.world.grains.len() != self.grains.len() {
+            self.sync_view();
+        }
+    }
+
     /// Whether a module that runs each step reads the grains' angular velocities.
     fn per_step_spin(&self) -> bool {
         self.boundaries
@@ -381,12 +393,18 @@ impl DemScene {
         self.check_step(max_move)?;
 
         // 6. Fluid.
+        let kernel_motion = self.fluids.iter().filter(|f| f.active).all(|f| f.module.reads_kernel_motion());
         if self.fluids.iter().any(|f| f.active) {
-            self.sync_view_motion();
+            self.sync_view_for(kernel_motion);
         }
         let t5 = self.clock();
+        let motion = self.grains.motion();
         for f in self.fluids.iter_mut().filter(|f| f.active) {
-            f.module.step(&self.world)?;
+            if kernel_motion {
+                f.module.step_with_motion(&self.world, motion)?;
+            } else {
+                f.module.step(&self.world)?;
+            }
         }
         self.world.time += dt;
         self.world.step += 1;
@@ -467,8 +485,27 @@ impl DemScene {
                 wall_overlap = wall_overlap.max(c.overlap / self.grains.radius[c.grain as usize]);
             }
         }
-        let touching = self.boundaries.iter().any(|b| b.active && b.module.touches_grains_each_step())
-            || self.fluids.iter().any(|f| f.active);
+        // One active fluid and no module that touches the grains each step: the fluid may
+        // keep its force as a field that the kernel adds after the wall contacts (the
+        // same sums, without clearing, filling and reading the view's accumulators).
+        let boundary_touches = self.boundaries.iter().any(|b| b.active && b.module.touches_grains_each_step());
+        let mut fluids = self.fluids.iter().enumerate().filter(|(_, f)| f.active).map(|(k, _)| k);
+        let (first_fluid, more_fluids) = (fluids.next(), fluids.next().is_some());
+        self.fluid_field = None;
+        if let (Some(k), false, false) = (first_fluid, more_fluids, boundary_touches) {
+            self.sync_view_for(self.fluids[k].module.reads_kernel_motion());
+            let motion = self.grains.motion();
+            if self.fluids[k].module.prepare_grain_forces(&self.world, motion) {
+                if self.fluids[k].module.grain_forces().len() != self.grains.len() {
+                    return Err(ModelError::Module {
+                        module: self.fluids[k].module.name().to_string(),
+                        message: "gave grain forces for another number of grains".into(),
+                    });
+                }
+                self.fluid_field = Some(k);
+            }
+        }
+        let touching = (boundary_touches || first_fluid.is_some()) && self.fluid_field.is_none();
         if touching {
             // The accumulators start with the wall contacts, as the sweep would.
             self.sync_view_motion();
@@ -491,7 +528,8 @@ impl DemScene {
         for b in self.boundaries.iter_mut().filter(|b| b.active) {
             b.module.apply_forces(&mut self.world);
         }
-        for f in self.fluids.iter_mut().filter(|f| f.active) {
+        let field = self.fluid_field;
+        for (_, f) in self.fluids.iter_mut().enumerate().filter(|(k, f)| f.active && Some(*k) != field) {
             f.module.apply_forces(&mut self.world);
         }
         if touching && (self.world.grains.force.len() != self.grains.len() || self.world.grains.torque.len() != self.grains.len())
@@ -533,10 +571,10 @@ impl DemScene {
             wall_contacts: &self.wall_contacts,
             wall_friction: &self.wall_friction.entries,
         };
-        let start = if touching {
-            ForceStart::Accumulators(&self.world.grains.force, &self.world.grains.torque)
-        } else {
-            ForceStart::Walls
+        let start = match (touching, self.fluid_field) {
+            (true, _) => ForceStart::Accumulators(&self.world.grains.force, &self.world.grains.torque),
+            (false, Some(k)) => ForceStart::WallsThen(self.fluids[k].module.grain_forces()),
+            (false, None) => ForceStart::Walls,
         };
         let out = sampled.then_some(Sampled {
             force: &mut self.sampled_force,

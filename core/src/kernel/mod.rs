@@ -188,6 +188,16 @@ pub struct HotGrains {
 }
 
 impl HotGrains {
+    /// The positions and velocities as the modules that read the kernel's motion see
+    /// them ([`crate::plugin::FluidCoupling::reads_kernel_motion`]).
+    pub fn motion(&self) -> crate::plugin::GrainMotion<'_> {
+        let n = self.len();
+        crate::plugin::GrainMotion {
+            position: [&self.position.x[..n], &self.position.y[..n], &self.position.z[..n]],
+            velocity: [&self.velocity.x[..n], &self.velocity.y[..n], &self.velocity.z[..n]],
+        }
+    }
+
     /// Number of grains.
     #[inline]
     pub fn len(&self) -> usize {

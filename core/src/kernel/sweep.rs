@@ -30,6 +30,10 @@ pub enum ForceStart<'a> {
     /// Accumulators the modules filled (wall contacts included), per grain: force (N)
     /// and torque (N m).
     Accumulators(&'a [DVec3], &'a [DVec3]),
+    /// The wall contacts, then one force per grain (N) that a module keeps as a field
+    /// of its own (the fluid's Eq 12 force): the sums of `Accumulators` filled with the
+    /// wall contacts and then that force, without the accumulators.
+    WallsThen(&'a [DVec3]),
 }
 
 /// Per-grain outputs of a sampled step.
@@ -172,8 +176,10 @@ impl<'a> GrainPass<'a> {
             o.normal_force_sum.resize(n, 0.0);
             (SharedMut(o.force.as_mut_ptr()), SharedMut(o.torque.as_mut_ptr()), SharedMut(o.normal_force_sum.as_mut_ptr()))
         });
-        if let ForceStart::Accumulators(f, t) = &start {
-            assert!(f.len() == n && t.len() == n, "force accumulators of another length");
+        match &start {
+            ForceStart::Accumulators(f, t) => assert!(f.len() == n && t.len() == n, "force accumulators of another length"),
+            ForceStart::WallsThen(f) => assert!(f.len() == n, "a module's grain forces of another length"),
+            ForceStart::Walls => {}
         }
         assert!(p.row.len() == n + 1 && p.as_j_start.len() == n + 1, "pair incidence made for another grain count");
         let ptr3 = |v: &mut super::Vec3s| [SharedMut(v.x.as_mut_ptr()), SharedMut(v.y.as_mut_ptr()), SharedMut(v.z.as_mut_ptr())];
@@ -240,13 +246,14 @@ impl<'a> GrainPass<'a> {
     fn start_of(&self, i: usize, wc: &mut usize) -> (DVec3, DVec3, f64) {
         let (contacts, walls, friction) = (self.s.wall_contacts, self.s.walls, self.s.wall_friction);
         let (mut f, mut t) = match &self.start {
-            ForceStart::Walls => (DVec3::ZERO, DVec3::ZERO),
+            ForceStart::Walls | ForceStart::WallsThen(_) => (DVec3::ZERO, DVec3::ZERO),
             ForceStart::Accumulators(f, t) => (f[i], t[i]),
         };
+        let walls_start = !matches!(self.start, ForceStart::Accumulators(..));
         let mut nsum = 0.0f64;
         while *wc < contacts.len() && contacts[*wc].grain as usize == i {
             let c = &contacts[*wc];
-            if let ForceStart::Walls = self.start {
+            if walls_start {
                 f += walls[c.wall as usize].normal * c.force;
                 // A wall with friction (the law's `wall_friction` > 0): its tangential
                 // force and torque; frictionless contacts add nothing, not even a zero.
@@ -257,6 +264,9 @@ impl<'a> GrainPass<'a> {
             }
             nsum += c.force;
             *wc += 1;
+        }
+        if let ForceStart::WallsThen(field) = &self.start {
+            f += field[i];
         }
         (f, t, nsum)
     }
@@ -272,7 +282,7 @@ impl<'a> GrainPass<'a> {
         // `start_of` in the same order, so the same bits, without its per-grain test
         // of the contact list and of the kind of start.
         match &self.start {
-            ForceStart::Walls => {
+            ForceStart::Walls | ForceStart::WallsThen(_) => {
                 for i in lo..hi {
                     // SAFETY: the caller's contract.
                     unsafe { *slots.at(i) = GrainSum::default() };
@@ -286,7 +296,7 @@ impl<'a> GrainPass<'a> {
             }
         }
         let (contacts, walls, friction) = (self.s.wall_contacts, self.s.walls, self.s.wall_friction);
-        let walls_start = matches!(self.start, ForceStart::Walls);
+        let walls_start = !matches!(self.start, ForceStart::Accumulators(..));
         let mut wc = contacts.partition_point(|c| (c.grain as usize) < lo);
         while wc < contacts.len() && (contacts[wc].grain as usize) < hi {
             let c = &contacts[wc];
@@ -304,6 +314,14 @@ impl<'a> GrainPass<'a> {
             }
             s.nsum += c.force;
             wc += 1;
+        }
+        // The module's field after the wall contacts, as `start_of` adds it.
+        if let ForceStart::WallsThen(field) = &self.start {
+            for i in lo..hi {
+                // SAFETY: the caller's contract.
+                let s = unsafe { &mut *slots.at(i) };
+                s.f = (DVec3::from_array(s.f) + field[i]).to_array();
+            }
         }
     }
 

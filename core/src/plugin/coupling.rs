@@ -8,6 +8,17 @@ use super::World;
 use crate::error::ModelError;
 use crate::model::ObservableInfo;
 
+/// The grains' positions (m) and velocities (m/s) as the kernel holds them, one array per
+/// component, in the order of `world.grains` (a view without a copy; see
+/// [`FluidCoupling::reads_kernel_motion`]).
+#[derive(Clone, Copy, Debug)]
+pub struct GrainMotion<'a> {
+    /// x, y and z of the positions, m.
+    pub position: [&'a [f64]; 3],
+    /// x, y and z of the velocities, m/s.
+    pub velocity: [&'a [f64]; 3],
+}
+
 /// A pore-fluid solver coupled to the grains.
 pub trait FluidCoupling: Send + Sync {
     /// The module name.
@@ -18,6 +29,24 @@ pub trait FluidCoupling: Send + Sync {
     fn step(&mut self, world: &World) -> Result<(), ModelError>;
     /// Adds the fluid forces on the grains (Eq 12) to `world.grains.force`.
     fn apply_forces(&mut self, world: &mut World);
+    /// Computes this step's fluid force on each grain (N, in the order of
+    /// `world.grains`) into a field the module owns ([`FluidCoupling::grain_forces`])
+    /// and answers `true`; the engine then adds the field to each grain's force after the
+    /// grain's wall contacts and does not call [`FluidCoupling::apply_forces`] this step,
+    /// so the view's force and torque accumulators are neither cleared, filled nor read.
+    /// The field must hold what `apply_forces` would add onto zeroed accumulators (then
+    /// both ways give the same bits). Asked only when this is the one active fluid and no
+    /// boundary module touches the grains each step. The grains' positions and
+    /// velocities are in `motion`; those of `world.grains` are current only for a module
+    /// that does not [read the kernel's motion](FluidCoupling::reads_kernel_motion)
+    /// (ids, radii and masses always are). Default `false`: `apply_forces` is called.
+    fn prepare_grain_forces(&mut self, _world: &World, _motion: GrainMotion<'_>) -> bool {
+        false
+    }
+    /// The field of [`FluidCoupling::prepare_grain_forces`], N per grain.
+    fn grain_forces(&self) -> &[glam::DVec3] {
+        &[]
+    }
     /// Whether [`FluidCoupling::step`] or [`FluidCoupling::apply_forces`] read
     /// `world.grains.angular_velocity`. The kernel brings positions and velocities into
     /// `world.grains` before these per-step calls, and the spins only for a module that
@@ -27,6 +56,22 @@ pub trait FluidCoupling: Send + Sync {
     /// every field up to date either way.
     fn reads_angular_velocity(&self) -> bool {
         true
+    }
+    /// Whether the module reads the grains' positions and velocities during the step from
+    /// the kernel's arrays ([`GrainMotion`], given to [`FluidCoupling::step_with_motion`]
+    /// and [`FluidCoupling::prepare_grain_forces`]) rather than from `world.grains`; the
+    /// engine then does not copy them into the view each step (between steps, whoever
+    /// looks at the view still sees it current). Default `false`.
+    fn reads_kernel_motion(&self) -> bool {
+        false
+    }
+    /// [`FluidCoupling::step`] for a module that [reads the kernel's
+    /// motion](FluidCoupling::reads_kernel_motion): the positions and velocities after
+    /// the grain step are in `motion`, while those of `world.grains` may lag (its ids,
+    /// radii and masses are current). Called instead of `step` for such a module. The
+    /// default calls `step` (right only for a module that reads no motion).
+    fn step_with_motion(&mut self, world: &World, _motion: GrainMotion<'_>) -> Result<(), ModelError> {
+        self.step(world)
     }
     /// Largest grain time step the coupling allows, s (None: no limit).
     fn max_time_step(&self, _world: &World) -> Option<f64> {

@@ -44,7 +44,7 @@ pub mod world;
 pub use batch::{GrainArrays, PairBlock, PairContext, PairForce, PairInput, PairResult, PairResults, WallContact, WallContext, WallFriction};
 pub use boundary::BoundaryCondition;
 pub use contact::{ContactLaw, PairLaw};
-pub use coupling::FluidCoupling;
+pub use coupling::{FluidCoupling, GrainMotion};
 pub use module::{BuildContext, ModuleConfig, ModuleInstance, ModuleKind, PluginConfig};
 pub use registry::{Plugin, PluginFactory, Registry, RegistryError, TypedFactory};
 pub use world::World;

@@ -5,10 +5,26 @@
 
 use esker_core::error::ModelError;
 use esker_core::model::ObservableInfo;
-use esker_core::plugin::{FluidCoupling, World};
+use esker_core::plugin::{FluidCoupling, GrainMotion, World};
 use glam::DVec3;
 
+use crate::points::SplitPoints;
 use crate::Darcy;
+
+impl Darcy {
+    /// Counts a grain step; the length of the fluid step (s) when one is due.
+    fn due(&mut self, world: &World) -> Option<f64> {
+        self.state.pending_steps += 1;
+        self.state.pending_time += world.dt;
+        if self.state.pending_steps < self.params.step_interval {
+            return None;
+        }
+        let dt = self.state.pending_time;
+        self.state.pending_steps = 0;
+        self.state.pending_time = 0.0;
+        Some(dt)
+    }
+}
 
 impl FluidCoupling for Darcy {
     fn name(&self) -> &str {
@@ -30,19 +46,42 @@ impl FluidCoupling for Darcy {
         if !self.state.initialized {
             self.initialize(world)?;
         }
-        self.state.pending_steps += 1;
-        self.state.pending_time += world.dt;
-        if self.state.pending_steps < self.params.step_interval {
-            return Ok(());
+        match self.due(world) {
+            Some(dt) => self.fluid_step(world, dt),
+            None => Ok(()),
         }
-        let dt = self.state.pending_time;
-        self.state.pending_steps = 0;
-        self.state.pending_time = 0.0;
-        self.fluid_step(world, dt)
+    }
+
+    /// The deposit reads the kernel's arrays: no copy of positions and velocities into
+    /// the view each step.
+    fn reads_kernel_motion(&self) -> bool {
+        true
+    }
+
+    fn step_with_motion(&mut self, world: &World, motion: GrainMotion<'_>) -> Result<(), ModelError> {
+        let (xs, us) = (SplitPoints(motion.position), SplitPoints(motion.velocity));
+        if !self.state.initialized {
+            self.initialize_from(world, xs, us)?;
+        }
+        match self.due(world) {
+            Some(dt) => self.fluid_step_from(world, dt, xs, us),
+            None => Ok(()),
+        }
     }
 
     fn apply_forces(&mut self, world: &mut World) {
         self.apply_fluid_forces(world);
+    }
+
+    /// The Eq 12 forces as a field of the module's own, which the kernel adds after the
+    /// wall contacts (no clearing, filling and reading of the view's accumulators).
+    fn prepare_grain_forces(&mut self, world: &World, motion: GrainMotion<'_>) -> bool {
+        self.fill_force_field(world, SplitPoints(motion.position));
+        true
+    }
+
+    fn grain_forces(&self) -> &[DVec3] {
+        &self.force_field
     }
 
     /// The grains enter as volumes moving with their centres (porosity, mean velocity,

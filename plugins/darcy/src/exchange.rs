@@ -10,6 +10,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::grid::{self, Grid};
+use crate::points::{PackedPoints, Points};
 use crate::solver;
 use crate::Darcy;
 
@@ -31,6 +32,14 @@ impl Darcy {
     /// Spreads grain volumes and velocities onto the grid: fills `state.porosity`
     /// (capped) and `velocity`.
     pub(crate) fn deposit(&mut self, world: &World) {
+        let g = &world.grains;
+        self.deposit_from(world, PackedPoints(&g.position), PackedPoints(&g.velocity));
+    }
+
+    /// [`Darcy::deposit`] with the positions `xs` (m) and velocities `us` (m/s) read
+    /// from `xs` and `us` (the view's or the kernel's arrays; `world.grains` gives the
+    /// radii and ids).
+    pub(crate) fn deposit_from<P: Points>(&mut self, world: &World, xs: P, us: P) {
         let grid = self.state.grid.as_ref().expect("grid built");
         let ncell = grid.len();
         let g = &world.grains;
@@ -46,7 +55,7 @@ impl Darcy {
             // SAFETY: `Cell4` is a `repr(C)` `[f64; 4]` (the same size; a larger alignment).
             let buf: &mut [[f64; 4]] = unsafe { std::slice::from_raw_parts_mut(buf.as_mut_ptr().cast(), buf.len()) };
             let start = ci * DEPOSIT_CHUNK;
-            let (x, r, u) = (&g.position[start..], &g.radius[start..], &g.velocity[start..]);
+            let (x, r, u) = (xs.from(start), &g.radius[start..], us.from(start));
             if avx2 {
                 // SAFETY: the CPU has AVX2 (checked above).
                 #[cfg(target_arch = "x86_64")]
@@ -94,6 +103,26 @@ impl Darcy {
     /// Adds the Eq 12 force of the fluid to every grain's force (N); see
     /// [`FluidCoupling::apply_forces`](esker_core::plugin::FluidCoupling::apply_forces).
     pub(crate) fn apply_fluid_forces(&mut self, world: &mut World) {
+        let mut force = std::mem::take(&mut world.grains.force);
+        self.add_fluid_forces(world, PackedPoints(&world.grains.position), &mut force);
+        world.grains.force = force;
+    }
+
+    /// This step's Eq 12 force on each grain into `force_field` (N; see
+    /// [`FluidCoupling::prepare_grain_forces`](esker_core::plugin::FluidCoupling::prepare_grain_forces)):
+    /// what [`Darcy::apply_fluid_forces`] adds onto zeroed accumulators, the same bits.
+    /// The positions (m) come from `xs`.
+    pub(crate) fn fill_force_field<P: Points>(&mut self, world: &World, xs: P) {
+        let mut field = std::mem::take(&mut self.force_field);
+        field.clear();
+        field.resize(world.grains.len(), DVec3::ZERO);
+        self.add_fluid_forces(world, xs, &mut field);
+        self.force_field = field;
+    }
+
+    /// Adds the Eq 12 force on each grain of `world.grains` to `force` (N, one per
+    /// grain), with the positions (m) from `xs` where the stencils are taken anew.
+    fn add_fluid_forces<P: Points>(&mut self, world: &World, xs: P, force: &mut [DVec3]) {
         if self.gradient4.len() != self.state.gradient.len() {
             self.refresh_gradient4();
         }
@@ -103,19 +132,22 @@ impl Darcy {
         // ones with step_interval 1), unless the grains were reordered since (a
         // neighbour-list rebuild): then the stencils are taken at the current positions
         // and kept. One pass: f += −V ∇p(x) − ρ_f V g.
-        let reuse = self.state.stencil_ids == world.grains.id;
+        let g = &world.grains;
+        let reuse = self.state.stencil_ids == g.id;
         let gravity = world.gravity;
         let rho = self.params.density;
         let grad = &self.gradient4;
-        let g = &mut world.grains;
         self.state.stencils.resize(g.len(), grid::Stencil::default());
         let avx2 = deposit_avx2_available();
         let chunk = esker_core::dem::GRAIN_CHUNK;
-        g.force
+        assert!(xs.len() >= force.len(), "fewer positions than grains");
+        force
             .par_chunks_mut(chunk)
             .zip(self.state.stencils.par_chunks_mut(chunk))
-            .zip(g.position.par_chunks(chunk).zip(g.radius.par_chunks(chunk)))
-            .for_each(|((f, st), (x, r))| {
+            .zip(g.radius.par_chunks(chunk))
+            .enumerate()
+            .for_each(|(ci, ((f, st), r))| {
+                let x = xs.from(ci * chunk);
                 let c = FluidForce { grid, gradient: grad, reuse, density: rho, gravity };
                 if avx2 {
                     // SAFETY: the CPU has AVX2 (checked above).
@@ -158,12 +190,12 @@ fn deposit_avx2_available() -> bool {
 /// momentum scattered into the chunk's cell buffer (`x`, `r`, `u`: the chunk's
 /// positions, radii and velocities, at least `sts.len()` each).
 #[inline(always)]
-fn deposit_chunk(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: &[DVec3], r: &[f64], u: &[DVec3]) {
+fn deposit_chunk<P: Points>(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: P, r: &[f64], u: P) {
     for (o, st) in sts.iter_mut().enumerate() {
-        *st = grid.stencil(x[o]);
+        *st = grid.stencil(x.at(o));
         let r = r[o];
         let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-        let u = u[o];
+        let u = u.at(o);
         st.scatter4(buf, v, [1.0, u.x, u.y, u.z]);
     }
 }
@@ -175,7 +207,7 @@ fn deposit_chunk(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx")]
-unsafe fn deposit_chunk_avx2(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: &[DVec3], r: &[f64], u: &[DVec3]) {
+unsafe fn deposit_chunk_avx2<P: Points>(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid::Stencil], x: P, r: &[f64], u: P) {
     // The stencils four grains at a time (the same bits as `Grid::stencil`), then the
     // scatter grain by grain in the same order as the scalar loop.
     // SAFETY: the caller's contract (AVX2).
@@ -183,7 +215,7 @@ unsafe fn deposit_chunk_avx2(grid: &Grid, buf: &mut [[f64; 4]], sts: &mut [grid:
     for (o, st) in sts.iter().enumerate() {
         let r = r[o];
         let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-        let u = u[o];
+        let u = u.at(o);
         st.scatter4(buf, v, [1.0, u.x, u.y, u.z]);
     }
 }
@@ -205,10 +237,10 @@ struct FluidForce<'a> {
 /// Eq 12 onto one chunk of grains: f += −V ∇p(x) − ρ_f V g, with the stencils of the
 /// last deposit or, when `c.reuse` is not set, new ones at the current positions.
 #[inline(always)]
-fn fluid_force_chunk(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: &[DVec3], r: &[f64]) {
+fn fluid_force_chunk<P: Points>(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: P, r: &[f64]) {
     for (k, (f, st)) in f.iter_mut().zip(st.iter_mut()).enumerate() {
         if !c.reuse {
-            *st = c.grid.stencil(x[k]);
+            *st = c.grid.stencil(x.at(k));
         }
         let r = r[k];
         let v = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
@@ -222,7 +254,7 @@ fn fluid_force_chunk(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stenci
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx")]
-unsafe fn fluid_force_chunk_avx2(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: &[DVec3], r: &[f64]) {
+unsafe fn fluid_force_chunk_avx2<P: Points>(c: &FluidForce<'_>, f: &mut [DVec3], st: &mut [grid::Stencil], x: P, r: &[f64]) {
     if c.reuse {
         fluid_force_chunk(c, f, st, x, r)
     } else {

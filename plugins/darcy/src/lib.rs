@@ -27,8 +27,15 @@
 //! The crate's files, one concept each: `params.rs` (the parameters and their checks),
 //! `module.rs` (the module [`Darcy`], its checkpointed state and the `.vti` output),
 //! `step.rs` (grid set-up and the fluid step), `exchange.rs` (grains ↔ grid: the deposit
-//! and the Eq 12 force), `coupling.rs` (the engine's interface), [`grid`] (the grid and
-//! its kernel) and [`solver`] (the implicit solve).
+//! and the Eq 12 force), `coupling.rs` (the engine's interface), `points.rs` (grain
+//! positions and velocities from the view or straight from the kernel's arrays),
+//! [`grid`] (the grid and its kernel) and [`solver`] (the implicit solve).
+//!
+//! Each grain step the engine hands the module the kernel's own position and velocity
+//! arrays (`FluidCoupling::reads_kernel_motion`) and adds the module's Eq 12 force field
+//! to each grain after its wall contacts (`FluidCoupling::prepare_grain_forces`), so
+//! nothing is copied into or cleared in the engine's grain view per step; the result
+//! is the same bits as the general way (`tests/engine_paths.rs`).
 
 pub mod grid;
 pub mod solver;
@@ -37,6 +44,7 @@ mod coupling;
 mod exchange;
 mod module;
 mod params;
+mod points;
 mod step;
 #[cfg(target_arch = "x86_64")]
 mod stencil_avx2;

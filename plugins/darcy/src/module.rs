@@ -55,6 +55,8 @@ pub struct Darcy {
     pub(crate) source: Vec<f64>,
     /// `state.gradient` as four lanes (x, y, z, 0) for the per-grain gather.
     pub(crate) gradient4: Vec<[f64; 4]>,
+    /// This step's Eq 12 force per grain, N (the field the kernel adds).
+    pub(crate) force_field: Vec<DVec3>,
 }
 
 impl Darcy {
@@ -78,6 +80,7 @@ impl Darcy {
             porosity_gradient: Vec::new(),
             source: Vec::new(),
             gradient4: Vec::new(),
+            force_field: Vec::new(),
         }
     }
 

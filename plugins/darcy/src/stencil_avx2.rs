@@ -18,9 +18,8 @@
 
 use std::arch::x86_64::*;
 
-use glam::DVec3;
-
 use crate::grid::{Grid, Stencil};
+use crate::points::Points;
 
 /// One axis of four stencils: the lower cells' index contributions (index × stride),
 /// the offsets to the upper cells and the upper cells' weights, or None where a lane
@@ -87,14 +86,16 @@ unsafe fn axis4(grid: &Grid, a: usize, xa: __m256d) -> Option<(__m128i, __m128i,
 /// # Safety
 /// The CPU must have AVX2.
 #[target_feature(enable = "avx2,avx")]
-pub(crate) unsafe fn stencils(grid: &Grid, x: &[DVec3], out: &mut [Stencil]) {
+pub(crate) unsafe fn stencils<P: Points>(grid: &Grid, x: P, out: &mut [Stencil]) {
     let n = out.len();
-    let x = &x[..n];
+    assert!(x.len() >= n, "fewer points than stencils");
     let mut k = 0;
     if grid.len() < (1 << 31) {
         while k + 4 <= n {
-            let p = &x[k..k + 4];
-            let lanes = |a: usize| _mm256_set_pd(p[3][a], p[2][a], p[1][a], p[0][a]);
+            let lanes = |a: usize| {
+                let v = x.four(k, a);
+                _mm256_loadu_pd(v.as_ptr())
+            };
             let axes = (axis4(grid, 0, lanes(0)), axis4(grid, 1, lanes(1)), axis4(grid, 2, lanes(2)));
             if let (Some((b0, u0, w0)), Some((b1, u1, w1)), Some((b2, u2, w2))) = axes {
                 let base = _mm_add_epi32(_mm_add_epi32(b0, b1), b2);
@@ -117,20 +118,21 @@ pub(crate) unsafe fn stencils(grid: &Grid, x: &[DVec3], out: &mut [Stencil]) {
                 }
             } else {
                 for q in 0..4 {
-                    out[k + q] = grid.stencil(p[q]);
+                    out[k + q] = grid.stencil(x.at(k + q));
                 }
             }
             k += 4;
         }
     }
     for q in k..n {
-        out[q] = grid.stencil(x[q]);
+        out[q] = grid.stencil(x.at(q));
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec3;
 
     /// The scalar and the vector stencils of `points`, compared field by field (the
     /// weights by their bits, so a NaN or a −0.0 must match too).
@@ -138,7 +140,15 @@ mod tests {
         let want: Vec<Stencil> = points.iter().map(|&p| grid.stencil(p)).collect();
         let mut got = vec![Stencil::default(); points.len()];
         // SAFETY: checked just before.
-        unsafe { stencils(grid, points, &mut got) };
+        unsafe { stencils(grid, crate::points::PackedPoints(points), &mut got) };
+        // The same points one array per component: the same stencils.
+        let split: [Vec<f64>; 3] = std::array::from_fn(|a| points.iter().map(|p| p[a]).collect());
+        let mut got_split = vec![Stencil::default(); points.len()];
+        // SAFETY: as above.
+        unsafe { stencils(grid, crate::points::SplitPoints([&split[0], &split[1], &split[2]]), &mut got_split) };
+        for (k, (a, b)) in got.iter().zip(&got_split).enumerate() {
+            assert!(a.base == b.base && a.up == b.up && a.w.map(f64::to_bits) == b.w.map(f64::to_bits), "point {k}: packed {a:?}, split {b:?}");
+        }
         for (k, (a, b)) in want.iter().zip(&got).enumerate() {
             let bits = |s: &Stencil| s.w.map(f64::to_bits);
             assert!(

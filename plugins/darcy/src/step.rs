@@ -12,11 +12,19 @@ use glam::DVec3;
 
 use crate::grid::Grid;
 use crate::params::Forcing;
+use crate::points::{PackedPoints, Points};
 use crate::solver;
 use crate::Darcy;
 
 impl Darcy {
     pub(crate) fn initialize(&mut self, world: &World) -> Result<(), ModelError> {
+        let g = &world.grains;
+        self.initialize_from(world, PackedPoints(&g.position), PackedPoints(&g.velocity))
+    }
+
+    /// [`Darcy::initialize`] with the grains' positions (m) and velocities (m/s) from
+    /// `xs` and `us`.
+    pub(crate) fn initialize_from<P: Points>(&mut self, world: &World, xs: P, us: P) -> Result<(), ModelError> {
         let d = world.domain;
         let top = self.top(world);
         if !(top > d.lo.z) {
@@ -55,7 +63,7 @@ impl Darcy {
         self.state.pressure = (0..grid.len()).map(|c| bc.initial_at(grid.centre(grid.coords(c)))).collect();
         self.state.grid = Some(grid);
         self.state.top = top;
-        self.deposit(world);
+        self.deposit_from(world, xs, us);
         self.update_gradient(&bc);
         self.state.initialized = true;
         Ok(())
@@ -109,8 +117,15 @@ impl Darcy {
         self.gradient4.extend(self.state.gradient.iter().map(|g| [g.x, g.y, g.z, 0.0]));
     }
 
-    /// One fluid step of length `dt`.
+    /// One fluid step of length `dt`, the grains' positions and velocities from the view.
     pub(crate) fn fluid_step(&mut self, world: &World, dt: f64) -> Result<(), ModelError> {
+        let g = &world.grains;
+        self.fluid_step_from(world, dt, PackedPoints(&g.position), PackedPoints(&g.velocity))
+    }
+
+    /// One fluid step of length `dt`, with the grains' positions (m) and velocities
+    /// (m/s) read from `xs` and `us`.
+    pub(crate) fn fluid_step_from<P: Points>(&mut self, world: &World, dt: f64, xs: P, us: P) -> Result<(), ModelError> {
         let bc = Self::boundary(world);
         let top = self.top(world);
         {
@@ -127,7 +142,7 @@ impl Darcy {
         let top_velocity = (top - self.state.top) / dt;
         self.state.top = top;
         std::mem::swap(&mut self.porosity_prev, &mut self.state.porosity);
-        self.deposit(world);
+        self.deposit_from(world, xs, us);
         self.ensure_links();
         let grid = self.state.grid.as_ref().expect("grid built");
         let n = grid.len();

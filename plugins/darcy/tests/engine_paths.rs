@@ -12,17 +12,16 @@
 //! reach the same bits both ways, stepped many steps per `advance` call so that the
 //! view lags the kernel between looks.
 
-use esker_channel_bc::ChannelBcParams;
-use esker_core::dem::{DemScene, ScheduledBoundary, ScheduledFluid};
+use esker_core::dem::DemScene;
 use esker_core::error::ModelError;
 use esker_core::geometry::{Domain, Wall};
 use esker_core::grains::GrainSet;
 use esker_core::model::{Model, ObservableInfo};
-use esker_core::plugin::{BoundaryCondition, BuildContext, FluidCoupling, ModuleInstance, PluginConfig, World};
+use esker_core::plugin::{FluidCoupling, World};
 use esker_core::rng::Rng;
-use esker_core::scenario::{IntegrationParameters, StageSpec};
-use esker_darcy::DarcyParams;
 use glam::DVec3;
+
+mod common;
 
 /// A fluid module seen only through the methods every fluid has (the engine's general
 /// way).
@@ -55,10 +54,6 @@ impl FluidCoupling for Legacy {
     }
 }
 
-fn ctx() -> BuildContext {
-    BuildContext { scenario_dir: ".".into(), seed: 1, stage_names: vec!["main".into()] }
-}
-
 /// 576 grains (r = 8-12 mm) on a jittered lattice in a 0.3 × 0.1 × 0.4 m box, with
 /// random velocities, above walls at x = 0, x = 0.3 m and z = 0, in water at
 /// −1 kPa/m; `legacy`: the fluid behind [`Legacy`].
@@ -82,25 +77,7 @@ fn scene(legacy: bool) -> DemScene {
     w.walls.add(Wall::fixed("x-", DVec3::X, DVec3::ZERO, 0.04));
     w.walls.add(Wall::fixed("x+", -DVec3::X, DVec3::new(0.3, 0.0, 0.0), 0.04));
     w.walls.add(Wall::fixed("z-", DVec3::Z, DVec3::ZERO, 0.03));
-    let cbc: Box<dyn BoundaryCondition> = match (ChannelBcParams { gradient: DVec3::new(-1e3, 0.0, 0.0), ..Default::default() }).build(&ctx()).unwrap() {
-        ModuleInstance::Boundary(b) => b,
-        _ => unreachable!(),
-    };
-    let fluid = match (DarcyParams { cell_size: Some(0.05), follow_wall: None, ..Default::default() }).build(&ctx()).unwrap() {
-        ModuleInstance::Fluid(f) => f,
-        _ => unreachable!(),
-    };
-    let fluid: Box<dyn FluidCoupling> = if legacy { Box::new(Legacy(fluid)) } else { fluid };
-    let law = esker_hookean_coulomb::HookeanCoulomb::new(esker_hookean_coulomb::HookeanCoulombParams::default());
-    let mut s = DemScene::new(
-        w,
-        Box::new(law),
-        vec![ScheduledBoundary { stages: None, module: cbc, active: false }],
-        vec![ScheduledFluid { stages: None, module: fluid, active: false }],
-        IntegrationParameters::default(),
-    );
-    s.begin_stage(&StageSpec { name: "main".into(), duration: 1.0, steady: None }, 0).unwrap();
-    s
+    common::wet_scene(w, |fluid| if legacy { Box::new(Legacy(fluid)) } else { fluid })
 }
 
 /// Every grain's position, velocity and spin by id, as bits, and the observables' bits.

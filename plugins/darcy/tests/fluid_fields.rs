@@ -2,20 +2,16 @@
 //! writes `snapshots/fluid_NNNNN.vti` with one value per cell of each field, and the grain
 //! scene lists it after the grain snapshot.
 
-use esker_channel_bc::ChannelBcParams;
-use esker_core::dem::{DemScene, ScheduledBoundary, ScheduledFluid};
+use esker_core::dem::DemScene;
 use esker_core::geometry::Domain;
 use esker_core::grains::{GrainFlags, GrainSet};
 use esker_core::model::Model;
-use esker_core::plugin::{BoundaryCondition, BuildContext, FluidCoupling, ModuleInstance, PluginConfig, World};
-use esker_core::scenario::{IntegrationParameters, StageSpec};
+use esker_core::plugin::{FluidCoupling, World};
 use esker_darcy::DarcyParams;
 use glam::DVec3;
 use std::path::PathBuf;
 
-fn ctx() -> BuildContext {
-    BuildContext { scenario_dir: ".".into(), seed: 1, stage_names: vec!["main".into()] }
-}
+mod common;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("esker-darcy-{name}-{}", std::process::id()));
@@ -36,23 +32,7 @@ fn scene() -> DemScene {
     }
     let domain = Domain { lo: DVec3::ZERO, hi: DVec3::new(0.3, 0.1, 0.2), periodic: [false; 3] };
     let w = World { grains: g, domain, ..Default::default() };
-    let cbc: Box<dyn BoundaryCondition> = match (ChannelBcParams { gradient: DVec3::new(-1e3, 0.0, 0.0), ..Default::default() }).build(&ctx()).unwrap() {
-        ModuleInstance::Boundary(b) => b,
-        _ => unreachable!(),
-    };
-    let fluid = match (DarcyParams { cell_size: Some(0.05), follow_wall: None, ..Default::default() }).build(&ctx()).unwrap() {
-        ModuleInstance::Fluid(f) => f,
-        _ => unreachable!(),
-    };
-    let law = esker_hookean_coulomb::HookeanCoulomb::new(esker_hookean_coulomb::HookeanCoulombParams::default());
-    let mut s = DemScene::new(
-        w,
-        Box::new(law),
-        vec![ScheduledBoundary { stages: None, module: cbc, active: false }],
-        vec![ScheduledFluid { stages: None, module: fluid, active: false }],
-        IntegrationParameters::default(),
-    );
-    s.begin_stage(&StageSpec { name: "main".into(), duration: 1.0, steady: None }, 0).unwrap();
+    let mut s = common::wet_scene(w, |f| f);
     for _ in 0..20 {
         s.step().unwrap();
     }

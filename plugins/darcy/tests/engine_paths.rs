@@ -15,6 +15,7 @@
 use esker_core::dem::DemScene;
 use esker_core::error::ModelError;
 use esker_core::geometry::{Domain, Wall};
+use esker_core::kernel::step::StepMode;
 use esker_core::grains::GrainSet;
 use esker_core::model::{Model, ObservableInfo};
 use esker_core::plugin::{FluidCoupling, World};
@@ -102,7 +103,19 @@ fn state(s: &mut DemScene) -> (Vec<(u32, [u64; 9])>, Vec<u64>) {
 
 #[test]
 fn the_fluid_field_and_kernel_motion_give_the_bits_of_the_general_way() {
+    compare(StepMode::Fused);
+}
+
+/// The two-pass reference step adds the field in its own per-grain start.
+#[test]
+fn the_same_holds_for_the_two_pass_step() {
+    compare(StepMode::TwoPass);
+}
+
+fn compare(mode: StepMode) {
     let (mut fast, mut general) = (scene(false), scene(true));
+    fast.step_mode = mode;
+    general.step_mode = mode;
     let mut rebuilds = 0;
     let mut touched = std::collections::BTreeSet::new();
     for round in 0..6 {

@@ -147,19 +147,48 @@ pub fn read_run(dir: &Path, spec: &SweepSpec, value: f64) -> Result<RunResult> {
 /// Every value's result from the run folders under `out`; an error lists the missing or
 /// unreadable ones.
 pub fn collect(out: &Path, spec: &SweepSpec) -> Result<Vec<RunResult>> {
+    let found = gather(out, spec, false);
+    if !found.left_out.is_empty() {
+        bail!("missing or unreadable runs (run the missing shards first):\n{}", found.left_out.join("\n"));
+    }
+    Ok(found.results)
+}
+
+/// What [`gather`] found under a sweep's output folder.
+#[derive(Debug, Clone)]
+pub struct Gathered {
+    /// The results of the runs taken, in the order of the sweep's values.
+    pub results: Vec<RunResult>,
+    /// One line per value left out: its folder and why (no folder, unreadable, or, when
+    /// only completed runs are taken, its status and how far it got).
+    pub left_out: Vec<String>,
+}
+
+/// The results of the run folders under `out`, in the order of the sweep's values.
+/// With `completed_only`, a run whose status is not `completed` (still running,
+/// stopped at a checkpoint, failed) is left out as well, with its status and the time it
+/// reached: the partial merge of a campaign that is still going (`esker sweep --merge
+/// --partial`), whose table and fit must not mix finished and unfinished runs.
+pub fn gather(out: &Path, spec: &SweepSpec, completed_only: bool) -> Gathered {
     let mut results = Vec::new();
-    let mut missing = Vec::new();
+    let mut left_out = Vec::new();
     for &v in &spec.values {
         let dir = spec.run_dir(out, v);
+        if !dir.is_dir() {
+            left_out.push(format!("{}: not run yet (no folder)", dir.display()));
+            continue;
+        }
         match read_run(&dir, spec, v) {
+            Ok(r) if completed_only && r.status != "completed" => {
+                let reached = RunFolder::read(&dir).ok().and_then(|f| f.summary["time"].as_f64());
+                let at = reached.map(|t| format!(" at t = {t:.4} s")).unwrap_or_default();
+                left_out.push(format!("{}: not finished (status `{}`{at})", dir.display(), r.status));
+            }
             Ok(r) => results.push(r),
-            Err(e) => missing.push(format!("{}: {e:#}", dir.display())),
+            Err(e) => left_out.push(format!("{}: {e:#}", dir.display())),
         }
     }
-    if !missing.is_empty() {
-        bail!("missing or unreadable runs (run the missing shards first):\n{}", missing.join("\n"));
-    }
-    Ok(results)
+    Gathered { results, left_out }
 }
 
 /// The `sweep.csv` table.
@@ -194,6 +223,46 @@ mod tests {
     fn shards_parse_and_refuse_nonsense() {
         assert_eq!(parse_shard("2/3").unwrap(), (2, 3));
         assert!(parse_shard("0/3").is_err() && parse_shard("4/3").is_err() && parse_shard("x").is_err());
+    }
+
+    /// A run folder with a summary of `status` that reached `t_end` and a channel width
+    /// of `w` throughout.
+    fn fake_run(dir: &Path, status: &str, t_end: f64, w: f64) {
+        std::fs::create_dir_all(dir).unwrap();
+        let summary = format!(
+            r#"{{"scenario":"s","status":"{status}","time":{t_end},"wall_time_s":1.0,
+                "stages":[{{"name":"main","start_time":0.0,"end_time":{t_end},"steady":false}}]}}"#
+        );
+        std::fs::write(dir.join("summary.json"), summary).unwrap();
+        std::fs::write(dir.join("observables.csv"), format!("time,stage,w\n0e0,main,{w}\n{t_end:e},main,{w}\n")).unwrap();
+    }
+
+    #[test]
+    fn a_partial_gather_takes_only_the_completed_runs_and_says_why_it_left_the_others() {
+        let out = std::env::temp_dir().join(format!("esker-analysis-sweep-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let text = r#"(name: "s", scenario: "x.ron", parameter: "p", values: [1.0, 2.0, 3.0, 4.0, 5.0], label: "N", observable: "w")"#;
+        let spec = SweepSpec::parse(text, Path::new("s.sweep.ron")).unwrap();
+        fake_run(&spec.run_dir(&out, 1.0), "completed", 2.0, 5.0);
+        fake_run(&spec.run_dir(&out, 2.0), "stopped", 1.25, 7.0);
+        fake_run(&spec.run_dir(&out, 4.0), "completed", 3.0, 2.0);
+        // 3.0 has no folder; an empty folder has no summary.
+        std::fs::create_dir_all(spec.run_dir(&out, 5.0)).unwrap();
+
+        let all = gather(&out, &spec, false);
+        assert_eq!(all.results.iter().map(|r| (r.parameter, r.value)).collect::<Vec<_>>(), [(1.0, 5.0), (2.0, 7.0), (4.0, 2.0)]);
+        assert_eq!(all.left_out.len(), 2, "{:?}", all.left_out);
+        assert!(all.left_out[1].contains("N=5e0") && all.left_out[1].contains("no summary.json"), "{:?}", all.left_out);
+
+        let done = gather(&out, &spec, true);
+        assert_eq!(done.results.iter().map(|r| (r.parameter, r.value)).collect::<Vec<_>>(), [(1.0, 5.0), (4.0, 2.0)]);
+        assert_eq!(done.left_out.len(), 3, "{:?}", done.left_out);
+        assert!(done.left_out[0].contains("N=2e0") && done.left_out[0].contains("not finished (status `stopped` at t = 1.2500 s)"), "{:?}", done.left_out);
+        assert!(done.left_out[1].contains("N=3e0") && done.left_out[1].contains("not run yet (no folder)"), "{:?}", done.left_out);
+
+        let err = collect(&out, &spec).unwrap_err().to_string();
+        assert!(err.contains("missing or unreadable runs") && err.contains("N=3e0"), "{err}");
+        let _ = std::fs::remove_dir_all(&out);
     }
 
     #[test]

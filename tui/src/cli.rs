@@ -141,6 +141,11 @@ pub enum Command {
         /// completed ones and start the rest (same sweep file and options).
         #[arg(long, conflicts_with = "merge")]
         resume: bool,
+        /// With --merge: take only the runs that completed and leave out the others
+        /// (missing, still running, stopped at a checkpoint), listing them; for a first
+        /// look at a campaign that is still going. The figures and fit.json say so.
+        #[arg(long, requires = "merge")]
+        partial: bool,
     },
     /// Studies of the numerics: `esker study accuracy STUDY.ron` measures what accuracy
     /// costs in time (accuracy.csv, accuracy.md, error-against-wall-time PNGs).

@@ -39,7 +39,9 @@ fn main() {
         Some(Command::Render(args)) => cmd::render::render(&args.options()),
         Some(Command::Prepare { scenario, ship, adopt, threads }) => cmd::prepare::prepare(&scenario, ship, adopt.as_deref(), threads),
         Some(Command::Test { paths, threads, out }) => cmd::test::test(&paths, threads, out),
-        Some(Command::Sweep { sweep, out, jobs, shard, merge, resume }) => cmd::sweep::sweep(&sweep, out, jobs, shard, merge, resume),
+        Some(Command::Sweep { sweep, out, jobs, shard, merge, resume, partial }) => {
+            cmd::sweep::sweep(&sweep, out, jobs, shard, merge, resume, partial)
+        }
         Some(Command::Study { study: StudyCommand::Accuracy { study, out, jobs, merge } }) => {
             cmd::study::accuracy(&study, out, jobs, merge)
         }

@@ -252,3 +252,52 @@ fn a_sweep_draws_and_records_its_reference_line() {
     assert!(png.width() > 100 && png.height() > 100);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--merge --partial`, the first look at a campaign still under way: the runs that
+/// completed make the table and the fit, the missing and unfinished ones are listed and
+/// left out, and fit.json says it is partial; a plain `--merge` of the same folder is
+/// refused, and `--partial` alone is refused.
+#[test]
+fn a_partial_merge_takes_the_completed_runs_and_lists_the_rest() {
+    let dir = tmp("sweep-partial");
+    std::fs::create_dir_all(&dir).unwrap();
+    let pass = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cli/pass.ron");
+    std::fs::copy(&pass, dir.join("fall.ron")).unwrap();
+    let file = dir.join("g.sweep.ron");
+    std::fs::write(
+        &file,
+        r#"(name: "g", scenario: "fall.ron", parameter: "modules.hookean-coulomb.friction", values: [0.3, 0.4, 0.5, 0.6],
+            label: "mu", observable: "kinetic_energy", observable_unit: "J", fit: true)"#,
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = esker().arg("sweep").arg(&file).arg("--out").arg(&out).args(["--jobs", "1"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // One run is gone, one is "still running".
+    std::fs::remove_dir_all(out.join("runs/mu=6e-1")).unwrap();
+    let summary = out.join("runs/mu=5e-1/summary.json");
+    let text = std::fs::read_to_string(&summary).unwrap();
+    std::fs::write(&summary, text.replace("\"status\": \"completed\"", "\"status\": \"stopped\"")).unwrap();
+
+    let o = esker().arg("sweep").arg(&file).arg("--out").arg(&out).arg("--merge").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success() && err.contains("missing or unreadable runs") && err.contains("mu=6e-1"), "{err}");
+
+    let o = esker().arg("sweep").arg(&file).arg("--out").arg(&out).args(["--merge", "--partial"]).output().unwrap();
+    let (stdout, err) = (String::from_utf8_lossy(&o.stdout).to_string(), String::from_utf8_lossy(&o.stderr).to_string());
+    assert!(o.status.success(), "{stdout}{err}");
+    assert!(err.contains("mu=5e-1: not finished (status `stopped`") && err.contains("mu=6e-1: not run yet (no folder)"), "{err}");
+    assert!(err.contains("partial merge: 2 of the sweep's 4 values"), "{err}");
+    let table = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let rows: Vec<&str> = table.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{table}");
+    assert!(rows[0].starts_with("0.3,") && rows[1].starts_with("0.4,"), "{table}");
+    let fit: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!((fit["points"].as_u64(), fit["partial"]["values_taken"].as_u64(), fit["partial"]["values_in_sweep"].as_u64()), (Some(2), Some(2), Some(4)), "{fit}");
+    assert_eq!(fit["partial"]["left_out"].as_array().map(Vec::len), Some(2), "{fit}");
+
+    let o = esker().arg("sweep").arg(&file).arg("--out").arg(&out).arg("--partial").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success() && err.contains("--merge"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

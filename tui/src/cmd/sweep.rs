@@ -1,4 +1,4 @@
-//! `esker sweep SWEEP.ron [--out DIR] [--jobs J] [--shard i/n] [--resume] [--merge]`: one scenario
+//! `esker sweep SWEEP.ron [--out DIR] [--jobs J] [--shard i/n] [--resume] [--merge [--partial]]`: one scenario
 //! over a list of parameter values, in parallel, with a table, a linear fit and figures
 //! (the paper's N sweep, Figs 5 and 7).
 //!
@@ -12,6 +12,11 @@
 //! keeps every run that completed and starts the others. Without `--resume` a sweep is
 //! refused before it starts if a run folder holds an interrupted run, so that a
 //! checkpoint is never overwritten by accident.
+//!
+//! `--merge --partial` is the first look at a campaign still under way: it takes the
+//! runs that completed, lists the ones it left out (missing, running, stopped at a
+//! checkpoint), and says so in the figures' titles and in `fit.json` (`partial`), so
+//! that a table of some of the values is never mistaken for the sweep's.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -28,7 +33,15 @@ use crate::figures::{chart, Series, Style};
 use crate::CmdResult;
 
 /// `esker sweep`.
-pub fn sweep(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, shard: Option<String>, merge: bool, resume: bool) -> CmdResult {
+pub fn sweep(
+    file: &Path,
+    out: Option<PathBuf>,
+    jobs: Option<usize>,
+    shard: Option<String>,
+    merge: bool,
+    resume: bool,
+    partial: bool,
+) -> CmdResult {
     let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
     let spec = SweepSpec::parse(&text, file)?;
     if spec.values.is_empty() {
@@ -74,8 +87,35 @@ pub fn sweep(file: &Path, out: Option<PathBuf>, jobs: Option<usize>, shard: Opti
             return Ok(0);
         }
     }
+    if partial {
+        let found = sweep::gather(&out, &spec, true);
+        for why in &found.left_out {
+            eprintln!("left out: {why}");
+        }
+        if found.results.is_empty() {
+            bail!("--partial: none of the {} runs under {} has completed", spec.values.len(), out.display());
+        }
+        let part = Partial { taken: found.results.len(), of: spec.values.len(), left_out: found.left_out };
+        eprintln!("partial merge: {} of the sweep's {} values", part.taken, part.of);
+        return write_outputs(&out, &spec, &found.results, Some(&part));
+    }
     let results = sweep::collect(&out, &spec)?;
-    write_outputs(&out, &spec, &results)
+    write_outputs(&out, &spec, &results, None)
+}
+
+/// A merge of only some of a sweep's values (`--merge --partial`): how many were taken
+/// of how many, and why each other one was left out.
+struct Partial {
+    taken: usize,
+    of: usize,
+    left_out: Vec<String>,
+}
+
+impl Partial {
+    /// The note on a figure's title, e.g. ` (partial: 3 of 8 values)`.
+    fn title_note(part: Option<&Partial>) -> String {
+        part.map(|p| format!(" (partial: {} of {} values)", p.taken, p.of)).unwrap_or_default()
+    }
 }
 
 /// Runs scenarios into their folders, `jobs` at a time (default: one per core, each on
@@ -167,7 +207,7 @@ pub fn run_parallel_with(runs: &[(String, PathBuf, &LoadedScenario)], jobs: Opti
 /// Writes the sweep's table (`sweep.csv`, and printed), its fit (`fit.json`) and its
 /// figures (the observable against the parameter, with the fit and the reference line;
 /// the time series of every run); exit status 1 if a run did not complete.
-fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResult {
+fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult], part: Option<&Partial>) -> CmdResult {
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("sweep.csv"), sweep::table_csv(spec, results))?;
     print_table(spec, results);
@@ -175,25 +215,35 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult]) -> CmdResu
     let obs_unit =
         if spec.observable_unit.is_empty() { observable_unit(&spec.observable).unwrap_or("") } else { spec.observable_unit.as_str() };
     let pts: Vec<(f64, f64)> = results.iter().map(|r| (r.parameter, r.value)).collect();
+    let mut fitted = false;
     let mut figure = vec![Series { label: format!("{} (runs)", spec.observable), points: pts.clone(), style: Style::Points }];
     if spec.fit {
-        figure.push(fit_line(out, spec, &pts, obs_unit)?);
+        match fit_line(out, spec, &pts, obs_unit, part) {
+            Ok(line) => {
+                figure.push(line);
+                fitted = true;
+            }
+            // A partial merge early in a campaign may have too few runs for a line: the
+            // table and figures are still worth having.
+            Err(e) if part.is_some() => eprintln!("no fit yet: {e:#}"),
+            Err(e) => return Err(e),
+        }
     }
     if let Some(r) = &spec.reference {
         figure.push(reference_line(spec, r, &pts, obs_unit));
     }
     chart(
         &out.join(format!("{}.png", spec.observable)),
-        &format!("{}: {} against {}", spec.name, spec.observable, spec.label),
+        &format!("{}: {} against {}{}", spec.name, spec.observable, spec.label, Partial::title_note(part)),
         &axis_label(&spec.label, Some(&spec.unit)),
         &axis_label(&spec.observable, Some(obs_unit)),
         &figure,
         true,
     )?;
     if let Some(series) = &spec.series {
-        series_figure(out, spec, results, series)?;
+        series_figure(out, spec, results, series, part)?;
     }
-    println!("wrote {}/sweep.csv{} and figures", out.display(), if spec.fit { ", fit.json" } else { "" });
+    println!("wrote {}/sweep.csv{} and figures", out.display(), if fitted { ", fit.json" } else { "" });
     let failed = results.iter().filter(|r| r.status != "completed").count();
     Ok(if failed > 0 { 1 } else { 0 })
 }
@@ -217,11 +267,11 @@ fn print_table(spec: &SweepSpec, results: &[RunResult]) {
 /// The linear fit observable = a · parameter + b over the runs whose observable is > 0
 /// (`pts`: parameter, observable), written to `fit.json` (with the fit over all runs)
 /// and printed; returns its line over the fitted runs' span, for the figure.
-fn fit_line(out: &Path, spec: &SweepSpec, pts: &[(f64, f64)], obs_unit: &str) -> Result<Series> {
+fn fit_line(out: &Path, spec: &SweepSpec, pts: &[(f64, f64)], obs_unit: &str, part: Option<&Partial>) -> Result<Series> {
     let open: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.1 > 0.0).collect();
     let fit = linear_fit(&open).ok_or_else(|| anyhow!("cannot fit: need at least two runs with a positive {}", spec.observable))?;
     let all = linear_fit(pts);
-    let doc = serde_json::json!({
+    let mut doc = serde_json::json!({
         "a": fit.a, "b": fit.b, "a_std": fit.a_std, "b_std": fit.b_std,
         "model": format!("{} = a * {} + b", spec.observable, spec.label),
         "a_unit": format!("{obs_unit}/{}", spec.unit), "b_unit": obs_unit,
@@ -230,6 +280,9 @@ fn fit_line(out: &Path, spec: &SweepSpec, pts: &[(f64, f64)], obs_unit: &str) ->
         "all_runs": all.map(|f| serde_json::json!({"a": f.a, "b": f.b, "a_std": f.a_std, "b_std": f.b_std, "points": pts.len()})),
         "reference": spec.reference,
     });
+    if let Some(p) = part {
+        doc["partial"] = serde_json::json!({"values_taken": p.taken, "values_in_sweep": p.of, "left_out": p.left_out});
+    }
     std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&doc)?)?;
     println!(
         "fit over the {} runs with {} > 0: {} = a·{} + b with a = {:.4e} ± {:.2e} {}/{}, b = {:.4} ± {:.3} {}",
@@ -306,14 +359,14 @@ fn slope_unit(spec: &SweepSpec, obs_unit: &str) -> String {
 }
 
 /// The figure `SERIES.png`: the time series `series` of every run, one line a run.
-fn series_figure(out: &Path, spec: &SweepSpec, results: &[RunResult], series: &str) -> Result<()> {
+fn series_figure(out: &Path, spec: &SweepSpec, results: &[RunResult], series: &str, part: Option<&Partial>) -> Result<()> {
     let lines: Vec<Series> = results
         .iter()
         .map(|r| Series { label: format!("{} = {} {}", spec.label, r.parameter, spec.unit), points: r.series.clone(), style: Style::Line })
         .collect();
     chart(
         &out.join(format!("{series}.png")),
-        &format!("{}: {series} against time", spec.name),
+        &format!("{}: {series} against time{}", spec.name, Partial::title_note(part)),
         "time since the stage began [s]",
         &axis_label(series, if spec.series_unit.is_empty() { observable_unit(series) } else { Some(&spec.series_unit) }),
         &lines,

@@ -230,7 +230,7 @@ fn write_outputs(out: &Path, spec: &SweepSpec, results: &[RunResult], part: Opti
         }
     }
     if let Some(r) = &spec.reference {
-        figure.push(reference_line(spec, r, &pts, obs_unit));
+        figure.push(reference_line(spec, r, obs_unit));
     }
     chart(
         &out.join(format!("{}.png", spec.observable)),
@@ -322,9 +322,11 @@ fn fit_line(out: &Path, spec: &SweepSpec, pts: &[(f64, f64)], obs_unit: &str, pa
 }
 
 /// The sweep file's reference line observable = a · parameter + b, printed; returns it
-/// over the runs' span (`pts`: parameter, observable), for the figure.
-fn reference_line(spec: &SweepSpec, r: &sweep::ReferenceLine, pts: &[(f64, f64)], obs_unit: &str) -> Series {
-    let (lo, hi) = parameter_span(pts);
+/// over the sweep's whole span of values (not only the runs at hand, so that a partial
+/// merge of one run still shows the line), for the figure.
+fn reference_line(spec: &SweepSpec, r: &sweep::ReferenceLine, obs_unit: &str) -> Series {
+    let values: Vec<(f64, f64)> = spec.values.iter().map(|v| (v * spec.scale, 0.0)).collect();
+    let (lo, hi) = parameter_span(&values);
     let a_unit = slope_unit(spec, obs_unit);
     println!("reference, {}: a = {:.4e}{a_unit}, b = {:.4}{}", r.label, r.a, r.b, unit_suffix(obs_unit));
     Series {

@@ -313,6 +313,11 @@ pub struct RenderArgs {
     /// the smallest and largest over all panels).
     #[arg(long, value_parser = crate::cmd::render::parse_range, allow_hyphen_values = true)]
     pub range: Option<(f64, f64)>,
+    /// A title for each run's panels, in the order the runs are drawn (repeatable; e.g.
+    /// `--label "N = 2.5 kPa" --label "N = 20 kPa"` for two run folders); default: the
+    /// scenario's name, or `N = 2.5 kPa` from a sweep folder's table.
+    #[arg(long = "label", value_name = "TEXT")]
+    pub labels: Vec<String>,
 }
 
 impl RenderArgs {
@@ -330,6 +335,7 @@ impl RenderArgs {
             out: self.out.as_deref(),
             width: self.width,
             range: self.range,
+            labels: &self.labels,
         }
     }
 }

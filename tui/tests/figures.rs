@@ -301,3 +301,21 @@ fn a_partial_merge_takes_the_completed_runs_and_lists_the_rest() {
     assert!(!o.status.success() && err.contains("--merge"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--label`: one title per run, in the order drawn (two single runs of the same
+/// scenario would otherwise share its name); a count that does not match is refused.
+#[test]
+fn render_labels_title_each_run_and_must_match_the_runs() {
+    let dir = tmp("render-labels");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    fake_run(&a, &[([0.1, 0.0, 0.1], 0.05, 0.0)], 0.2);
+    fake_run(&b, &[([0.1, 0.0, 0.1], 0.05, 1.0)], 0.2);
+    let out = dir.join("two.png");
+    let stdout = render(&[a.as_os_str(), b.as_os_str(), "--label".as_ref(), "N = 2.5 kPa".as_ref(), "--label".as_ref(), "N = 20 kPa".as_ref(), "--out".as_ref(), out.as_os_str()]);
+    let (first, second) = (stdout.find("N = 2.5 kPa (").expect("the first run's title"), stdout.find("N = 20 kPa (").expect("the second run's title"));
+    assert!(first < second, "{stdout}");
+    let o = esker().arg("render").arg(&a).arg(&b).args(["--label", "only one"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success() && err.contains("1 --label for 2 runs"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -61,6 +61,9 @@ pub struct RenderOptions<'a> {
     pub width: u32,
     /// Values at the ends of the colour map (default: the smallest and largest).
     pub range: Option<(f64, f64)>,
+    /// Panel titles, one per run in the order drawn (empty: the scenario's name or the
+    /// sweep table's `label = value unit`).
+    pub labels: &'a [String],
 }
 
 /// Which frame of a run a row of panels shows.
@@ -275,7 +278,20 @@ pub fn render(o: &RenderOptions<'_>) -> CmdResult {
     if let Some(m) = o.arrow_scale.filter(|m| !(m.is_finite() && *m > 0.0)) {
         bail!("--arrow-scale {m}: the arrows' length per unit must be a positive number of metres");
     }
-    let runs: Vec<Run> = o.dirs.iter().map(|d| runs_of(d)).collect::<Result<Vec<_>>>()?.into_iter().flatten().collect();
+    let mut runs: Vec<Run> = o.dirs.iter().map(|d| runs_of(d)).collect::<Result<Vec<_>>>()?.into_iter().flatten().collect();
+    if !o.labels.is_empty() {
+        if o.labels.len() != runs.len() {
+            bail!(
+                "{} --label for {} runs ({}): give one title per run, in the order they are drawn",
+                o.labels.len(),
+                runs.len(),
+                runs.iter().map(|r| r.dir.display().to_string()).collect::<Vec<_>>().join(", ")
+            );
+        }
+        for (r, l) in runs.iter_mut().zip(o.labels) {
+            r.title = l.clone();
+        }
+    }
     let picks: Vec<Pick> = if !o.frames.is_empty() {
         o.frames.iter().map(|&k| Pick::Frame(k)).collect()
     } else if !o.times.is_empty() {

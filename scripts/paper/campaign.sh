@@ -10,12 +10,12 @@
 #   bash scripts/paper/campaign.sh stop           # SIGTERM: each run writes its checkpoint
 #   bash scripts/paper/campaign.sh save           # runs/ -> docs/paper/campaign/ (to commit)
 #
-# The runs, in order (a worker takes the first that is neither completed nor taken):
+# The runs (a worker takes the first in `runs` below that is neither completed nor taken):
 #   dry-n10      scenarios/dry-channel-paper.ron as shipped (N = 10 kPa) -> runs/dry-channel-paper-n10;
 #                its final state starts the wet sweep (shipped as a packing once it completes)
-#   dry N=V      the dry sweep's values (scenarios/sweeps/dry-paper.sweep.ron), -> runs/dry-sweep-paper/runs/N=V
-#   wet dp_dx=V  the wet sweep's values (scenarios/wet-sweep-paper.sweep.ron), -> runs/wet-sweep-paper/runs/dp_dx=V;
-#                only once dry-n10 has completed
+#   dry N=V      the dry sweep's values but 10 kPa (scenarios/sweeps/dry-paper.sweep.ron) -> runs/dry-sweep-paper/runs/N=V
+#   wet dp_dx=V  the wet sweep's values (scenarios/wet-sweep-paper.sweep.ron) -> runs/wet-sweep-paper/runs/dp_dx=V;
+#                taken only once dry-n10 has completed
 #   dry-n7       N = 7 kPa for Fig 9 -> runs/dry-channel-paper-n7
 # Each is the `esker run` that `esker sweep` would do for it (same --set, same folder), so
 # `esker sweep SWEEP --merge` (or `--merge --partial`) reads them. The N = 10 kPa point of
@@ -29,19 +29,17 @@ cd "$(dirname "$0")/../.."
 ROOT=$PWD
 STATE=runs/campaign
 SAVED=docs/paper/campaign
-DRY_VALUES=(2.5e3 5e3 7.5e3 1.5e4 2e4 3e4 4e4)
-WET_VALUES=(-1e2 -1e3 -1e4)
 mkdir -p "$STATE"
 
-# name|scenario|set|out|needs
+# name|scenario|set|out|needs, in the order the workers take them: the dry N = 10 kPa
+# state first (the wet runs start from it), then dry and wet runs in turn, the strongest
+# gradient (the flush) first.
 runs() {
+    dry() { echo "dry N=$1|scenarios/dry-channel-paper.ron|modules.ice-wall.normal_stress=$1|runs/dry-sweep-paper/runs/N=$1|"; }
+    wet() { echo "wet dp_dx=$1|scenarios/wet-channel-paper.ron|modules.channel-bc.gradient[0]=$1|runs/wet-sweep-paper/runs/dp_dx=$1|dry-n10"; }
     echo "dry-n10|scenarios/dry-channel-paper.ron||runs/dry-channel-paper-n10|"
-    for v in "${DRY_VALUES[@]}"; do
-        echo "dry N=$v|scenarios/dry-channel-paper.ron|modules.ice-wall.normal_stress=$v|runs/dry-sweep-paper/runs/N=$v|"
-    done
-    for v in "${WET_VALUES[@]}"; do
-        echo "wet dp_dx=$v|scenarios/wet-channel-paper.ron|modules.channel-bc.gradient[0]=$v|runs/wet-sweep-paper/runs/dp_dx=$v|dry-n10"
-    done
+    dry 2.5e3; dry 2e4; dry 5e3
+    wet -1e4; dry 7.5e3; wet -1e2; dry 1.5e4; wet -1e3; dry 3e4; dry 4e4
     echo "dry-n7|scenarios/dry-channel-paper.ron|modules.ice-wall.normal_stress=7e3|runs/dry-channel-paper-n7|"
 }
 

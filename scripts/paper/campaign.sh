@@ -65,10 +65,24 @@ restore() {
         cp -r "$SAVED/$rel/." "$dst/"
         echo "restored $dst from $SAVED/$rel"
     done
-    if [ ! -e runs/dry-sweep-paper/runs/N=1e4/summary.json ]; then
-        mkdir -p runs/dry-sweep-paper/runs/N=1e4
-        cp docs/dry-channel/paper-n10/{observables.csv,summary.json} runs/dry-sweep-paper/runs/N=1e4/
-        echo "restored runs/dry-sweep-paper/runs/N=1e4 from the N = 10 kPa record (docs/dry-channel/paper-n10)"
+    n10_point
+}
+
+# The dry sweep's N = 10 kPa point: this build's run of the shipped scenario (dry-n10)
+# once it has completed, else the older record in docs/dry-channel/paper-n10 (an older
+# build's bits: a point from another realisation, until dry-n10 replaces it).
+n10_point() {
+    local dst=runs/dry-sweep-paper/runs/N=1e4
+    if completed runs/dry-channel-paper-n10; then
+        if ! cmp -s runs/dry-channel-paper-n10/observables.csv "$dst/observables.csv"; then
+            rm -rf "$dst" && mkdir -p "$dst"
+            cp -r runs/dry-channel-paper-n10/. "$dst/"
+            echo "the dry sweep's N = 10 kPa point is now runs/dry-channel-paper-n10 (this build's run)"
+        fi
+    elif [ ! -e "$dst/summary.json" ]; then
+        mkdir -p "$dst"
+        cp docs/dry-channel/paper-n10/{observables.csv,summary.json} "$dst/"
+        echo "restored $dst from the older N = 10 kPa record (docs/dry-channel/paper-n10)"
     fi
 }
 
@@ -105,6 +119,7 @@ worker() {
         local rc=0
         nice -n 19 "$bin" "${args[@]}" >> "$STATE/$tag.log" 2>&1 || rc=$?
         echo "$(date -u +%FT%TZ) worker $$: $name ended, exit status $rc" >> "$STATE/worker.log"
+        [ "$name" = dry-n10 ] && n10_point >> "$STATE/worker.log"
         rm -f "$STATE/claim.$tag"
         # A run that failed (not stopped) is not taken again by this worker loop.
         if [ "$rc" -ne 0 ] && [ ! -f "$STATE/stop" ]; then

@@ -8,7 +8,8 @@
 #   bash scripts/paper/campaign.sh status         # where each run stands
 #   bash scripts/paper/campaign.sh pause|cont     # SIGSTOP / SIGCONT the runs (benchmarks)
 #   bash scripts/paper/campaign.sh stop           # SIGTERM: each run writes its checkpoint
-#   bash scripts/paper/campaign.sh save           # runs/ -> docs/paper/campaign/ (to commit)
+#   bash scripts/paper/campaign.sh save           # runs/ -> docs/paper/campaign/ (to commit; while
+#                                                 # runs go, only the completed ones)
 #
 # The runs (a worker takes the first in `runs` below that is neither completed nor taken):
 #   dry-n10      scenarios/dry-channel-paper.ron as shipped (N = 10 kPa) -> runs/dry-channel-paper-n10;
@@ -171,11 +172,15 @@ stop)
     echo "stopped: ${p:-none}; still running: $(pids)"
     ;;
 save)
-    [ -n "$(pids)" ] && { echo "runs still going: stop them first"; exit 1; }
+    # While runs are going, only the completed ones are saved (a checkpoint being
+    # written is not copied); after `stop`, the interrupted ones too.
+    going=$(pids)
+    [ -n "$going" ] && echo "runs still going ($(echo $going)): saving the completed runs only"
     for rel in $(run_dirs); do
         src="runs/$rel"
         dst="$SAVED/$rel"
         [ -f "$src/summary.json" ] || continue
+        [ -n "$going" ] && ! completed "$src" && continue
         mkdir -p "$dst"
         for f in observables.csv summary.json series.pvd; do [ -f "$src/$f" ] && cp "$src/$f" "$dst/"; done
         if completed "$src"; then

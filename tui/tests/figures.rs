@@ -217,15 +217,21 @@ fn plot_of_one_observable_has_no_legend_strip() {
     let _ = std::fs::remove_dir_all(&run);
 }
 
+/// A fresh folder `name` holding the falling-grains scene (`tests/cli/pass.ron`) as
+/// `fall.ron`, for sweep files over it.
+fn sweep_folder(name: &str) -> PathBuf {
+    let dir = tmp(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cli/pass.ron"), dir.join("fall.ron")).unwrap();
+    dir
+}
+
 /// Fig 7's comparison line: a sweep file's `reference` (the paper's fit) is drawn beside
 /// esker's own fit, printed, and copied into fit.json; a reference without its slope is
 /// refused naming the field.
 #[test]
 fn a_sweep_draws_and_records_its_reference_line() {
-    let dir = tmp("sweep-reference");
-    std::fs::create_dir_all(&dir).unwrap();
-    let pass = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cli/pass.ron");
-    std::fs::copy(&pass, dir.join("fall.ron")).unwrap();
+    let dir = sweep_folder("sweep-reference");
     let sweep = |reference: &str| {
         format!(
             r#"(name: "g", scenario: "fall.ron", parameter: "modules.hookean-coulomb.friction", values: [0.3, 0.5],
@@ -259,10 +265,7 @@ fn a_sweep_draws_and_records_its_reference_line() {
 /// refused, and `--partial` alone is refused.
 #[test]
 fn a_partial_merge_takes_the_completed_runs_and_lists_the_rest() {
-    let dir = tmp("sweep-partial");
-    std::fs::create_dir_all(&dir).unwrap();
-    let pass = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cli/pass.ron");
-    std::fs::copy(&pass, dir.join("fall.ron")).unwrap();
+    let dir = sweep_folder("sweep-partial");
     let file = dir.join("g.sweep.ron");
     std::fs::write(
         &file,

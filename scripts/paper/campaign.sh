@@ -130,6 +130,32 @@ worker() {
     done
 }
 
+# The frames the figures need, copied from run folder $1 to $2 ($3: the folder under
+# runs/): a completed dry run's last frame (Figs 6 and 9); a wet run's frames at
+# t = 0.5 and 1.5 s (frames 1 and 3: one every 0.5 s) and its last (Figs 10 and 11),
+# grains and pore water, completed or not (an interrupted wet run's earlier frames are
+# not written again when it resumes). 8 MB a grains frame.
+save_frames() {
+    local src=$1 dst=$2 rel=$3 keep=()
+    local last
+    last=$(ls "$src"/snapshots/grains_*.vtu 2>/dev/null | sort | tail -n 1 || true)
+    [ -n "$last" ] || return 0
+    last=$(basename "$last" .vtu); last=${last#grains_}
+    case "$rel" in
+    wet-*) keep=(00001 00003 "$last") ;;
+    *) completed "$src" && keep=("$last") ;;
+    esac
+    [ ${#keep[@]} -gt 0 ] || return 0
+    mkdir -p "$dst/snapshots"
+    rm -f "$dst"/snapshots/grains_*.vtu "$dst"/snapshots/fluid_*.vti
+    for k in "${keep[@]}"; do
+        for f in "$src/snapshots/grains_$k.vtu" "$src/snapshots/fluid_$k.vti"; do
+            [ -f "$f" ] && cp "$f" "$dst/snapshots/"
+        done
+    done
+    return 0
+}
+
 pids() { pgrep -f -- "--out runs/(dry|wet)-[^ ]* --threads 1 --quiet" || true; }
 
 case "${1:-}" in
@@ -184,17 +210,14 @@ save)
         mkdir -p "$dst"
         for f in observables.csv summary.json series.pvd; do [ -f "$src/$f" ] && cp "$src/$f" "$dst/"; done
         if completed "$src"; then
-            # A completed run: its table and its last frame (Figs 6 and 9 need it); no checkpoint.
+            # A completed run: no checkpoint (but dry-n10's final state, which starts the
+            # wet sweep).
             rm -f "$dst/restart.esk" "$dst/restart.json"
-            last=$(ls "$src"/snapshots/grains_*.vtu 2>/dev/null | sort | tail -n 1 || true)
-            if [ -n "$last" ]; then
-                mkdir -p "$dst/snapshots" && rm -f "$dst"/snapshots/grains_*.vtu && cp "$last" "$dst/snapshots/"
-            fi
-            # dry-n10: the wet sweep starts from its final state.
             [ "$rel" = dry-channel-paper-n10 ] && cp "$src/restart.esk" "$dst/"
         else
             for f in restart.esk restart.json; do [ -f "$src/$f" ] && cp "$src/$f" "$dst/"; done
         fi
+        save_frames "$src" "$dst" "$rel"
         echo "saved $src -> $dst"
     done
     ;;

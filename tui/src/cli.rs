@@ -165,6 +165,28 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Measure the channel width W of saved states again with other bin widths and depth
+    /// thresholds (the definition's share of a difference in W_max): the table to stdout.
+    /// Lengths in metres (0.04) or mean grain diameters (1.5d); the defaults (1d, 1d)
+    /// give the run's own final channel_width.
+    Width {
+        /// Run folders (their restart.esk), checkpoints or shipped packings.
+        #[arg(required = true)]
+        sources: Vec<PathBuf>,
+        /// x-bin widths to measure with, comma-separated (default: 1d).
+        #[arg(long, value_delimiter = ',', value_parser = crate::cmd::width::parse_length)]
+        bin_width: Vec<crate::cmd::width::Length>,
+        /// Depths below the ice wall that count as channel, comma-separated (default: 1d).
+        #[arg(long, value_delimiter = ',', value_parser = crate::cmd::width::parse_length)]
+        depth_threshold: Vec<crate::cmd::width::Length>,
+        /// Report the extent, not W = 2 × extent (for a domain that is not half a
+        /// symmetric channel).
+        #[arg(long)]
+        no_mirror: bool,
+        /// Also write the table as CSV (every digit).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
     /// Measure particle-steps per second and memory per grain on a dense packing.
     Bench {
         /// Number of grains (default: the paper's 58,000).

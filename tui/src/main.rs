@@ -35,6 +35,13 @@ fn main() {
         Some(Command::Validate { scenarios, overrides }) => cmd::validate::validate(&scenarios, &overrides),
         Some(Command::Plugins { load }) => cmd::plugins::plugins(&load),
         Some(Command::Export { source, format, out }) => export::export(&source, format, &out),
+        Some(Command::Width { sources, bin_width, depth_threshold, no_mirror, csv }) => cmd::width::width(&cmd::width::WidthOptions {
+            sources: &sources,
+            bin_widths: &bin_width,
+            depth_thresholds: &depth_threshold,
+            mirror: !no_mirror,
+            csv: csv.as_deref(),
+        }),
         Some(Command::Plot(args)) => cmd::plot::plot(&args.options()),
         Some(Command::Render(args)) => cmd::render::render(&args.options()),
         Some(Command::Prepare { scenario, ship, adopt, threads }) => cmd::prepare::prepare(&scenario, ship, adopt.as_deref(), threads),

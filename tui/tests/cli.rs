@@ -398,3 +398,63 @@ fn plot_draws_observables_of_a_finished_run() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("observables.csv"), "{err}");
 }
+
+/// `esker width` measures a run's final state with the channel-width module's own code:
+/// the default definition gives the run's final `channel_width` bit for bit, W is a whole
+/// number of bins on each side, a deeper threshold never widens the channel, one deeper
+/// than the channel closes it, and bad lengths or a folder without a state are refused
+/// with the value or the file named.
+#[test]
+fn width_remeasures_a_final_state_and_the_default_is_the_runs_own() {
+    let out = tmp("width");
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/dry-channel-quick.ron");
+    let o = esker()
+        .args(["run", "--quiet", "--threads", "1", "--set", "stages[0].duration=0.002", "--out"])
+        .arg(&out)
+        .arg(&scenario)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let recorded = summary["final"]["channel_width"].as_f64().unwrap();
+    assert!(recorded > 0.5, "the quick scene starts with an open channel: {recorded}");
+    let csv = out.join("width.csv");
+    let o = esker()
+        .arg("width")
+        .arg(&out)
+        .args(["--bin-width", "1d,0.5d", "--depth-threshold", "0,1d,2d,3d,100", "--csv"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("restart.esk: 2") && stdout.contains("W [m]"), "{stdout}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap_or_else(|| panic!("no column {n}: {header:?}"));
+    let rows: Vec<Vec<f64>> = text.lines().skip(1).map(|l| l.split(',').skip(1).map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 10, "2 bin widths × 5 thresholds");
+    let get = |r: &Vec<f64>, n: &str| r[col(n) - 1];
+    // The default pair (1d, 1d) is the run's own number, bit for bit.
+    assert_eq!(get(&rows[1], "channel_width_m"), recorded);
+    for bins in rows.chunks(5) {
+        let w: Vec<f64> = bins.iter().map(|r| get(r, "channel_width_m")).collect();
+        assert!(w.windows(2).all(|p| p[1] <= p[0]), "a deeper threshold widened the channel: {w:?}");
+        assert!(w[0] > w[3], "thresholds of 0 and 3 d measure the same width on a sloped flank: {w:?}");
+        assert_eq!(w[4], 0.0, "a threshold of 100 m leaves no open bin");
+        for r in bins {
+            let n = get(r, "channel_width_m") / (2.0 * get(r, "bin_width_m"));
+            assert!((n - n.round()).abs() < 1e-9, "W is not a whole number of bins per side: {n}");
+        }
+    }
+    // Refusals name what is wrong.
+    let o = esker().args(["width", "--depth-threshold", "abc"]).arg(&out).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("`abc` is not a length"));
+    let empty = tmp("width-empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = esker().arg("width").arg(&empty).output().unwrap();
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("restart.esk") && e.contains("cannot read"), "{e}");
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&empty);
+}

@@ -1,5 +1,5 @@
 //! The subcommands, one file each: `run`, `validate`, `plugins`, `plot`, `render`,
-//! `prepare`, `test`, `sweep` and `study` (`bench`, `export` and `tui` have theirs beside `cmd/`).
+//! `prepare`, `test`, `sweep`, `study` and `width` (`bench`, `export` and `tui` have theirs beside `cmd/`).
 //! This file holds what several of them share: the registry, loading and admitting a
 //! scenario, the worker pool.
 
@@ -12,6 +12,7 @@ pub mod study;
 pub mod sweep;
 pub mod test;
 pub mod validate;
+pub mod width;
 
 use std::path::Path;
 

@@ -400,35 +400,40 @@ fn plot_draws_observables_of_a_finished_run() {
 }
 
 /// `esker width` measures a run's final state with the channel-width module's own code:
-/// the default definition gives the run's final `channel_width` bit for bit, W is a whole
-/// number of bins on each side, a deeper threshold never widens the channel, one deeper
-/// than the channel closes it, and bad lengths or a folder without a state are refused
-/// with the value or the file named.
+/// the default definition gives the run's final `channel_width` bit for bit; on a flank
+/// of known column heights (tui/tests/cli/flank.csv, a few steps under the ice wall) W
+/// is the count of columns whose top lies below the wall by more than the threshold;
+/// W is a whole number of bins on each side, a deeper threshold never widens the channel,
+/// one deeper than the channel closes it, and bad lengths or a folder without a state are
+/// refused with the value or the file named.
 #[test]
 fn width_remeasures_a_final_state_and_the_default_is_the_runs_own() {
     let out = tmp("width");
-    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/dry-channel-quick.ron");
-    let o = esker()
-        .args(["run", "--quiet", "--threads", "1", "--set", "stages[0].duration=0.002", "--out"])
-        .arg(&out)
-        .arg(&scenario)
-        .output()
-        .unwrap();
+    let o = esker().args(["run", "--quiet", "--threads", "1", "--out"]).arg(&out).arg(fixtures().join("flank.ron")).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let recorded = summary["final"]["channel_width"].as_f64().unwrap();
-    assert!(recorded > 0.5, "the quick scene starts with an open channel: {recorded}");
+    // The flank's column tops (m), from the fixture: the grains move micrometres in 1 ms.
+    let mut tops = std::collections::BTreeMap::<i64, f64>::new();
+    for l in std::fs::read_to_string(fixtures().join("flank.csv")).unwrap().lines().filter(|l| !l.starts_with('#')).skip(1) {
+        let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        let top = tops.entry((v[0] * 1e3).round() as i64).or_insert(0.0);
+        *top = top.max(v[2] + v[3]);
+    }
+    let wall = tops.values().cloned().fold(0.0, f64::max);
+    let column = 0.02;
+    let expected = |t: f64| 2.0 * column * tops.values().filter(|&&top| top < wall - t).count() as f64;
     let csv = out.join("width.csv");
     let o = esker()
         .arg("width")
         .arg(&out)
-        .args(["--bin-width", "1d,0.5d", "--depth-threshold", "0,1d,2d,3d,100", "--csv"])
+        .args(["--bin-width", "1d,0.5d", "--depth-threshold", "0.5d,1d,1.5d,2.5d,100", "--csv"])
         .arg(&csv)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains("restart.esk: 2") && stdout.contains("W [m]"), "{stdout}");
+    assert!(stdout.contains("restart.esk: 290 grains") && stdout.contains("W [m]"), "{stdout}");
     let text = std::fs::read_to_string(&csv).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     let col = |n: &str| header.iter().position(|h| *h == n).unwrap_or_else(|| panic!("no column {n}: {header:?}"));
@@ -437,10 +442,17 @@ fn width_remeasures_a_final_state_and_the_default_is_the_runs_own() {
     let get = |r: &Vec<f64>, n: &str| r[col(n) - 1];
     // The default pair (1d, 1d) is the run's own number, bit for bit.
     assert_eq!(get(&rows[1], "channel_width_m"), recorded);
+    let reference = get(&rows[0], "reference_m");
+    assert!((reference - wall).abs() < 1e-4, "the ice wall sits on the highest grain: {reference} m, tops {wall} m");
+    // Thresholds between whole grains: the columns below the wall by more than t.
+    for (k, t) in [(0, 0.5), (2, 1.5), (3, 2.5)] {
+        let w = get(&rows[k], "channel_width_m");
+        assert!((w - expected(t * column)).abs() < 1e-9, "threshold {t} d: W = {w}, columns give {}", expected(t * column));
+    }
+    assert!(expected(0.5 * column) > expected(2.5 * column), "a flank, not a step");
     for bins in rows.chunks(5) {
         let w: Vec<f64> = bins.iter().map(|r| get(r, "channel_width_m")).collect();
         assert!(w.windows(2).all(|p| p[1] <= p[0]), "a deeper threshold widened the channel: {w:?}");
-        assert!(w[0] > w[3], "thresholds of 0 and 3 d measure the same width on a sloped flank: {w:?}");
         assert_eq!(w[4], 0.0, "a threshold of 100 m leaves no open bin");
         for r in bins {
             let n = get(r, "channel_width_m") / (2.0 * get(r, "bin_width_m"));

@@ -177,6 +177,22 @@ pub struct WidthFit {
     /// Standard deviation of b, m.
     #[serde(default)]
     pub b_std: Option<f64>,
+    /// Present when the fit was taken from a sweep that had not finished
+    /// (`esker sweep --merge --partial`): its a and b may move once the rest is in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialFit>,
+}
+
+/// What a partial `fit.json` says of the runs it was fitted to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartialFit {
+    /// Sweep values whose runs the fit took.
+    pub values_taken: usize,
+    /// Sweep values in all.
+    pub values_in_sweep: usize,
+    /// The runs left out, and why.
+    #[serde(default)]
+    pub left_out: Vec<String>,
 }
 
 /// Why a `fit.json` could not be used.
@@ -219,6 +235,21 @@ impl WidthFit {
             return Err(FitError::Invalid { path: path.to_path_buf(), message: m });
         }
         Ok(fit)
+    }
+
+    /// A warning to print when the fit came from an unfinished sweep (None for a full one).
+    pub fn partial_warning(&self, path: &std::path::Path) -> Option<String> {
+        self.partial.as_ref().map(|p| {
+            format!(
+                "warning: {} is a partial fit ({} of {} sweep values; {} left out): a = {:.4} m/kPa and b = {:.4} m may change once the sweep completes",
+                path.display(),
+                p.values_taken,
+                p.values_in_sweep,
+                p.left_out.len(),
+                self.a,
+                self.b
+            )
+        })
     }
 
     /// A reason the fit cannot be a plastic limit, if any.
@@ -302,6 +333,19 @@ mod tests {
         std::fs::write(&bad, r#"{"b": 4.2}"#).unwrap();
         assert!(matches!(WidthFit::load(&bad), Err(FitError::Parse { .. })));
         assert!(matches!(WidthFit::load(&dir.join("missing.json")), Err(FitError::Io { .. })));
+        // A full fit has nothing to warn of; a partial one (esker sweep --merge --partial)
+        // says how much of the sweep it took.
+        assert_eq!(f.partial_warning(&good), None);
+        let partial = dir.join("partial.json");
+        std::fs::write(
+            &partial,
+            r#"{"a": -0.15, "b": 4.9, "points": 4, "partial": {"values_taken": 4, "values_in_sweep": 8, "left_out": ["a", "b", "c", "d"]}}"#,
+        )
+        .unwrap();
+        let p = WidthFit::load(&partial).unwrap();
+        assert_eq!(p.partial, Some(PartialFit { values_taken: 4, values_in_sweep: 8, left_out: vec!["a".into(), "b".into(), "c".into(), "d".into()] }));
+        let w = p.partial_warning(&partial).unwrap();
+        assert!(w.contains("partial.json is a partial fit (4 of 8 sweep values; 4 left out)") && w.contains("a = -0.1500 m/kPa"), "{w}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }

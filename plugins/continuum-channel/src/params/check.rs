@@ -153,7 +153,7 @@ impl Closure {
     fn check(&self, min_area: f64, e: &mut Vec<ParamError>) {
         match self {
             Closure::Plastic { a, b, .. } => {
-                let fit = WidthFit { a: *a, b: *b, a_std: None, b_std: None };
+                let fit = WidthFit { a: *a, b: *b, a_std: None, b_std: None, partial: None };
                 if let Some(m) = fit.problem() {
                     e.push(ParamError::new("closure.a", m));
                 }

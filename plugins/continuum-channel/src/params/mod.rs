@@ -411,6 +411,9 @@ impl ContinuumChannelParams {
                     Some(f) => {
                         let p = scenario_dir.join(f);
                         let fit = WidthFit::load(&p).map_err(|e| format!("closure.fit_file: {e}"))?;
+                        if let Some(w) = fit.partial_warning(&p) {
+                            warn_once(&p, &w);
+                        }
                         (fit.a, fit.b)
                     }
                     None => (*a, *b),
@@ -424,5 +427,17 @@ impl ContinuumChannelParams {
                 max_area: *max_area,
             }),
         })
+    }
+}
+
+/// Prints `message` the first time `path` asks for it in this process: a scenario's
+/// closure is built when it is admitted and again when it runs, and a sweep builds it
+/// once a run, but one warning of a partial fit file is enough.
+fn warn_once(path: &Path, message: &str) {
+    static WARNED: std::sync::Mutex<Vec<std::path::PathBuf>> = std::sync::Mutex::new(Vec::new());
+    let mut warned = WARNED.lock().unwrap_or_else(|e| e.into_inner());
+    if !warned.iter().any(|p| p == path) {
+        warned.push(path.to_path_buf());
+        esker_core::log::message(message);
     }
 }

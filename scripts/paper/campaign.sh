@@ -20,7 +20,7 @@
 #   dry-n7       N = 7 kPa for Fig 9 -> runs/dry-channel-paper-n7
 # Each is the `esker run` that `esker sweep` would do for it (same --set, same folder), so
 # `esker sweep SWEEP --merge` (or `--merge --partial`) reads them. The N = 10 kPa point of
-# the dry sweep is the committed record (docs/dry-channel/paper-n10), copied by `restore`.
+# the dry sweep is dry-n10, copied into the sweep's folder by `restore` and when it ends.
 #
 # BIN defaults to target/release/esker. ESKER_CAMPAIGN_JOBS sets the worker count
 # (default: the number of cores). Workers log to runs/campaign/worker.log, each run to
@@ -33,14 +33,15 @@ SAVED=docs/paper/campaign
 mkdir -p "$STATE"
 
 # name|scenario|set|out|needs, in the order the workers take them: the dry N = 10 kPa
-# state first (the wet runs start from it), then dry and wet runs in turn, the strongest
-# gradient (the flush) first.
+# state first (the wet runs start from it), the strongest gradient (the flush, which
+# does not become steady and so runs its whole 10 s on one core), the rest of the dry
+# sweep (Fig 7 and the fit, which Fig 12 uses), then the weak gradients and N = 7 kPa.
 runs() {
     dry() { echo "dry N=$1|scenarios/dry-channel-paper.ron|modules.ice-wall.normal_stress=$1|runs/dry-sweep-paper/runs/N=$1|"; }
     wet() { echo "wet dp_dx=$1|scenarios/wet-channel-paper.ron|modules.channel-bc.gradient[0]=$1|runs/wet-sweep-paper/runs/dp_dx=$1|dry-n10"; }
     echo "dry-n10|scenarios/dry-channel-paper.ron||runs/dry-channel-paper-n10|"
     dry 2.5e3; dry 2e4; dry 5e3
-    wet -1e4; dry 7.5e3; wet -1e2; dry 1.5e4; wet -1e3; dry 3e4; dry 4e4
+    wet -1e4; dry 7.5e3; dry 1.5e4; dry 3e4; dry 4e4; wet -1e2; wet -1e3
     echo "dry-n7|scenarios/dry-channel-paper.ron|modules.ice-wall.normal_stress=7e3|runs/dry-channel-paper-n7|"
 }
 

@@ -131,24 +131,31 @@ worker() {
     done
 }
 
-# The frames the figures need, copied from run folder $1 to $2 ($3: the folder under
-# runs/): a completed dry run's last frame (Figs 6 and 9); a wet run's frames at
-# t = 0.5 and 1.5 s (frames 1 and 3: one every 0.5 s) and its last (Figs 10 and 11),
-# grains and pore water, completed or not (an interrupted wet run's earlier frames are
-# not written again when it resumes). 8 MB a grains frame.
+# The frames worth committing (docs/paper/campaign/ is the exception to .gitignore's *.vtu):
+# a completed dry run's last frame (Figs 6 and 9); a wet run's frames at t = 0.5 and 1.5 s
+# (Figs 10 and 11), grains and pore water, completed or not, because a resumed run does not
+# write its earlier frames again; and a completed wet run's last. Picked by their time in
+# series.pvd: the frame a stopped run writes at its stop time is left out (the resumed run
+# replaces it). 8-11 MB a grains frame.
 save_frames() {
     local src=$1 dst=$2 rel=$3 keep=()
-    local last
-    last=$(ls "$src"/snapshots/grains_*.vtu 2>/dev/null | sort | tail -n 1 || true)
-    [ -n "$last" ] || return 0
-    last=$(basename "$last" .vtu); last=${last#grains_}
+    [ -f "$src/series.pvd" ] || return 0
+    local frames last
+    # "time number" of each grains frame, in the order written.
+    frames=$(grep -o 'timestep="[^"]*" part="0" file="snapshots/grains_[0-9]*.vtu"' "$src/series.pvd" \
+        | sed 's/timestep="\([^"]*\)".*grains_\([0-9]*\).vtu"/\1 \2/' || true)
+    [ -n "$frames" ] || return 0
+    last=$(echo "$frames" | tail -n 1 | cut -d' ' -f2)
     case "$rel" in
-    wet-*) keep=(00001 00003 "$last") ;;
+    wet-*)
+        keep=($(echo "$frames" | awk '{ t = $1 + 0; if ((t > 0.499 && t < 0.501) || (t > 1.499 && t < 1.501)) print $2 }'))
+        completed "$src" && keep+=("$last")
+        ;;
     *) completed "$src" && keep=("$last") ;;
     esac
+    rm -f "$dst"/snapshots/grains_*.vtu "$dst"/snapshots/fluid_*.vti
     [ ${#keep[@]} -gt 0 ] || return 0
     mkdir -p "$dst/snapshots"
-    rm -f "$dst"/snapshots/grains_*.vtu "$dst"/snapshots/fluid_*.vti
     for k in "${keep[@]}"; do
         for f in "$src/snapshots/grains_$k.vtu" "$src/snapshots/fluid_$k.vti"; do
             [ -f "$f" ] && cp "$f" "$dst/snapshots/"

@@ -23,7 +23,7 @@ pub enum ExportFormat {
 }
 
 /// The file to read: a run folder's `restart.esk`, or the file itself.
-fn source_file(source: &Path) -> PathBuf {
+pub(crate) fn source_file(source: &Path) -> PathBuf {
     if source.is_dir() {
         source.join("restart.esk")
     } else {

@@ -85,6 +85,8 @@ pub struct ChannelMeasure {
     pub area: f64,
     /// The reference height z_ref, m.
     pub reference: f64,
+    /// The bin width used, m: the one asked for, adjusted so whole bins span the box.
+    pub bin_width: f64,
 }
 
 impl ChannelWidth {
@@ -93,7 +95,7 @@ impl ChannelWidth {
         let g = &world.grains;
         let d = &world.domain;
         if g.is_empty() {
-            return ChannelMeasure { width: 0.0, depth: 0.0, area: 0.0, reference: d.lo.z };
+            return ChannelMeasure { width: 0.0, depth: 0.0, area: 0.0, reference: d.lo.z, bin_width: 0.0 };
         }
         let mean_d = 2.0 * g.radius.iter().sum::<f64>() / g.len() as f64;
         let threshold = params.depth_threshold.unwrap_or(mean_d);
@@ -129,7 +131,7 @@ impl ChannelWidth {
         let width = if params.mirror { 2.0 * extent } else { extent };
         let depth = if open == 0 { 0.0 } else { reference - lowest };
         let area = if params.mirror { 2.0 * half_area } else { half_area };
-        ChannelMeasure { width, depth, area, reference }
+        ChannelMeasure { width, depth, area, reference, bin_width: bin }
     }
 }
 

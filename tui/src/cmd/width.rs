@@ -83,15 +83,6 @@ struct Row {
     area: f64,
 }
 
-/// The file to read: a run folder's `restart.esk`, or the file itself.
-fn state_file(source: &Path) -> PathBuf {
-    if source.is_dir() {
-        source.join("restart.esk")
-    } else {
-        source.to_path_buf()
-    }
-}
-
 /// Measures every source with every pair of lengths.
 fn measure_all(o: &WidthOptions<'_>) -> Result<Vec<Row>> {
     let default = [Length::Diameters(1.0)];
@@ -99,7 +90,7 @@ fn measure_all(o: &WidthOptions<'_>) -> Result<Vec<Row>> {
     let depths = if o.depth_thresholds.is_empty() { &default[..] } else { o.depth_thresholds };
     let mut rows = Vec::new();
     for source in o.sources {
-        let file = state_file(source);
+        let file = crate::export::source_file(source);
         let bytes = std::fs::read(&file).with_context(|| {
             if source.is_dir() {
                 format!("cannot read {} (a run folder has it once its run has ended or checkpointed)", file.display())
@@ -132,7 +123,7 @@ fn measure_all(o: &WidthOptions<'_>) -> Result<Vec<Row>> {
                     grains: g.len(),
                     mean_diameter,
                     reference: m.reference,
-                    bin_width: measured_bin(&world, bin_width),
+                    bin_width: m.bin_width,
                     depth_threshold: t.metres(mean_diameter),
                     width: m.width,
                     depth: m.depth,
@@ -142,12 +133,6 @@ fn measure_all(o: &WidthOptions<'_>) -> Result<Vec<Row>> {
         }
     }
     Ok(rows)
-}
-
-/// The bin width the module uses for a requested one: a whole number of bins spans the box.
-fn measured_bin(world: &esker_core::plugin::World, requested: f64) -> f64 {
-    let lx = world.domain.hi.x - world.domain.lo.x;
-    lx / ((lx / requested).round().max(1.0))
 }
 
 /// `esker width`: prints (and optionally writes) the table.
